@@ -1,0 +1,394 @@
+"""Time integration of the Galerkin model: fixed-step classical RK4 (the paper's method) with the
+hereditary update evaluated consistently at every stage, and an error-controlled adaptive option.
+
+Inside a step from tau_R the hereditary memory is frozen at tau_R; each stage evaluates the
+material's one-step update from tau_R to the stage time with the stage strain (MODEL.md section 4);
+after the step the memory is committed with the final strain. Steps land exactly on requested
+times, so a co-simulation master can ask for any communication point.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .model import StringModel
+from .parameters import check_finite, check_positive
+
+METHODS = ("rk4", "adaptive")
+
+#: Accuracy target of the automatic step: fraction of a period of the fastest linear mode.
+STEPS_PER_RADIAN = 10.0
+#: Differential laws: the automatic step keeps lam_max * d below this (RK4 is stable to 2.78).
+STIFF_STEP_FACTOR = 0.5
+#: Margin on the linear top frequency N pi for nonlinear stiffening at moderate amplitude.
+STIFFENING_MARGIN = 1.5
+#: Largest automatic step in tau.
+MAX_AUTO_STEP = 0.02
+#: Relative slack when deciding how many fixed steps fit into an interval.
+_STEP_SLACK = 1e-9
+
+#: Top-mode energy fraction above which a run is reported as not converged in N (MODEL.md 6).
+#: Measured (k1 = 20): converged runs (f1(0) = 0.01, N >= 8 at c = 0, N >= 8 at c = 0.2, modal
+#: error <= 2e-4 f1) stay below 1.1e-3; the steepening runs (f1(0) = 0.05) reach 0.2-0.3 for every
+#: N up to 32; the paper's 4-mode Fig. 4 case (error ~1 % of f1 by tau = 3) reaches 5e-3.
+CONVERGENCE_THRESHOLD = 3e-3
+
+#: Adaptive controller: safety factor and bounds of the step-size change per step.
+_SAFETY, _MIN_FACTOR, _MAX_FACTOR = 0.9, 0.2, 5.0
+
+
+class NonFiniteStateError(FloatingPointError):
+    """The state became NaN or infinite; no numbers are returned for it."""
+
+
+class ConvergenceWarning(UserWarning):
+    """The modal series is not converged: too much energy in the top modes (MODEL.md 6)."""
+
+
+def default_max_step(model: StringModel) -> float:
+    """Automatic fixed step in tau: resolves the fastest mode (N pi, with a margin for nonlinear
+    stiffening) with STEPS_PER_RADIAN steps per radian, and for differential laws keeps the
+    stiff relaxation rate inside RK4's stability region with a margin."""
+    omega = STIFFENING_MARGIN * model.n_modes * math.pi
+    d = min(MAX_AUTO_STEP, 1.0 / (STEPS_PER_RADIAN * omega))
+    lam = getattr(model.material, "lam", None)
+    if model.material.n_internal and lam is not None:
+        d = min(d, STIFF_STEP_FACTOR / float(np.max(lam)))
+    return d
+
+
+@dataclass
+class StepperState:
+    """A deep copy of everything a Stepper needs to continue (FMU get/set/serialize state)."""
+
+    tau: float
+    y: np.ndarray
+    e_ref: np.ndarray
+    history: object
+    excitation: tuple | None
+    signature: dict = field(default_factory=dict)
+    step_hint: float = 0.0
+
+    def copy(self) -> "StepperState":
+        hist = self.history
+        if hist is not None:
+            hist = hist.copy()
+        return StepperState(self.tau, self.y.copy(), self.e_ref.copy(), hist, self.excitation,
+                            dict(self.signature), self.step_hint)
+
+    def to_bytes(self) -> bytes:
+        """Binary encoding (numpy .npz): restores in another process with from_bytes."""
+        arrays = {"tau": np.array(self.tau), "y": self.y, "e_ref": self.e_ref,
+                  "step_hint": np.array(self.step_hint),
+                  "signature": np.array(repr(sorted(self.signature.items())))}
+        if self.excitation is not None:
+            arrays["excitation"] = np.asarray(self.excitation, float)
+        hist = self.history
+        if isinstance(hist, np.ndarray):
+            arrays["history"] = hist
+        elif hist is not None:  # full kernel history
+            arrays["kernel_times"] = hist.times[:hist.count]
+            arrays["kernel_strains"] = hist.strains[:hist.count]
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)
+        return buf.getvalue()
+
+    @classmethod
+    def from_bytes(cls, blob: bytes) -> "StepperState":
+        """Inverse of to_bytes."""
+        from .materials import _KernelHistory
+        with np.load(io.BytesIO(bytes(blob)), allow_pickle=False) as data:
+            hist = None
+            if "history" in data:
+                hist = data["history"].copy()
+            elif "kernel_times" in data:
+                times, strains = data["kernel_times"], data["kernel_strains"]
+                hist = _KernelHistory(strains[0], capacity=max(1024, 2 * times.size))
+                hist.times[:times.size] = times
+                hist.strains[:times.size] = strains
+                hist.count = times.size
+            exc = tuple(float(v) for v in data["excitation"]) if "excitation" in data else None
+            import ast
+            sig = dict(ast.literal_eval(str(data["signature"])))
+            return cls(float(data["tau"]), data["y"].copy(), data["e_ref"].copy(), hist, exc, sig,
+                       float(data["step_hint"]))
+
+
+def _as_modal(name: str, value, n: int) -> np.ndarray:
+    arr = np.zeros(n)
+    if value is None:
+        return arr
+    v = np.atleast_1d(np.asarray(value, dtype=float))
+    if v.ndim != 1 or v.size > n:
+        raise ValueError(f"{name} must be a 1-d array of at most n_modes={n} values, got shape {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise ValueError(f"{name} must be finite, got {v.tolist()!r}")
+    arr[:v.size] = v
+    return arr
+
+
+class Stepper:
+    """Advance one Galerkin model in time.
+
+    Parameters
+    ----------
+    model : StringModel
+        The semi-discrete equations.
+    f0, df0 : array_like, shape (<= N,)
+        Initial modal amplitudes f_n(tau0) and rates df_n/dtau (missing entries are zero).
+    tau0 : float
+        Initial nondimensional time.
+    max_step : float, optional
+        Fixed RK4 step bound (method "rk4") or largest step (method "adaptive") in tau;
+        default ``default_max_step(model)``.
+    method : {"rk4", "adaptive"}
+        Fixed-step classical Runge-Kutta, or step-doubling RK4 with error control.
+    rtol, atol : float
+        Tolerances of the adaptive method (per component of [f, f', z]).
+    """
+
+    def __init__(self, model: StringModel, f0, df0=None, tau0: float = 0.0, max_step: float | None = None,
+                 method: str = "rk4", rtol: float = 1e-8, atol: float = 1e-11):
+        if not isinstance(model, StringModel):
+            raise ValueError(f"model must be a StringModel, got {model!r}")
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+        self.model = model
+        self.method = method
+        n = model.n_modes
+        f0 = _as_modal("f0", f0, n)
+        df0 = _as_modal("df0", df0, n)
+        self.max_step = default_max_step(model) if max_step is None else check_positive("max_step", max_step)
+        self.rtol = check_positive("rtol", rtol)
+        self.atol = check_positive("atol", atol)
+        self.tau = check_finite("tau0", tau0)
+        self.y = model.initial_state(f0, df0)
+        self.e_ref, _ = model.strain(f0)
+        self.history = model.material.init_history(self.e_ref)
+        self.n_steps = 0
+        self.n_rejected = 0
+        self._h = self.max_step   # adaptive step proposal
+
+    # -- state access --------------------------------------------------------------------------
+    @property
+    def f(self) -> np.ndarray:
+        """Modal amplitudes f_n (copy), shape (N,)."""
+        return self.y[:self.model.n_modes].copy()
+
+    @property
+    def df(self) -> np.ndarray:
+        """Modal rates df_n/dtau (copy), shape (N,)."""
+        n = self.model.n_modes
+        return self.y[n:2 * n].copy()
+
+    def mean_stress(self) -> float:
+        """Span-averaged perturbed stress s_bar (nondimensional sigma A / T0)."""
+        return self.model.mean_stress(self.y, self.history)
+
+    def top_energy_fraction(self) -> float:
+        """Energy fraction in the top modes (convergence indicator; nan for N < 4)."""
+        return self.model.top_energy_fraction(self.y)
+
+    def energy(self) -> float:
+        """W (H for the elastic law) at the current time."""
+        return self.model.energy(self.tau, self.y, self.history)
+
+    def get_state(self) -> StepperState:
+        """Deep copy of the full state."""
+        exc = self.model.excitation
+        exc_state = tuple(exc.get_state()) if hasattr(exc, "get_state") else None
+        hist = self.model.material.copy_history(self.history)
+        return StepperState(self.tau, self.y.copy(), self.e_ref.copy(), hist, exc_state,
+                            self.model.signature(), self._h)
+
+    def set_state(self, state: StepperState) -> None:
+        """Restore a state from get_state or StepperState.from_bytes (deep-copied again)."""
+        sig = self.model.signature()
+        if state.signature and state.signature != sig:
+            raise ValueError(f"state does not belong to this model: state {state.signature}, model {sig}")
+        if state.y.shape != self.y.shape:
+            raise ValueError(f"state vector has shape {state.y.shape}, model needs {self.y.shape}")
+        self.tau = float(state.tau)
+        self.y = state.y.copy()
+        self.e_ref = state.e_ref.copy()
+        self.history = self.model.material.copy_history(state.history)
+        self._h = state.step_hint or self.max_step
+        exc = self.model.excitation
+        if state.excitation is not None and hasattr(exc, "set_state"):
+            exc.set_state(state.excitation)
+
+    # -- stepping ------------------------------------------------------------------------------
+    def advance_to(self, tau_target: float) -> None:
+        """Integrate to exactly ``tau_target`` (>= current tau).
+
+        Raises
+        ------
+        NonFiniteStateError
+            If the state becomes NaN or infinite; the stepper keeps the last finite state.
+        """
+        tau_target = check_finite("tau_target", tau_target)
+        span = tau_target - self.tau
+        if span < 0.0:
+            raise ValueError(f"tau_target must be >= the current time {self.tau!r}, got {tau_target!r}")
+        if span == 0.0:
+            return
+        if self.method == "rk4":
+            self._advance_fixed(tau_target, span)
+        else:
+            self._advance_adaptive(tau_target)
+        self.tau = tau_target
+
+    def _advance_fixed(self, tau_target: float, span: float) -> None:
+        n = max(1, math.ceil(span / self.max_step * (1.0 - _STEP_SLACK)))
+        d = span / n
+        tau0 = self.tau
+        for k in range(n):
+            tau = tau0 + k * d
+            y_new, e_new = self._rk4(tau, self.y, self.history, self.e_ref, d)
+            self._accept(tau + d, y_new, e_new, d)
+
+    def _accept(self, tau_new, y_new, e_new, d):
+        if not np.isfinite(y_new).all():
+            raise NonFiniteStateError(f"state became non-finite at tau={tau_new:.6g} "
+                                      f"(last finite state kept at tau={self.tau:.6g})")
+        self.history = self.model.material.commit(self.history, self.e_ref, e_new, d)
+        self.y = y_new
+        self.e_ref = e_new
+        self.tau = tau_new
+        self.n_steps += 1
+
+    def _rk4(self, tau, y, history, e_ref, d):
+        rhs = self.model.rhs
+        h2 = 0.5 * d
+        k1 = rhs(tau, y, history, e_ref, 0.0)
+        k2 = rhs(tau + h2, y + h2 * k1, history, e_ref, h2)
+        k3 = rhs(tau + h2, y + h2 * k2, history, e_ref, h2)
+        k4 = rhs(tau + d, y + d * k3, history, e_ref, d)
+        y_new = y + (d / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+        e_new, _ = self.model.strain(y_new[:self.model.n_modes])
+        return y_new, e_new
+
+    def _advance_adaptive(self, tau_target: float) -> None:
+        mat = self.model.material
+        order = mat.order
+        n_err = 2 * self.model.n_modes + self.model.n_internal   # dissipation tally excluded
+        while self.tau < tau_target:
+            remaining = tau_target - self.tau
+            d = min(self._h, self.max_step, remaining)
+            last = d >= remaining * (1.0 - _STEP_SLACK)
+            if last:
+                d = remaining
+            # one full step against two half steps (the latter is kept)
+            y_big, _ = self._rk4(self.tau, self.y, self.history, self.e_ref, d)
+            y_half, e_half = self._rk4(self.tau, self.y, self.history, self.e_ref, 0.5 * d)
+            hist_half = mat.commit(mat.copy_history(self.history), self.e_ref, e_half, 0.5 * d)
+            y_two, e_two = self._rk4(self.tau + 0.5 * d, y_half, hist_half, e_half, 0.5 * d)
+            scale = self.atol + self.rtol * np.maximum(np.abs(self.y[:n_err]), np.abs(y_two[:n_err]))
+            err = float(np.sqrt(np.mean(((y_two[:n_err] - y_big[:n_err]) / scale) ** 2)))
+            if not math.isfinite(err):
+                raise NonFiniteStateError(f"state became non-finite near tau={self.tau:.6g}")
+            factor = _MAX_FACTOR if err == 0.0 else min(_MAX_FACTOR, max(_MIN_FACTOR, _SAFETY * err ** (-1.0 / (order + 1))))
+            if err <= 1.0:
+                tau_new = tau_target if last else self.tau + d
+                self.history = hist_half
+                self.e_ref = e_half
+                self._accept(tau_new, y_two, e_two, 0.5 * d)
+                if not last or factor < 1.0:
+                    self._h = d * factor
+            else:
+                self.n_rejected += 1
+                self._h = d * factor
+                if self._h < 1e-14 * max(1.0, abs(self.tau)):
+                    raise NonFiniteStateError(f"adaptive step underflow at tau={self.tau:.6g}")
+
+
+@dataclass
+class SimulationResult:
+    """Output of ``simulate``.
+
+    Attributes
+    ----------
+    tau : ndarray, shape (K,)
+    f, df : ndarray, shape (K, N)
+        Modal amplitudes and rates at tau.
+    top_energy_fraction : ndarray, shape (K,)
+        Convergence indicator at each output.
+    energy : ndarray, shape (K,) or None
+        W (H for elastic) at each output if requested.
+    dissipated : ndarray, shape (K,) or None
+        Accumulated dissipation if the model tracks it.
+    converged : bool
+        False when the top-mode energy fraction exceeded CONVERGENCE_THRESHOLD.
+    n_steps : int
+        Accepted steps.
+    """
+
+    tau: np.ndarray
+    f: np.ndarray
+    df: np.ndarray
+    top_energy_fraction: np.ndarray
+    energy: np.ndarray | None
+    dissipated: np.ndarray | None
+    converged: bool
+    n_steps: int
+
+
+def simulate(model: StringModel, f0, df0=None, tau_eval=None, *, tau0: float = 0.0,
+             max_step: float | None = None, method: str = "rk4", rtol: float = 1e-8,
+             atol: float = 1e-11, energy: bool = False, warn: bool = True,
+             progress=None) -> SimulationResult:
+    """Integrate ``model`` from ``tau0`` and record the state at ``tau_eval``.
+
+    Parameters
+    ----------
+    model : StringModel
+    f0, df0 : array_like
+        Initial modal amplitudes and rates.
+    tau_eval : array_like, shape (K,)
+        Increasing output times >= tau0.
+    max_step, method, rtol, atol
+        See Stepper.
+    energy : bool
+        Also record W (H) at each output.
+    warn : bool
+        Emit ConvergenceWarning when the modal series is not converged.
+    progress : callable, optional
+        Called as progress(k, K) after each output.
+    """
+    if tau_eval is None:
+        raise ValueError("tau_eval must be given (increasing output times)")
+    tau_eval = np.atleast_1d(np.asarray(tau_eval, float))
+    if tau_eval.ndim != 1 or tau_eval.size == 0 or not np.all(np.isfinite(tau_eval)):
+        raise ValueError("tau_eval must be a non-empty 1-d array of finite times")
+    if np.any(np.diff(tau_eval) < 0) or tau_eval[0] < tau0:
+        raise ValueError(f"tau_eval must increase and start at or after tau0={tau0!r}")
+    st = Stepper(model, f0, df0, tau0=tau0, max_step=max_step, method=method, rtol=rtol, atol=atol)
+    K, N = tau_eval.size, model.n_modes
+    f = np.empty((K, N))
+    df = np.empty((K, N))
+    frac = np.empty(K)
+    en = np.empty(K) if energy else None
+    dis = np.empty(K) if model.track_dissipation else None
+    for k, tk in enumerate(tau_eval):
+        st.advance_to(tk)
+        f[k] = st.y[:N]
+        df[k] = st.y[N:2 * N]
+        frac[k] = st.top_energy_fraction()
+        if energy:
+            en[k] = st.energy()
+        if dis is not None:
+            dis[k] = model.dissipated(st.y)
+        if progress is not None:
+            progress(k + 1, K)
+    worst = float(np.nanmax(frac)) if np.any(np.isfinite(frac)) else float("nan")
+    converged = not (worst > CONVERGENCE_THRESHOLD)
+    if warn and not converged:
+        warnings.warn(f"modal series not converged: {worst:.3g} of the modal energy sits in the top "
+                      f"modes (threshold {CONVERGENCE_THRESHOLD:g}); increase n_modes or use the "
+                      f"span-averaged strain", ConvergenceWarning, stacklevel=2)
+    return SimulationResult(tau_eval, f, df, frac, en, dis, converged, st.n_steps)

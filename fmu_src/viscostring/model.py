@@ -1,0 +1,172 @@
+"""The semi-discrete Galerkin equations of the travelling viscoelastic string (MODEL.md section 3).
+
+    f'' + 2 c G f' + c' G f + (T^ - c^2) K f = Q(f, memory),   Q_m = -2 m pi int s V_x cos(m pi x) dx
+
+State vector y = [f (N), f' (N), z (n_internal * P), D (optional, 1)], where z are the material's
+internal ODE variables at the P strain points and D the accumulated dissipation (for the W budget).
+The hereditary memory of integral laws is not part of y: the stepper keeps it and passes it in.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .basis import SineBasis
+from .excitation import Constant, Excitation
+from .materials import Material
+
+STRAINS = ("local", "averaged")
+
+#: Share of the modes counted as "top modes" in the convergence indicator; at least two modes, so
+#: that both parities count (at c = 0 a symmetric motion never excites the even modes).
+TOP_MODE_SHARE = 0.25
+MIN_TOP_MODES = 2
+#: Fewest modes for which the top-mode energy fraction is meaningful.
+MIN_MODES_FOR_INDICATOR = 4
+
+
+class StringModel:
+    """N-mode Galerkin model.
+
+    Parameters
+    ----------
+    n_modes : int
+        Number of sine modes N (>= 1).
+    material : Material
+        Constitutive law (see ``materials``).
+    strain : {"local", "averaged"}
+        The paper's local Lagrangian strain e = V_x^2/2 (stress varies along the span), or the
+        span-averaged Kirchhoff-Carrier strain e = 1/2 int V_x^2 dx (uniform stress).
+    excitation : Excitation, optional
+        Speed, acceleration and tension ratio in time; default: at rest, T = T0.
+    quadrature_intervals : int, optional
+        Quadrature intervals M for the local strain (default 2N + 1, the least that is exact).
+    track_dissipation : bool
+        Append the accumulated dissipation int_0^tau int D dx dtau to the state (for the W budget).
+    """
+
+    def __init__(self, n_modes: int, material: Material, strain: str = "local",
+                 excitation: Excitation | None = None, quadrature_intervals: int | None = None,
+                 track_dissipation: bool = False):
+        if not isinstance(material, Material):
+            raise ValueError(f"material must be a viscostring.materials.Material, got {material!r}")
+        if strain not in STRAINS:
+            raise ValueError(f"strain must be one of {STRAINS}, got {strain!r}")
+        if excitation is None:
+            excitation = Constant()
+        if not hasattr(excitation, "at"):
+            raise ValueError(f"excitation must provide at(tau) -> (c, dc, T), got {excitation!r}")
+        self.basis = SineBasis(n_modes, quadrature_intervals)
+        self.n_modes = self.basis.n_modes
+        self.material = material
+        self.strain_kind = strain
+        self.local = strain == "local"
+        self.excitation = excitation
+        self.n_points = self.basis.x.size if self.local else 1
+        self.n_internal = material.n_internal * self.n_points
+        self.track_dissipation = bool(track_dissipation)
+        self.size = 2 * self.n_modes + self.n_internal + (1 if self.track_dissipation else 0)
+        self._K = self.basis.K
+        self._G = self.basis.G
+        self._C = self.basis.slope_matrix
+        self._P = self.basis.projection_matrix
+        self._zshape = (material.n_internal, self.n_points)
+
+    # -- pieces of the right-hand side -------------------------------------------------------
+    def strain(self, f: np.ndarray):
+        """Strain at the strain points and the slope V_x at the nodes (None when averaged)."""
+        if self.local:
+            vx = self._C @ f
+            return 0.5 * vx * vx, vx
+        return np.array([0.25 * float(self._K @ (f * f))]), None
+
+    def generalized_force(self, f: np.ndarray, s: np.ndarray, vx) -> np.ndarray:
+        """Q(f) for stress s at the strain points."""
+        if self.local:
+            return self._P @ (s * vx)
+        return -s[0] * self._K * f
+
+    def internal(self, y: np.ndarray) -> np.ndarray:
+        """Internal ODE variables z, shape (n_internal_per_point, P)."""
+        n2 = 2 * self.n_modes
+        return y[n2:n2 + self.n_internal].reshape(self._zshape)
+
+    def initial_state(self, f0: np.ndarray, df0: np.ndarray) -> np.ndarray:
+        """State vector at tau = 0 (internal variables from the material's initial state)."""
+        e0, _ = self.strain(f0)
+        parts = [f0, df0, self.material.init_internal(e0).ravel()]
+        if self.track_dissipation:
+            parts.append(np.zeros(1))
+        return np.concatenate(parts)
+
+    def rhs(self, tau: float, y: np.ndarray, history, e_ref: np.ndarray, d: float) -> np.ndarray:
+        """dy/dtau at ``tau``, an offset ``d`` into the current step (history frozen at its start)."""
+        n = self.n_modes
+        f = y[:n]
+        g = y[n:2 * n]
+        c, dc, T = self.excitation.at(tau)
+        e, vx = self.strain(f)
+        z = self.internal(y)
+        mat = self.material
+        s = mat.stress(e, z, history, e_ref, d)
+        acc = self.generalized_force(f, s, vx) - self._G @ (2.0 * c * g + dc * f) - (T - c * c) * self._K * f
+        parts = [g, acc]
+        if self.n_internal:
+            parts.append(mat.internal_rate(e, z).ravel())
+        if self.track_dissipation:
+            q = mat.effective_internal(e, z, history, e_ref, d)
+            parts.append(np.array([self._integrate(mat.dissipation(e, q))]))
+        return np.concatenate(parts)
+
+    def _integrate(self, values: np.ndarray) -> float:
+        return float(self.basis.integrate(values)) if self.local else float(values[0])
+
+    # -- diagnostics ---------------------------------------------------------------------------
+    def mean_stress(self, y: np.ndarray, history) -> float:
+        """Span-averaged perturbed stress s_bar = int s dx (nondimensional sigma A / T0) at a step
+        boundary (the history is up to date with the current strain)."""
+        f = y[:self.n_modes]
+        e, _ = self.strain(f)
+        s = self.material.stress(e, self.internal(y), history, e, 0.0)
+        return self._integrate(s)
+
+    def modal_energies(self, y: np.ndarray) -> np.ndarray:
+        """Linear energy per mode (f_n'^2 + (n pi)^2 f_n^2) / 4 (unit tension, at rest)."""
+        n = self.n_modes
+        f, g = y[:n], y[n:2 * n]
+        return 0.25 * (g * g + self._K * f * f)
+
+    def top_energy_fraction(self, y: np.ndarray) -> float:
+        """Fraction of the modal energy in the top quarter of the modes (MODEL.md section 6);
+        nan for fewer than MIN_MODES_FOR_INDICATOR modes or zero energy."""
+        if self.n_modes < MIN_MODES_FOR_INDICATOR:
+            return float("nan")
+        en = self.modal_energies(y)
+        total = en.sum()
+        if not total > 0.0:
+            return float("nan")
+        n_top = max(MIN_TOP_MODES, int(round(TOP_MODE_SHARE * self.n_modes)))
+        return float(en[-n_top:].sum() / total)
+
+    def energy(self, tau: float, y: np.ndarray, history) -> float:
+        """The functional W (MODEL.md 7.2 and 7.3) at a step boundary:
+        int [V_t^2/2 + (T^ - c^2) V_x^2/2] dx + int (stored energy of the law) dx.
+        For the elastic law this is H; for a dissipative law dW/dtau = -int D dx at constant c, T."""
+        n = self.n_modes
+        f, g = y[:n], y[n:2 * n]
+        c, _, T = self.excitation.at(tau)
+        e, _ = self.strain(f)
+        q = self.material.effective_internal(e, self.internal(y), history, e, 0.0)
+        stored = self.material.stored_energy(e, q)
+        return 0.25 * float(g @ g) + 0.25 * (T - c * c) * float(self._K @ (f * f)) + self._integrate(stored)
+
+    def dissipated(self, y: np.ndarray) -> float:
+        """Accumulated dissipation (only with track_dissipation=True)."""
+        if not self.track_dissipation:
+            raise ValueError("dissipated() needs a model built with track_dissipation=True")
+        return float(y[-1])
+
+    def signature(self) -> dict:
+        """What a saved stepper state must match to be restored into this model."""
+        return {"n_modes": self.n_modes, "strain": self.strain_kind, "material": self.material.name,
+                "size": self.size, "n_points": self.n_points}
