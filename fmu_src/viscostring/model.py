@@ -170,3 +170,22 @@ class StringModel:
         """What a saved stepper state must match to be restored into this model."""
         return {"n_modes": self.n_modes, "strain": self.strain_kind, "material": self.material.name,
                 "size": self.size, "n_points": self.n_points}
+
+
+def linear_system_matrix(n_modes: int, c: float, tension: float = 1.0) -> np.ndarray:
+    """First-order matrix A (2N x 2N) of the linear system at constant speed and tension:
+    d/dtau [f, f'] = A [f, f'] with f'' = -2 c G f' - (T^ - c^2) K f."""
+    basis = SineBasis(n_modes)
+    n = basis.n_modes
+    A = np.zeros((2 * n, 2 * n))
+    A[:n, n:] = np.eye(n)
+    A[n:, :n] = -(tension - c * c) * np.diag(basis.K)
+    A[n:, n:] = -2.0 * c * basis.G
+    return A
+
+
+def linear_frequencies(n_modes: int, c: float, tension: float = 1.0) -> np.ndarray:
+    """Natural frequencies (rad per unit tau, ascending) of the N-mode linear Galerkin system at
+    constant subcritical speed; they converge from above to n pi (T^ - c^2) / sqrt(T^)."""
+    lam = np.linalg.eigvals(linear_system_matrix(n_modes, c, tension))
+    return np.sort(lam.imag[lam.imag > 0.0])
