@@ -1,0 +1,833 @@
+"""Fixed-step co-simulation master on fmpy's FMU2Slave, and SSP 1.0 system files (read and write).
+
+A system is a list of FMU components with start values and output -> input connections
+(:class:`SystemSpec`). It is stored as a standard SSP archive (``SystemStructure.ssd`` plus the
+FMUs and one parameter-value file per component under ``resources/``), so any SSP-capable FMI tool
+can run the same system; :func:`read_ssp` / :func:`write_ssp` convert between the two.
+
+The master (:class:`Master`):
+
+- loads every FMU once (one extraction per distinct file, one instance per component);
+- initializes: start values in initialization mode, then output -> input exchange repeated until
+  the connected values stop changing (a consistent initial exchange, so the first step already
+  sees the partners' initial outputs), then exits initialization mode;
+- steps with a fixed communication step h: Gauss-Seidel (components step in list order, each
+  sees the newest outputs of those before it) or Jacobi (all step on the outputs at t_k). Every
+  input is held over the step (zero-order hold), so both schemes are first order in h;
+- records chosen outputs at every communication point;
+- stops at the first FMU call that fails, raising :class:`CosimError` with the component, the
+  FMI function, the time and the FMU's last log messages.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import shutil
+import tempfile
+import xml.etree.ElementTree as ET
+import zipfile
+from ctypes import byref
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Iterable, Mapping, Sequence
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+SCHEMES = ("gauss-seidel", "jacobi")
+
+#: Initial exchange: largest number of output -> input passes before giving up, and the relative
+#: change of every connected value below which the exchange counts as consistent. The loop ends
+#: after as many passes as the longest chain of direct feedthrough, at most one per component.
+MAX_INIT_PASSES = 32
+INIT_RTOL = 1e-12
+
+#: Relative slack when checking that the run is a whole number of communication steps.
+STEP_COUNT_RTOL = 1e-9
+
+#: How many of an FMU's last log messages a CosimError quotes.
+ERROR_LOG_LINES = 8
+
+SSP_NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+}
+#: Annotation type of the master settings (communication step, scheme) in the SSD.
+MASTER_ANNOTATION = "org.viscostring.master"
+MASTER_NS = "urn:viscostring:master:1"
+FMU_MIME = "application/x-fmu-sharedlibrary"
+
+for _prefix, _uri in {**SSP_NS, "vsm": MASTER_NS}.items():
+    ET.register_namespace(_prefix, _uri)
+
+
+class CosimError(RuntimeError):
+    """An FMU call failed during co-simulation.
+
+    Attributes
+    ----------
+    component : str
+        Instance name of the failing component.
+    function : str
+        FMI function that failed (e.g. ``fmi2DoStep``).
+    time : float
+        Communication point [s] at which the call was made.
+    messages : list of str
+        The FMU's last log messages.
+    """
+
+    def __init__(self, component: str, function: str, time: float, status: str, messages: Sequence[str]):
+        self.component = component
+        self.function = function
+        self.time = time
+        self.status = status
+        self.messages = list(messages)
+        text = f"component '{component}' failed in {function} at t={time:.9g} s (status {status})"
+        if self.messages:
+            text += ": " + " | ".join(self.messages)
+        super().__init__(text)
+
+
+# -- system description ----------------------------------------------------------------------
+@dataclass
+class ComponentSpec:
+    """One FMU instance: ``name`` (unique), ``source`` (FMU path; relative paths are resolved
+    against the system's base directory) and start values ``parameters`` {variable: value}."""
+
+    name: str
+    source: str
+    parameters: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ConnectionSpec:
+    """``end`` input := factor * ``start`` output + offset; ends are (component, variable)."""
+
+    start: tuple[str, str]
+    end: tuple[str, str]
+    factor: float = 1.0
+    offset: float = 0.0
+
+    def __str__(self):
+        return f"{self.start[0]}.{self.start[1]} -> {self.end[0]}.{self.end[1]}"
+
+
+@dataclass
+class SystemSpec:
+    """A co-simulated system.
+
+    Parameters
+    ----------
+    name : str
+    components : list of ComponentSpec
+        In Gauss-Seidel order.
+    connections : list of ConnectionSpec
+    start_time, stop_time : float
+        Default experiment [s].
+    step : float, optional
+        Default communication step [s].
+    scheme : {"gauss-seidel", "jacobi"}
+    base_dir : str, optional
+        Directory against which relative component sources are resolved.
+    description : str
+    """
+
+    name: str
+    components: list
+    connections: list = field(default_factory=list)
+    start_time: float = 0.0
+    stop_time: float | None = None
+    step: float | None = None
+    scheme: str = "gauss-seidel"
+    base_dir: str | None = None
+    description: str = ""
+
+    def component(self, name: str) -> ComponentSpec:
+        for c in self.components:
+            if c.name == name:
+                return c
+        raise KeyError(f"no component named {name!r}; components are {[c.name for c in self.components]}")
+
+    def with_parameters(self, values: Mapping[str, object]) -> "SystemSpec":
+        """Copy with start values changed; keys are ``"component.variable"``."""
+        comps = [replace(c, parameters=dict(c.parameters)) for c in self.components]
+        new = replace(self, components=comps, connections=list(self.connections))
+        for key, value in values.items():
+            comp, var = _split_name(key)
+            new.component(comp).parameters[var] = value
+        return new
+
+    def validate(self) -> None:
+        """Raise ValueError on duplicate names, unknown connection ends or an input fed twice."""
+        names = [c.name for c in self.components]
+        if len(set(names)) != len(names):
+            raise ValueError(f"component names must be unique, got {names}")
+        if not names:
+            raise ValueError("a system needs at least one component")
+        if self.scheme not in SCHEMES:
+            raise ValueError(f"scheme must be one of {SCHEMES}, got {self.scheme!r}")
+        seen = set()
+        for con in self.connections:
+            for comp, _ in (con.start, con.end):
+                if comp not in names:
+                    raise ValueError(f"connection {con}: unknown component {comp!r} (components: {names})")
+            if con.end in seen:
+                raise ValueError(f"connection {con}: input {con.end[0]}.{con.end[1]} is already connected")
+            seen.add(con.end)
+
+
+def _split_name(key: str) -> tuple[str, str]:
+    comp, sep, var = key.partition(".")
+    if not sep or not comp or not var:
+        raise ValueError(f"expected 'component.variable', got {key!r}")
+    return comp, var
+
+
+# -- the master --------------------------------------------------------------------------------
+@dataclass
+class CosimResult:
+    """Recorded outputs: ``time`` [s], shape (K,), and ``values[name]``, shape (K,), per
+    recorded ``"component.variable"``."""
+
+    time: np.ndarray
+    values: dict
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.values[name]
+
+
+class _Instance:
+    """One loaded FMU instance with its variable table and log."""
+
+    def __init__(self, spec: ComponentSpec, unzipdir: str, model_description):
+        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+        from fmpy import calloc, free
+        self.name = spec.name
+        self.spec = spec
+        self.md = model_description
+        if model_description.coSimulation is None:
+            raise ValueError(f"component {spec.name!r}: {spec.source} does not support co-simulation")
+        self.variables = {v.name: v for v in model_description.modelVariables}
+        self.messages: list[str] = []
+
+        def logger(env, instance_name, status, category, message):
+            text = message.decode("utf-8", "replace") if message else ""
+            label = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")[status] if 0 <= status <= 5 else str(status)
+            self.messages.append(f"[{label}] {text}")
+            del self.messages[:-4 * ERROR_LOG_LINES]
+            if status >= 1:
+                log.warning("%s: [%s] %s", self.name, label, text)
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy
+            addLoggerProxy(byref(cb))
+        except Exception as exc:  # pragma: no cover - platform without the proxy library
+            log.warning("fmpy logger proxy unavailable (%s); FMU messages may be unformatted", exc)
+        self._logger = logger          # keep the callbacks alive as long as the instance
+        self._callbacks = cb
+        self.fmu = FMU2Slave(guid=model_description.guid, unzipDirectory=unzipdir,
+                             modelIdentifier=model_description.coSimulation.modelIdentifier,
+                             instanceName=spec.name)
+        self.fmu.instantiate(callbacks=cb, loggingOn=True)
+        self.instantiated = True
+
+    def variable(self, name: str, causalities: Iterable[str] | None = None):
+        try:
+            v = self.variables[name]
+        except KeyError:
+            raise ValueError(f"component {self.name!r} has no variable {name!r}") from None
+        if causalities is not None and v.causality not in causalities:
+            raise ValueError(f"{self.name}.{name} has causality {v.causality!r}, expected one of "
+                             f"{tuple(causalities)}")
+        return v
+
+    def set_start_values(self, values: Mapping[str, object]) -> None:
+        for name, value in values.items():
+            v = self.variable(name)
+            if v.causality not in ("parameter", "input") and v.initial not in ("exact", "approx"):
+                raise ValueError(f"{self.name}.{name} (causality {v.causality}) cannot be given a start value")
+            vr = [v.valueReference]
+            if v.type == "Real":
+                self.fmu.setReal(vr, [_as_float(f"{self.name}.{name}", value)])
+            elif v.type in ("Integer", "Enumeration"):
+                self.fmu.setInteger(vr, [_as_int(f"{self.name}.{name}", value)])
+            elif v.type == "Boolean":
+                self.fmu.setBoolean(vr, [_as_bool(f"{self.name}.{name}", value)])
+            elif v.type == "String":
+                self.fmu.setString(vr, [str(value).encode("utf-8")])
+            else:
+                raise ValueError(f"{self.name}.{name}: unsupported type {v.type}")
+
+
+def _as_float(name, value) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a real number, got {value!r}") from None
+    return x
+
+
+def _as_int(name, value) -> int:
+    if isinstance(value, str):
+        value = value.strip()
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be an integer, got {value!r}") from None
+    if not x.is_integer():
+        raise ValueError(f"{name} must be an integer, got {value!r}")
+    return int(x)
+
+
+def _as_bool(name, value) -> bool:
+    if isinstance(value, str):
+        low = value.strip().lower()
+        if low in ("true", "1"):
+            return True
+        if low in ("false", "0"):
+            return False
+        raise ValueError(f"{name} must be a boolean (true/false), got {value!r}")
+    return bool(value)
+
+
+class Master:
+    """Fixed-step co-simulation of a :class:`SystemSpec` (see the module docstring).
+
+    Parameters
+    ----------
+    system : SystemSpec
+    scheme : {"gauss-seidel", "jacobi"}, optional
+        Overrides ``system.scheme``.
+
+    Use as a context manager, or call :meth:`close`; :func:`simulate` does both.
+    """
+
+    def __init__(self, system: SystemSpec, scheme: str | None = None):
+        from fmpy import extract, read_model_description
+        system.validate()
+        self.system = system
+        self.scheme = system.scheme if scheme is None else scheme
+        if self.scheme not in SCHEMES:
+            raise ValueError(f"scheme must be one of {SCHEMES}, got {self.scheme!r}")
+        self.time = float(system.start_time)
+        self._tmp = tempfile.mkdtemp(prefix="viscostring_cosim_")
+        self.instances: list[_Instance] = []
+        self._initialized = False
+        try:
+            unzipped: dict[str, tuple[str, object]] = {}
+            for comp in system.components:
+                path = self._resolve(comp.source)
+                if path not in unzipped:
+                    target = os.path.join(self._tmp, f"fmu{len(unzipped)}")
+                    extract(path, target)
+                    unzipped[path] = (target, read_model_description(path, validate=False))
+                unzipdir, md = unzipped[path]
+                self.instances.append(_Instance(comp, unzipdir, md))
+            self._by_name = {inst.name: inst for inst in self.instances}
+            self._build_connections()
+        except BaseException:
+            self.close()
+            raise
+
+    # -- setup ---------------------------------------------------------------------------------
+    def _resolve(self, source: str) -> str:
+        p = Path(source)
+        if not p.is_absolute() and self.system.base_dir is not None:
+            p = Path(self.system.base_dir) / p
+        if not p.is_file():
+            raise FileNotFoundError(f"FMU {source!r} not found (looked at {p})")
+        return str(p.resolve())
+
+    def _build_connections(self) -> None:
+        """Per component: the output VRs to read after each step and the input VRs to set before it."""
+        self._out_vrs = {inst.name: [] for inst in self.instances}   # (vr, key)
+        self._in_links = {inst.name: [] for inst in self.instances}  # (vr, source key, factor, offset)
+        self._recorded: list[str] = []
+        for con in self.system.connections:
+            src = self._by_name[con.start[0]].variable(con.start[1], ("output", "calculatedParameter", "parameter", "local"))
+            dst = self._by_name[con.end[0]].variable(con.end[1], ("input",))
+            for end, v in ((con.start, src), (con.end, dst)):
+                if v.type != "Real":
+                    raise ValueError(f"connection {con}: only Real variables can be connected, "
+                                     f"{end[0]}.{end[1]} is {v.type}")
+            self._watch(con.start[0], con.start[1])
+            self._in_links[con.end[0]].append((dst.valueReference, f"{con.start[0]}.{con.start[1]}",
+                                               float(con.factor), float(con.offset)))
+        self.values: dict[str, float] = {}
+
+    def _watch(self, comp: str, var: str) -> str:
+        key = f"{comp}.{var}"
+        inst = self._by_name[comp]
+        v = inst.variable(var)
+        if v.type != "Real":
+            raise ValueError(f"only Real variables can be recorded or connected, {key} is {v.type}")
+        if all(k != key for _, k in self._out_vrs[comp]):
+            self._out_vrs[comp].append((v.valueReference, key))
+        return key
+
+    # -- guarded FMI calls -----------------------------------------------------------------------
+    def _call(self, inst: _Instance, fname: str, fn, *args):
+        from fmpy.fmi1 import FMICallException
+        try:
+            return fn(*args)
+        except FMICallException as exc:
+            status = ("ok", "warning", "discard", "error", "fatal", "pending")[exc.status] \
+                if 0 <= exc.status <= 5 else str(exc.status)
+            raise CosimError(inst.name, exc.function, self.time, status,
+                             inst.messages[-ERROR_LOG_LINES:]) from exc
+
+    def _read_outputs(self, inst: _Instance) -> None:
+        pairs = self._out_vrs[inst.name]
+        if not pairs:
+            return
+        vals = self._call(inst, "fmi2GetReal", inst.fmu.getReal, [vr for vr, _ in pairs])
+        for (_, key), val in zip(pairs, vals):
+            self.values[key] = float(val)
+
+    def _write_inputs(self, inst: _Instance) -> list[float]:
+        links = self._in_links[inst.name]
+        if not links:
+            return []
+        vals = [factor * self.values[key] + offset for _, key, factor, offset in links]
+        self._call(inst, "fmi2SetReal", inst.fmu.setReal, [vr for vr, _, _, _ in links], vals)
+        return vals
+
+    # -- public API ------------------------------------------------------------------------------
+    def record(self, names: Iterable[str]) -> list[str]:
+        """Register ``"component.variable"`` outputs to record; returns the keys."""
+        keys = []
+        for name in names:
+            comp, var = _split_name(name)
+            if comp not in self._by_name:
+                raise ValueError(f"cannot record {name!r}: no component {comp!r}")
+            keys.append(self._watch(comp, var))
+        return keys
+
+    def initialize(self, stop_time: float | None = None) -> None:
+        """Set start values, exchange until consistent, leave initialization mode (see module doc)."""
+        t0 = self.time
+        for inst in self.instances:
+            self._call(inst, "fmi2SetupExperiment", inst.fmu.setupExperiment, None, t0, stop_time)
+            self._call(inst, "fmi2SetXXX", inst.set_start_values, inst.spec.parameters)
+        for inst in self.instances:
+            self._call(inst, "fmi2EnterInitializationMode", inst.fmu.enterInitializationMode)
+        self._initial_exchange()
+        for inst in self.instances:
+            self._call(inst, "fmi2ExitInitializationMode", inst.fmu.exitInitializationMode)
+        for inst in self.instances:
+            self._read_outputs(inst)
+        for inst in self.instances:
+            self._write_inputs(inst)
+        self._initialized = True
+
+    def _initial_exchange(self) -> None:
+        previous = None
+        passes = min(MAX_INIT_PASSES, len(self.instances) + 1)
+        for _ in range(passes):
+            for inst in self.instances:
+                self._read_outputs(inst)
+            current = {}
+            for inst in self.instances:
+                for (vr, key, f, o), val in zip(self._in_links[inst.name], self._write_inputs(inst)):
+                    current[(inst.name, vr)] = val
+            if previous is not None and all(
+                    abs(current[k] - previous[k]) <= INIT_RTOL * max(1.0, abs(previous[k])) for k in current):
+                return
+            previous = current
+        for inst in self.instances:
+            self._read_outputs(inst)
+        bad = [f"{k[0]}[vr={k[1]}]" for k in current
+               if not abs(current[k] - previous[k]) <= INIT_RTOL * max(1.0, abs(previous[k]))]
+        if bad:
+            raise RuntimeError(f"initial exchange did not settle after {passes} passes (algebraic loop?): "
+                               f"inputs still changing: {bad}")
+
+    def step(self, h: float) -> None:
+        """One communication step of size ``h`` [s] from the current time."""
+        if not self._initialized:
+            raise RuntimeError("call initialize() before step()")
+        if not (h > 0.0 and math.isfinite(h)):
+            raise ValueError(f"communication step h must be finite and > 0, got {h!r}")
+        t = self.time
+        if self.scheme == "jacobi":
+            for inst in self.instances:
+                self._write_inputs(inst)
+            for inst in self.instances:
+                self._call(inst, "fmi2DoStep", inst.fmu.doStep, t, h)
+            for inst in self.instances:
+                self._read_outputs(inst)
+        else:
+            for inst in self.instances:
+                self._write_inputs(inst)
+                self._call(inst, "fmi2DoStep", inst.fmu.doStep, t, h)
+                self._read_outputs(inst)
+
+    def run(self, stop_time: float, step: float, record: Iterable[str] = (), progress: bool = False,
+            desc: str | None = None) -> CosimResult:
+        """Initialize (if needed) and step to ``stop_time``; record outputs at every point.
+
+        ``stop_time - start`` must be a whole number of steps ``step`` (relative slack
+        STEP_COUNT_RTOL); communication points are start + k * step (no accumulated round-off).
+        """
+        keys = self.record(record)
+        t0 = self.time
+        if not (step > 0.0 and math.isfinite(step)):
+            raise ValueError(f"step must be finite and > 0, got {step!r}")
+        span = float(stop_time) - t0
+        n_float = span / step
+        n = int(round(n_float))
+        if n < 1 or abs(n - n_float) > STEP_COUNT_RTOL * max(1.0, n_float):
+            raise ValueError(f"stop_time - start_time = {span!r} s must be a positive whole number of "
+                             f"communication steps of {step!r} s (got {n_float:.6g} steps)")
+        if not self._initialized:
+            self.initialize(stop_time=stop_time)
+        times = t0 + step * np.arange(n + 1)
+        rec = np.empty((n + 1, len(keys)))
+        rec[0] = [self.values[k] for k in keys]
+        bar = _progress_bar(n, desc or self.system.name) if progress else None
+        try:
+            for k in range(n):
+                self.step(times[k + 1] - times[k])
+                self.time = float(times[k + 1])
+                rec[k + 1] = [self.values[key] for key in keys]
+                if bar is not None:
+                    bar.update(1)
+        finally:
+            if bar is not None:
+                bar.close()
+        return CosimResult(times, {key: rec[:, i].copy() for i, key in enumerate(keys)})
+
+    def close(self) -> None:
+        """Terminate and free every instance, remove the extracted files (idempotent)."""
+        for inst in getattr(self, "instances", []):
+            if getattr(inst, "instantiated", False):
+                try:
+                    if self._initialized:
+                        inst.fmu.terminate()
+                except Exception as exc:  # a failed FMU may refuse to terminate
+                    log.debug("terminate of %s failed: %s", inst.name, exc)
+                try:
+                    inst.fmu.freeInstance()
+                except Exception as exc:
+                    log.debug("freeInstance of %s failed: %s", inst.name, exc)
+                inst.instantiated = False
+        self._initialized = False
+        if getattr(self, "_tmp", None):
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            self._tmp = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _progress_bar(total: int, desc: str):
+    from tqdm.auto import tqdm
+    return tqdm(total=total, desc=desc, unit="step", mininterval=0.5, leave=False)
+
+
+def simulate(system: SystemSpec | str | os.PathLike, stop_time: float | None = None,
+             step: float | None = None, record: Iterable[str] = (), scheme: str | None = None,
+             parameters: Mapping[str, object] | None = None, progress: bool = False) -> CosimResult:
+    """Co-simulate ``system`` (a SystemSpec or an .ssp path) and return the recorded outputs.
+
+    Parameters
+    ----------
+    system : SystemSpec or path
+    stop_time, step : float, optional
+        Stop time and communication step [s]; default: the system's default experiment.
+    record : iterable of str
+        ``"component.variable"`` outputs to record.
+    scheme : {"gauss-seidel", "jacobi"}, optional
+        Default: the system's scheme.
+    parameters : mapping, optional
+        Start-value overrides, ``{"component.variable": value}``.
+    progress : bool
+        Show a tqdm progress bar.
+    """
+    if not isinstance(system, SystemSpec):
+        system = read_ssp(system)
+    if parameters:
+        system = system.with_parameters(parameters)
+    stop_time = system.stop_time if stop_time is None else stop_time
+    step = system.step if step is None else step
+    if stop_time is None or step is None:
+        raise ValueError("stop_time and step must be given (the system has no default experiment)")
+    with Master(system, scheme=scheme) as master:
+        return master.run(stop_time, step, record=record, progress=progress)
+
+
+# -- SSP 1.0 ----------------------------------------------------------------------------------
+def _q(prefix: str, tag: str) -> str:
+    return f"{{{SSP_NS[prefix]}}}{tag}"
+
+
+def _format_value(v) -> tuple[str, str]:
+    """SSV element name and value text for a Python start value."""
+    if isinstance(v, bool):
+        return "Boolean", "true" if v else "false"
+    if isinstance(v, (int, np.integer)):
+        return "Integer", str(int(v))
+    if isinstance(v, (float, np.floating)):
+        return "Real", repr(float(v))
+    if isinstance(v, str):
+        return "String", v
+    raise ValueError(f"unsupported parameter value {v!r} (type {type(v).__name__})")
+
+
+def _unit_element(parent, name: str, unit) -> None:
+    u = ET.SubElement(parent, _q("ssc", "Unit"), name=name)
+    attrs = {}
+    bu = unit.baseUnit if unit is not None else None
+    if bu is not None:
+        for key in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"):
+            val = int(getattr(bu, key))
+            if val:
+                attrs[key] = str(val)
+        if float(bu.factor) != 1.0:
+            attrs["factor"] = repr(float(bu.factor))
+        if float(bu.offset) != 0.0:
+            attrs["offset"] = repr(float(bu.offset))
+    ET.SubElement(u, _q("ssc", "BaseUnit"), attrs)
+
+
+def write_ssp(system: SystemSpec, path: str | os.PathLike, fmus: Mapping[str, str | os.PathLike]) -> Path:
+    """Write ``system`` as an SSP 1.0 archive.
+
+    Parameters
+    ----------
+    system : SystemSpec
+        Component sources are the names of FMU files inside the archive (``resources/X.fmu``).
+    path : path
+        The .ssp file to write (replaced atomically).
+    fmus : mapping
+        Archive source name -> FMU file on disk, for every distinct component source.
+
+    Each component gets Connectors for all inputs and outputs of its FMU (with units), and its
+    start values in ``resources/<component>.ssv``. The master settings (communication step and
+    coupling scheme) are an annotation of type ``org.viscostring.master`` on DefaultExperiment.
+    """
+    from fmpy import read_model_description
+    system.validate()
+    path = Path(path)
+    missing = sorted({c.source for c in system.components} - set(fmus))
+    if missing:
+        raise ValueError(f"no FMU file given for component sources {missing}")
+    mds = {src: read_model_description(str(fmus[src]), validate=False) for src in fmus}
+    units: dict[str, object] = {}
+
+    root = ET.Element(_q("ssd", "SystemStructureDescription"), version="1.0", name=system.name)
+    if system.description:
+        root.set("description", system.description)
+    root.set("generationTool", "viscostring.cosim")
+    sysel = ET.SubElement(root, _q("ssd", "System"), name=system.name)
+    elements = ET.SubElement(sysel, _q("ssd", "Elements"))
+    ssv_files: dict[str, bytes] = {}
+    for comp in system.components:
+        md = mds[comp.source]
+        variables = {v.name: v for v in md.modelVariables}
+        unit_defs = {u.name: u for u in md.unitDefinitions}
+        el = ET.SubElement(elements, _q("ssd", "Component"), name=comp.name, source=comp.source,
+                           type=FMU_MIME)
+        conns = ET.SubElement(el, _q("ssd", "Connectors"))
+        for v in md.modelVariables:
+            if v.causality not in ("input", "output"):
+                continue
+            c = ET.SubElement(conns, _q("ssd", "Connector"), name=v.name, kind=v.causality)
+            if v.description:
+                c.set("description", v.description)
+            if v.type == "Real":
+                r = ET.SubElement(c, _q("ssc", "Real"))
+                if v.unit:
+                    r.set("unit", v.unit)
+                    units.setdefault(v.unit, unit_defs.get(v.unit))
+            elif v.type in ("Integer", "Boolean", "String"):
+                ET.SubElement(c, _q("ssc", v.type))
+        if comp.parameters:
+            for name in comp.parameters:
+                if name not in variables:
+                    raise ValueError(f"component {comp.name!r}: {comp.source} has no variable {name!r}")
+            res = f"resources/{comp.name}.ssv"
+            ssv_files[res] = _ssv_bytes(comp, variables, unit_defs)
+            binds = ET.SubElement(el, _q("ssd", "ParameterBindings"))
+            ET.SubElement(binds, _q("ssd", "ParameterBinding"), source=res)
+    if system.connections:
+        cons = ET.SubElement(sysel, _q("ssd", "Connections"))
+        for con in system.connections:
+            c = ET.SubElement(cons, _q("ssd", "Connection"), startElement=con.start[0],
+                              startConnector=con.start[1], endElement=con.end[0],
+                              endConnector=con.end[1])
+            if con.factor != 1.0 or con.offset != 0.0:
+                ET.SubElement(c, _q("ssc", "LinearTransformation"), factor=repr(float(con.factor)),
+                              offset=repr(float(con.offset)))
+    if units:
+        uel = ET.SubElement(root, _q("ssd", "Units"))
+        for name in sorted(units):
+            _unit_element(uel, name, units[name])
+    exp = ET.SubElement(root, _q("ssd", "DefaultExperiment"), startTime=repr(float(system.start_time)))
+    if system.stop_time is not None:
+        exp.set("stopTime", repr(float(system.stop_time)))
+    anns = ET.SubElement(exp, _q("ssc", "Annotations"))
+    ann = ET.SubElement(anns, _q("ssc", "Annotation"), type=MASTER_ANNOTATION)
+    master = ET.SubElement(ann, f"{{{MASTER_NS}}}Master", scheme=system.scheme)
+    if system.step is not None:
+        master.set("stepSize", repr(float(system.step)))
+
+    ET.indent(root)
+    ssd = ET.tostring(root, encoding="utf-8", xml_declaration=True)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("SystemStructure.ssd", ssd)
+        for name, data in ssv_files.items():
+            zf.writestr(name, data)
+        for src, file in fmus.items():
+            zf.write(file, arcname=src)
+    os.replace(tmp, path)
+    return path
+
+
+def _ssv_bytes(comp: ComponentSpec, variables, unit_defs) -> bytes:
+    root = ET.Element(_q("ssv", "ParameterSet"), version="1.0", name=comp.name)
+    params = ET.SubElement(root, _q("ssv", "Parameters"))
+    used_units = {}
+    for name, value in comp.parameters.items():
+        v = variables[name]
+        kind = {"Enumeration": "Integer"}.get(v.type, v.type)
+        if kind == "Real":
+            text = repr(_as_float(f"{comp.name}.{name}", value))
+        elif kind == "Integer":
+            text = str(_as_int(f"{comp.name}.{name}", value))
+        elif kind == "Boolean":
+            text = "true" if _as_bool(f"{comp.name}.{name}", value) else "false"
+        else:
+            text = str(value)
+        p = ET.SubElement(params, _q("ssv", "Parameter"), name=name)
+        e = ET.SubElement(p, _q("ssv", kind), value=text)
+        if kind == "Real" and v.unit:
+            e.set("unit", v.unit)
+            used_units[v.unit] = unit_defs.get(v.unit)
+    if used_units:
+        uel = ET.SubElement(root, _q("ssv", "Units"))
+        for name in sorted(used_units):
+            _unit_element(uel, name, used_units[name])
+    ET.indent(root)
+    return ET.tostring(root, encoding="utf-8", xml_declaration=True)
+
+
+def read_ssp(path: str | os.PathLike) -> SystemSpec:
+    """Read an SSP 1.0 archive written by :func:`write_ssp` (or any flat SSP of FMU components
+    with parameter bindings given as .ssv files or inline parameter sets).
+
+    The archive is extracted next to nothing: component sources stay archive-relative and the
+    returned spec's ``base_dir`` points to a private extraction directory, removed at exit.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"SSP file {str(path)!r} not found")
+    with zipfile.ZipFile(path) as zf:
+        try:
+            root = ET.fromstring(zf.read("SystemStructure.ssd"))
+        except KeyError:
+            raise ValueError(f"{path} is not an SSP archive: no SystemStructure.ssd") from None
+        sysel = root.find("ssd:System", SSP_NS)
+        if sysel is None:
+            raise ValueError(f"{path}: SystemStructure.ssd has no System element")
+        components = []
+        for el in sysel.findall("ssd:Elements/ssd:Component", SSP_NS):
+            params: dict = {}
+            for b in el.findall("ssd:ParameterBindings/ssd:ParameterBinding", SSP_NS):
+                prefix = b.get("prefix", "")
+                src = b.get("source")
+                sets = []
+                if src is not None:
+                    sets.append(ET.fromstring(zf.read(src)))
+                sets += b.findall("ssd:ParameterValues/ssv:ParameterSet", SSP_NS)
+                for ps in sets:
+                    for p in ps.findall("ssv:Parameters/ssv:Parameter", SSP_NS):
+                        name = p.get("name")
+                        if prefix and name.startswith(prefix):
+                            name = name[len(prefix):]
+                        params[name] = _parse_ssv_value(p, f"{el.get('name')}.{name}")
+            components.append(ComponentSpec(el.get("name"), el.get("source"), params))
+        connections = []
+        for c in sysel.findall("ssd:Connections/ssd:Connection", SSP_NS):
+            if c.get("startElement") is None or c.get("endElement") is None:
+                raise ValueError(f"{path}: connections to system connectors are not supported "
+                                 f"({c.get('startConnector')} -> {c.get('endConnector')})")
+            lt = c.find("ssc:LinearTransformation", SSP_NS)
+            factor = float(lt.get("factor", 1.0)) if lt is not None else 1.0
+            offset = float(lt.get("offset", 0.0)) if lt is not None else 0.0
+            connections.append(ConnectionSpec((c.get("startElement"), c.get("startConnector")),
+                                              (c.get("endElement"), c.get("endConnector")), factor, offset))
+        start, stop, step, scheme = 0.0, None, None, "gauss-seidel"
+        exp = root.find("ssd:DefaultExperiment", SSP_NS)
+        if exp is not None:
+            start = float(exp.get("startTime", 0.0))
+            stop = float(exp.get("stopTime")) if exp.get("stopTime") is not None else None
+            for ann in exp.findall("ssc:Annotations/ssc:Annotation", SSP_NS):
+                if ann.get("type") == MASTER_ANNOTATION:
+                    m = ann.find(f"{{{MASTER_NS}}}Master")
+                    if m is not None:
+                        scheme = m.get("scheme", scheme)
+                        step = float(m.get("stepSize")) if m.get("stepSize") is not None else None
+        base_dir = _extract_ssp(path, zf)
+    spec = SystemSpec(name=root.get("name") or sysel.get("name"), components=components,
+                      connections=connections, start_time=start, stop_time=stop, step=step,
+                      scheme=scheme, base_dir=base_dir, description=root.get("description", ""))
+    spec.validate()
+    return spec
+
+
+def _parse_ssv_value(p, name):
+    for kind in ("Real", "Integer", "Boolean", "String", "Enumeration"):
+        e = p.find(f"ssv:{kind}", SSP_NS)
+        if e is not None:
+            text = e.get("value")
+            if kind == "Real":
+                return float(text)
+            if kind == "Integer":
+                return int(text)
+            if kind == "Boolean":
+                return _as_bool(name, text)
+            return text
+    raise ValueError(f"parameter {name}: no supported value element (Real/Integer/Boolean/String)")
+
+
+_EXTRACTED: dict[tuple[str, float, int], str] = {}
+
+
+def _extract_ssp(path: Path, zf: zipfile.ZipFile) -> str:
+    """Extract the archive's FMUs once per (file, mtime, size) and process; cleaned at exit."""
+    st = path.stat()
+    key = (str(path.resolve()), st.st_mtime, st.st_size)
+    d = _EXTRACTED.get(key)
+    if d is None or not os.path.isdir(d):
+        d = tempfile.mkdtemp(prefix="viscostring_ssp_")
+        for info in zf.infolist():
+            if info.filename.lower().endswith(".fmu"):
+                zf.extract(info, d)
+        _EXTRACTED[key] = d
+    return d
+
+
+def _cleanup_extracted():
+    for d in _EXTRACTED.values():
+        shutil.rmtree(d, ignore_errors=True)
+    _EXTRACTED.clear()
+
+
+import atexit  # noqa: E402  (registered after the helper it calls)
+
+atexit.register(_cleanup_extracted)
