@@ -1,0 +1,90 @@
+"""Build the project's FMUs into models/.
+
+    python build_fmu.py                     # models/ViscoelasticString.fmu with 4 modes
+    python build_fmu.py --modes 16 --output /tmp/String16.fmu
+
+Each FMU is a pythonfmu slave script in fmu_src/ plus its variable table; the generic machinery
+(vendoring the package, configuration, documentation, checks) is viscostring.fmi.build.
+Exit code 0 on success, 1 if a build or its checks failed, 2 on bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+ROOT = Path(__file__).resolve().parent
+SRC = ROOT / "fmu_src"
+MODELS = ROOT / "models"
+if str(SRC) not in sys.path:      # build from this checkout, whatever is installed
+    sys.path.insert(0, str(SRC))
+
+
+@dataclass(frozen=True)
+class Target:
+    """One buildable FMU: its slave script, its table, and its build options from the CLI."""
+
+    name: str
+    script: Path
+    info: Callable[[], object]                    # lazy: imports the table only when needed
+    options: Callable[[argparse.Namespace], dict]
+
+
+def _string_info():
+    from viscostring.fmi.string_table import STRING_FMU
+    return STRING_FMU
+
+
+TARGETS = {
+    "ViscoelasticString": Target("ViscoelasticString", SRC / "viscostring_string_slave.py",
+                                 _string_info, lambda args: {"n_modes": args.modes}),
+}
+
+
+def build(name: str, output: Path | None = None, **options) -> Path:
+    """Build the FMU ``name`` (a key of TARGETS) with build options; returns its path."""
+    from viscostring.fmi.build import build_fmu
+    target = TARGETS[name]
+    output = Path(output) if output is not None else MODELS / f"{name}.fmu"
+    return build_fmu(target.script, output, target.info(), options)
+
+
+def _parser() -> argparse.ArgumentParser:
+    from viscostring.fmi.string_table import DEFAULT_MODES
+    p = argparse.ArgumentParser(description="Build the viscostring FMUs (FMI 2.0 co-simulation, "
+                                            "pythonfmu) into models/.")
+    p.add_argument("--model", choices=sorted(TARGETS), action="append",
+                   help="FMU to build (repeatable; default: all)")
+    p.add_argument("--modes", type=int, default=DEFAULT_MODES,
+                   help=f"number of sine modes N of the string (default {DEFAULT_MODES}); the "
+                        f"FMU then has outputs f[1]..f[N]")
+    p.add_argument("--output", type=Path,
+                   help="path of the .fmu to write (only with a single model; default "
+                        "models/<ModelName>.fmu)")
+    return p
+
+
+def main(argv=None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    names = args.model or sorted(TARGETS)
+    if args.output is not None and len(names) != 1:
+        parser.error("--output needs exactly one --model")
+    from viscostring.fmi.build import BuildError
+    status = 0
+    for name in names:
+        try:
+            path = build(name, args.output, **TARGETS[name].options(args))
+        except (BuildError, ValueError) as exc:
+            print(f"build_fmu: {name}: {exc}", file=sys.stderr)
+            status = 1
+            continue
+        print(f"wrote {path}")
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,206 @@
+"""The variable table of the ViscoelasticString FMU (declared once; see ``table``).
+
+Defaults reproduce the paper's Fig. 4 case: k1 = 20, k2 = 0.5, k3 = 1000 and f1(0) = 0.01, with
+L = 1 m, rho = 7860 kg/m3, E1 = E2 = 3e10 Pa, T0 = 100 N (A and eta2 follow from k1 and k3).
+"""
+
+from __future__ import annotations
+
+from .. import __version__
+from ..integrate import CONVERGENCE_THRESHOLD
+from ..model import MIN_MODES_FOR_INDICATOR, TOP_MODE_SHARE
+from ..parameters import MAX_MODES, fig4_physical
+from .table import ModelInfo, Variable
+
+#: FMU ``material`` integer -> viscostring.materials.make_material kind.
+MATERIAL_KINDS = ("elastic", "three-parameter", "three-parameter-differential")
+#: FMU ``strain`` integer -> StringModel strain.
+STRAIN_KINDS = ("local", "averaged")
+#: Default mode count of a build (``build_fmu.py --modes``).
+DEFAULT_MODES = 4
+#: Initial amplitude of mode 1 in the Fig. 4 case.
+FIG4_F1 = 0.01
+
+_FIG4 = fig4_physical()
+
+
+def _f0_start(i: int) -> float:
+    return FIG4_F1 if i == 1 else 0.0
+
+
+def _real(name, causality, variability, unit, description, **kw) -> Variable:
+    return Variable(name, "Real", causality, variability, description, unit=unit, **kw)
+
+
+def _param(name, unit, start, description, **kw) -> Variable:
+    return _real(name, "parameter", "fixed", unit, description, start=start, initial="exact", **kw)
+
+
+def _output(name, unit, description, depends, **kw) -> Variable:
+    return _real(name, "output", "continuous", unit, description, initial="calculated",
+                 initial_dependencies=depends, **kw)
+
+
+VARIABLES = (
+    # -- inputs (values at the start of each communication step, MODEL.md section 8) ------------
+    _real("speed", "input", "continuous", "m/s",
+          "Axial transport speed v_k at the start of the communication step; within the step "
+          "v(t) = v_k + a_k (t - t_k). At or above the critical speed sqrt(tension/(rho A)) the "
+          "step is still simulated but a warning is logged.", start=0.0),
+    _real("acceleration", "input", "continuous", "m/s2",
+          "Axial acceleration a_k = dv/dt, held over the communication step (0 gives "
+          "piecewise-constant speed without an acceleration term).", start=0.0),
+    _real("tension", "input", "continuous", "N",
+          "Span tension T_k, held over the communication step.", start=_FIG4.T0,
+          minimum=0.0, min_open=True),
+    # -- parameters -----------------------------------------------------------------------------
+    _param("L", "m", _FIG4.L, "Span length between the two supports.", minimum=0.0, min_open=True),
+    _param("rho", "kg/m3", _FIG4.rho, "Density of the string.", minimum=0.0, min_open=True),
+    _param("A", "m2", _FIG4.A, "Cross-section area (default: k1 = sqrt(E1 A / T0) = 20).",
+           minimum=0.0, min_open=True),
+    _param("E1", "Pa", _FIG4.E1,
+           "Instantaneous (series) spring modulus of the three-parameter solid; the elastic law "
+           "uses this modulus.", minimum=0.0, min_open=True),
+    _param("E2", "Pa", _FIG4.E2,
+           "Spring modulus of the Voigt element (0: fluid-type material that relaxes fully; "
+           "default: k2 = E1/(E1+E2) = 0.5).", minimum=0.0),
+    _param("eta2", "Pa.s", _FIG4.eta2,
+           "Dashpot viscosity of the Voigt element (default: k3 = (E1+E2) L / (eta2 c2) = 1000, "
+           "c2 = sqrt(T0/(rho A))).", minimum=0.0, min_open=True),
+    _param("T0", "N", _FIG4.T0,
+           "Reference tension: sets the wave speed c2 = sqrt(T0/(rho A)), the nondimensional "
+           "time tau = c2 t / L and the nondimensional material.", minimum=0.0, min_open=True),
+    Variable("material", "Integer", "parameter", "fixed",
+             "Constitutive law: 0 elastic (sigma = E1 e), 1 three-parameter solid as an "
+             "integral (Boltzmann) law with the Lee-Rogers recursion, 2 the same solid in "
+             "differential form.", start=1, initial="exact", minimum=0, maximum=2,
+             choices=((0, "elastic"), (1, "three-parameter integral law"),
+                      (2, "three-parameter differential law"))),
+    Variable("strain", "Integer", "parameter", "fixed",
+             "Strain measure: 0 local Lagrangian strain w_x^2/2 (the paper's), 1 span-averaged "
+             "(Kirchhoff-Carrier) strain.", start=0, initial="exact", minimum=0, maximum=1,
+             choices=((0, "local"), (1, "span-averaged"))),
+    _param("max_step", "s", 0.0,
+           "Upper bound on the internal RK4 step; 0 = automatic (from the mode count and the "
+           "material, so that the integration error stays small).", minimum=0.0),
+    _param("f0", "1", _f0_start,
+           "Initial nondimensional amplitude f_{i}(0) of sine mode {i} "
+           "(w = L sum_n f_n sin(n pi x / L)).", size="n_modes"),
+    _param("df0", "1", 0.0,
+           "Initial nondimensional rate df_{i}/dtau of mode {i} (tau = c2 t / L).",
+           size="n_modes"),
+    # -- outputs (no direct feedthrough: they depend on the state only) ----------------------------
+    _output("f", "1", "Nondimensional amplitude f_{i} of sine mode {i} (the paper's quantity; "
+            "the physical modal amplitude is L f_{i}).", ("f0[{i}]",), size="n_modes"),
+    _output("w_mid", "m", "Transverse displacement at midspan x = L/2.", ("L", "f0")),
+    _output("dynamic_tension", "N",
+            "Span-averaged perturbed tension A sigma from the transverse vibration (for "
+            "two-way coupling with the drive).", ("A", "E1", "T0", "f0")),
+    _output("top_energy_fraction", "1",
+            f"Convergence indicator: fraction of the modal energy in the top "
+            f"{TOP_MODE_SHARE:.0%} of the modes; above {CONVERGENCE_THRESHOLD:g} the modal "
+            f"series is not converged (more modes needed). NaN for fewer than "
+            f"{MIN_MODES_FOR_INDICATOR} modes or zero energy.", ("f0", "df0")),
+)
+
+_DOCS = (
+    ("Model", """
+<p>Transverse vibration w(x, t) of a string travelling axially between two fixed supports a
+distance L apart, with a nonlinear (Lagrangian) strain and a viscoelastic material (Fung, Huang
+&amp; Chen, J. Sound Vib. 1997). In nondimensional form (xi = x/L, tau = c2 t/L,
+c2 = sqrt(T0/(rho A)), V = w/L, c = v/c2, T^ = T/T0):</p>
+<pre>V_tt + 2 c V_xt + c' V_x + (c^2 - T^) V_xx = d/dx (s V_x),   V(0) = V(1) = 0,
+e = V_x^2 / 2,   s = Ebar(0) e + int_0^tau Ebar'(tau - u) e(u) du,
+Ebar(tau) = k1^2 [(1 - k2) + k2 exp(-k3 tau)],
+k1^2 = E1 A / T0,  k2 = E1 / (E1 + E2),  k3 = (E1 + E2) L / (eta2 c2).</pre>
+<p>The solution is expanded in N sine modes, V = sum f_n(tau) sin(n pi xi) (Galerkin), and
+integrated with fixed-step classical RK4; the hereditary integral is updated exactly per step
+(O(1) memory per quadrature point). N is fixed when the FMU is built
+(<code>python build_fmu.py --modes N</code>); this FMU has N = {n_modes}.</p>
+<p>Defaults: the paper's Fig. 4 case, k1 = 20, k2 = 0.5, k3 = 1000, f1(0) = 0.01 (the figure
+itself also uses c = 0.2, i.e. speed = 0.2 c2 = {fig4_speed:.6g} m/s).
+Derived defaults: c2 = {c2:.6g} m/s, one unit of tau = {tscale:.6g} s.</p>"""),
+    ("Inputs over a communication step", """
+<p>For a step [t_k, t_k + h] the FMU uses the input values set before <code>fmi2DoStep</code>:
+the tension T_k is held, the speed is v(t) = v_k + a_k (t - t_k) with the acceleration a_k held,
+so speed and acceleration stay consistent; a master that sets only the speed gets
+piecewise-constant speed and no acceleration term. Internal RK4 sub-steps land exactly on
+t_k + h; any communication step size is accepted.</p>"""),
+    ("Outputs and two-way coupling", """
+<p>No output depends directly on an input at the same communication point (the Outputs in the
+ModelStructure list no dependencies), so feeding <code>dynamic_tension</code> back into the drive
+that provides <code>tension</code> creates no algebraic loop. <code>top_energy_fraction</code>
+measures how much energy sits in the highest modes: at large amplitudes with the local strain the
+waves steepen and the modal series stops converging; the FMU then logs a warning once (checked
+whenever outputs are read) and the mode count should be raised or the span-averaged strain
+used.</p>"""),
+    ("Errors, statuses and logging", """
+<p>Bad input never yields numbers that look valid. NaN or infinite inputs, tension &lt;= 0, a step
+size &lt;= 0, a step that does not start at the current time, parameters out of range (checked on
+leaving initialization mode) and a state that became non-finite make <code>fmi2DoStep</code>
+return <b>fmi2Discard</b> (the only failing status the pythonfmu wrapper can return without
+tearing down the instance) and log a message naming the variable, its value and the allowed
+range; the message carries status Error for a persistent failure (bad parameters, non-finite
+state: every later step is rejected until an earlier FMU state is restored) and Discard for a
+rejected step (the master may retry with other inputs). Supercritical speed (at or above
+sqrt(T/(rho A))) is simulated and logged as a Warning. Outputs of an instance whose parameters
+are invalid are NaN.</p>
+<p>The pythonfmu wrapper forwards log messages only when the instance was created with
+<b>loggingOn = true</b> (or after <code>fmi2SetDebugLogging</code>); enable it to see the
+messages. Setting a fixed parameter after initialization, or an output, is refused with an
+Error message and has no effect.</p>"""),
+    ("FMU state", """
+<p><code>canGetAndSetFMUstate</code> and <code>canSerializeFMUstate</code> are supported. A state
+is an immutable binary snapshot (all variable values, time, solver state including the
+hereditary memory and the held inputs), so restoring it twice replays identically, and a
+serialized state restores in another process (instantiate, initialize with the same parameters,
+then <code>fmi2DeSerializeFMUstate</code> + <code>fmi2SetFMUstate</code>).</p>"""),
+    ("Running the FMU", """
+<p>This is a <a href="https://github.com/NTNU-IHB/PythonFMU">PythonFMU</a> (0.7) co-simulation
+FMU: the binary embeds calls into the Python interpreter of the process that loads it. It needs
+Python 3 with <b>numpy</b> and <b>scipy</b>; the model code itself (the viscostring package and
+pythonfmu's Python part) is carried in the FMU's resources folder and loaded from there, never
+from an installed copy.</p>
+<ul>
+<li>Python hosts (FMPy, ...): load it directly, e.g. <code>fmpy.simulate_fmu(path,
+output_interval=1e-4, stop_time=0.1)</code> (for co-simulation <code>output_interval</code> is the
+communication step).</li>
+<li>Non-Python hosts on Linux must preload libpython of an interpreter that has numpy and scipy,
+e.g. <code>LD_PRELOAD=/usr/lib/x86_64-linux-gnu/libpython3.11.so.1.0 your-tool ...</code>
+(find yours with <code>python3 -c "import sysconfig; print(sysconfig.get_config_var('LIBDIR'))"</code>);
+set PYTHONHOME/PYTHONPATH if that interpreter is not the system one.
+On Windows the Python DLL must be on PATH.</li>
+<li>Several instances may live in one process (one per span); they share nothing. Two different
+builds of this FMU (e.g. different N) in one process share the Python code of the one loaded
+first (pythonfmu caches the slave module by name); each instance still uses its own mode count.</li>
+</ul>"""),
+)
+
+def documentation_values(config: dict) -> dict:
+    """Numbers substituted into the documentation sections (``{n_modes}``, ``{c2}``, ...)."""
+    return {"n_modes": config["n_modes"], "c2": _FIG4.wave_speed, "tscale": _FIG4.time_scale,
+            "fig4_speed": 0.2 * _FIG4.wave_speed}
+
+
+STRING_FMU = ModelInfo(
+    model_name="ViscoelasticString",
+    description=("Transverse vibration of an axially moving viscoelastic string (Fung, Huang & "
+                 "Chen 1997): N-mode Galerkin model with a three-parameter (standard linear "
+                 "solid) or elastic material; inputs speed, acceleration and tension of the span."),
+    variables=VARIABLES,
+    config={"n_modes": (DEFAULT_MODES, 1, MAX_MODES)},
+    default_experiment={"startTime": 0.0, "stopTime": 0.1, "stepSize": 1e-4},
+    capabilities={
+        "needsExecutionTool": True,           # a Python interpreter with numpy and scipy
+        "canHandleVariableCommunicationStepSize": True,
+        "canInterpolateInputs": False,
+        "canBeInstantiatedOnlyOncePerProcess": False,
+        "canGetAndSetFMUstate": True,
+        "canSerializeFMUstate": True,
+        "providesDirectionalDerivative": False,
+    },
+    documentation=_DOCS,
+    documentation_values=documentation_values,
+    version=__version__,
+)
+
