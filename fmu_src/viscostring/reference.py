@@ -43,19 +43,38 @@ term involves g''' = 3 m pi V_xx at the ends), below the O(h^2) error of the sch
 
 Time integration and measured cost (2-core machine, other jobs running)
 -----------------------------------------------------------------------
-The semi-discrete system is stiff twice over: the grid wave frequencies reach ~2 J sqrt(1 + 3/2 k1^2
-V_x^2) and the relaxation rate is k3. The explicit methods are stability-limited, not accuracy-
-limited, at the tolerances used here. Measured on the Fig. 4 case (k1 = 20, k2 = 0.5, k3 = 1000,
-c = 0.2, f1(0) = 0.01, tau in [0, 3], rtol = 1e-10, atol = 1e-13):
+The semi-discrete system has grid wave frequencies up to ~2 J sqrt(1 + 3/2 k1^2 V_x^2) and the
+relaxation rate k3. At rtol = 1e-10 the explicit step is nevertheless set by accuracy, not by
+stability, up to k3 ~ 3000 and J = 1024 (the evaluation count does not change with J), so the
+default is DOP853, switching to BDF with the analytic sparse Jacobian for k3 > K3_IMPLICIT
+(see :func:`default_method` for the measurements behind the choice).
 
-    FILLED IN BELOW AFTER MEASUREMENT
+Fig. 4 case (k1 = 20, k2 = 0.5, k3 = 1000, c = 0.2, f1(0) = 0.01, tau in [0, 3], 301 outputs,
+rtol = 1e-10, atol = 1e-13, DOP853), local strain; error = Richardson estimate
+(4/3) max_tau |f_J - f_2J| per mode; the ratio of successive differences is 4.00 (f1) to 4.01 (f4):
 
-Run ``python -m viscostring.reference`` to repeat the measurement.
+    J      wall    RHS evals   grid error f1      f2        f3        f4
+    128    1.1 s   29897       1.6e-6    1.0e-6    5.1e-7    6.8e-7
+    256    1.1 s   29837       3.9e-7    2.6e-7    1.3e-7    1.7e-7
+    512    1.3 s   29921       9.8e-8    6.5e-8    3.2e-8    4.2e-8
+    1024   1.7 s   30113
+
+(|f1| <= 0.01, so J = 256 is good to ~4e-5 relative to the amplitude.) Other methods at
+J = 128 / 256: LSODA 0.33 / 0.40 s, BDF 1.4 / 1.8 s, RK45 1.4 s, Radau 2.3 s (J = 128); all agree
+to 1e-12. Span-averaged strain, same case: error 1.6e-6, 8.1e-7, 4.8e-7, 1.8e-7 at J = 128 and
+3.9e-7, 2.0e-7, 1.2e-7, 4.5e-8 at J = 256 (0.7 s each). The scheme is centred, its error is even
+in h, and :func:`solve_reference_extrapolated` on (256, 512) agrees with (512, 1024) to 5e-11.
+
+Longer runs (tau in [0, 10]): the Fig. 4 case stays resolved (J = 256 vs 512 differ by 1.5e-6 at
+tau = 10, convergence ratio still ~4); with k3 = 1 (same k1, c, f1) a steep front forms after
+tau ~ 5 that no grid resolves (the share of slope energy in m > J/2 stays ~1e-2 for J = 128, 256,
+512 and successive grid differences stop shrinking): MODEL.md section 6, here at f1 = 0.01.
+
+Run ``python -m viscostring.reference`` to repeat the Fig. 4 table.
 """
 
 from __future__ import annotations
 
-import math
 import numbers
 import time
 import warnings
@@ -77,8 +96,10 @@ DEFAULT_INTERVALS = 256
 MATERIALS = ("three-parameter", "elastic")
 STRAINS = ("local", "averaged")
 METHODS = ("RK45", "DOP853", "Radau", "BDF", "LSODA")
-#: Methods that use the Jacobian (the analytic one below is passed to them).
-IMPLICIT_METHODS = ("Radau", "BDF", "LSODA")
+
+#: Relaxation rate above which the default integrator is implicit (BDF): measured crossover of
+#: DOP853 and BDF cost at rtol = 1e-10 (see :func:`default_method`).
+K3_IMPLICIT = 3000.0
 
 #: Smallest and largest relative tolerance accepted. Below 1e-13 the error control of solve_ivp
 #: is dominated by rounding (2.2e-16 times the condition of the step); above 1e-3 the result is
@@ -90,8 +111,9 @@ RTOL_RANGE = (1e-13, 1e-3)
 #: of ~ (k h)^2 / 24, > 10% for k h > pi/2, so content there is not trustworthy. A smooth solution
 #: still has some: for c != 0 the PDE forces V_xx != 0 at the ends, the sine coefficients decay
 #: like m^-3 and this fraction like J^-3 (measured on the Fig. 4 case: 2.1e-6, 2.7e-7, 3.5e-8 at
-#: J = 128, 256, 512); 1e-4 leaves room for that and flags real steepening.
-RESOLUTION_WARNING_FRACTION = 1e-4
+#: J = 128, 256, 512, 1.1e-4 at J = 32); 1e-3 leaves room for that down to J ~ 16 and flags
+#: real steepening (the Fig. 8 setting f1 = 0.05 at J = 128: 0.58).
+RESOLUTION_WARNING_FRACTION = 1e-3
 
 
 @dataclass
@@ -125,6 +147,11 @@ class ReferenceResult:
         Seconds spent in solve_ivp.
     material, strain : str
         The options the run used.
+    params : dict
+        k1, k2, k3 as used (k2 = k3 = 0 for the elastic law).
+    error_estimate : ndarray, shape (n_out,), or None
+        Only from :func:`solve_reference_extrapolated`: max over tau of |f_J - f_2J| / 3, the
+        estimated error of the J-grid result, an upper bound for the extrapolated one.
     """
 
     tau: np.ndarray
@@ -143,6 +170,7 @@ class ReferenceResult:
     material: str
     strain: str
     params: dict = field(default_factory=dict)
+    error_estimate: np.ndarray | None = None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -321,12 +349,6 @@ class _System:
         jac = self.jacobian(tau, y)
         return jac.toarray() if sp.issparse(jac) else jac
 
-    def sparsity(self):
-        """Structural nonzeros of the Jacobian (for reporting; the analytic Jacobian is used)."""
-        y = np.ones(2 * self.n + self.n_z)
-        jac = self.jacobian(0.0, y)
-        return sp.csc_matrix(jac != 0)
-
 
 # ---------------------------------------------------------------------------------------------
 # Energies (MODEL.md section 7, items 2 and 3, on the grid)
@@ -335,10 +357,13 @@ class _System:
 def grid_energy(V, V_t, z, k1, k2=0.0, c=0.0, tension=1.0, strain="local"):
     """Discrete energy H_h (elastic, z empty) or W_h (three-parameter), per output time.
 
-    H_h = h sum_i V_t^2/2 + h sum_mid [(T^ - c^2) D^2/2 + k1^2 (1 - k2) e^2/2 + k1^2 k2 (e - z)^2/2]
-    with e = D^2/2 (local) or the span average (then the strain terms are not multiplied by h
-    summed over midpoints but taken once: the span has unit length). With z empty it is the
-    elastic H of MODEL.md 7.2 (k2 is ignored).
+    Local strain (e = D^2 / 2 and z on the midpoints):
+
+        W_h = h sum_i V_t^2/2 + h sum_mid [(T^ - c^2) D^2/2 + k1^2 (1-k2) e^2/2 + k1^2 k2 (e-z)^2/2]
+
+    Averaged strain: the same with the last two terms taken once for the scalar
+    e_bar = h sum_mid D^2 / 2 and scalar z (the span has unit length). With z empty (elastic)
+    the strain terms become k1^2 e^2 / 2, the H of MODEL.md 7.2, and k2 is ignored.
 
     Parameters
     ----------
@@ -491,18 +516,30 @@ def _check_excitation(excitation):
 # Driver
 # ---------------------------------------------------------------------------------------------
 
-def default_method(material: str, strain: str) -> str:
-    """The solve_ivp method used when none is given: LSODA, for every material and strain.
+def default_method(material: str, k3: float) -> str:
+    """The solve_ivp method used when none is given: DOP853, or BDF for fast relaxation.
 
-    Measured on the Fig. 4 case (module docstring) LSODA is 3-4x faster than DOP853, RK45 and BDF
-    and 6x faster than Radau, with results agreeing to 1e-12. At rtol = 1e-10 the step is set by
-    accuracy, not by stability (DOP853 needs the same ~30000 evaluations at J = 128 and 256), so
-    LSODA stays in its Adams mode; if k3 or J make the system stiff enough it switches to BDF
-    with the analytic Jacobian passed here.
+    Measured (J = 128-256, rtol = 1e-10, Fig. 4 case unless stated; all methods agree to 1e-12):
+
+    * At k3 = 1000 the explicit step is set by accuracy, not stability: DOP853 needs ~30000
+      right-side evaluations at both J = 128 and 256 (1.3 s), as fast as BDF and Radau or faster.
+    * DOP853 cost grows with k3 (60000 evaluations at k3 = 3000, 118000 at 1e4, 210000 at 3e4,
+      730000 at 1e5) while BDF with the analytic sparse Jacobian stays at ~15000-21000
+      (2.4-3.1 s at J = 256): the crossover is near K3_IMPLICIT = 3000.
+    * LSODA is the fastest on the Fig. 4 case (0.4 s) but on a steep case (k3 = 1, f1 = 0.05,
+      J = 128) it switches to its stiff mode with a dense Jacobian and takes 32 s against 0.8 s
+      for DOP853, so it is not the default. Radau is never the fastest.
+
+    Parameters
+    ----------
+    material : {"three-parameter", "elastic"}
+    k3 : float
+        Relaxation rate (ignored for the elastic law).
     """
     _check_choice("material", material, MATERIALS)
-    _check_choice("strain", strain, STRAINS)
-    return "LSODA"
+    if material == "three-parameter" and k3 > K3_IMPLICIT:
+        return "BDF"
+    return "DOP853"
 
 
 def solve_reference(k1, k2, k3, f0, df0, tau_eval, excitation=None, material="three-parameter",
@@ -554,7 +591,7 @@ def solve_reference(k1, k2, k3, f0, df0, tau_eval, excitation=None, material="th
         raise ValueError(f"n_out must be an integer in [1, {J - 1}] (n_intervals - 1), got {n_out!r}")
     rtol = check_range("rtol", rtol, *RTOL_RANGE)
     atol = check_positive("atol", atol)
-    method = default_method(material, strain) if method is None else method
+    method = default_method(material, k3) if method is None else method
     _check_choice("method", method, METHODS)
 
     sys = _System(J, k1, k2, k3, material, strain, excitation)
@@ -576,6 +613,43 @@ def solve_reference(k1, k2, k3, f0, df0, tau_eval, excitation=None, material="th
     wall = time.perf_counter() - start
     return _result(sys, t, Y, n_out, method, nfev, njev, wall, material, strain,
                    dict(k1=k1, k2=k2, k3=k3))
+
+
+def solve_reference_extrapolated(*args, n_intervals=DEFAULT_INTERVALS, **kwargs) -> ReferenceResult:
+    """Richardson extrapolation of :func:`solve_reference` on the grids J and 2 J.
+
+    The scheme is centred, so its error expands in even powers of h and
+    (4 f_2J - f_J) / 3 is fourth-order accurate. Measured on the Fig. 4 case: the extrapolation
+    from (256, 512) agrees with that from (512, 1024) to 5e-11 in f1..f4, against 1e-7 for the
+    plain J = 512 result.
+
+    Parameters
+    ----------
+    *args, **kwargs
+        As for :func:`solve_reference`.
+    n_intervals : int
+        The coarse grid J; the fine grid is 2 J (so J <= MAX_INTERVALS / 2).
+
+    Returns
+    -------
+    ReferenceResult
+        Extrapolated ``f`` and ``df``; the grid fields (``V``, ``V_t``, ``z``, ``x``,
+        ``grid_intervals``) and the costs are those of the fine run, ``wall_time`` and ``nfev``
+        the sums of both; ``error_estimate`` is set.
+    """
+    J = _check_intervals(n_intervals)
+    if 2 * J > MAX_INTERVALS:
+        raise ValueError(f"n_intervals must be <= {MAX_INTERVALS // 2} for extrapolation (the fine "
+                         f"grid is 2 * n_intervals), got {n_intervals!r}")
+    coarse = solve_reference(*args, n_intervals=J, **kwargs)
+    fine = solve_reference(*args, n_intervals=2 * J, **kwargs)
+    fine.error_estimate = np.abs(fine.f - coarse.f).max(axis=0) / 3.0
+    fine.f = (4.0 * fine.f - coarse.f) / 3.0
+    fine.df = (4.0 * fine.df - coarse.df) / 3.0
+    fine.wall_time += coarse.wall_time
+    fine.nfev += coarse.nfev
+    fine.njev += coarse.njev
+    return fine
 
 
 def _tail_fraction(V, J):
