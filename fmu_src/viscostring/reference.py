@@ -70,6 +70,15 @@ tau = 10, convergence ratio still ~4); with k3 = 1 (same k1, c, f1) a steep fron
 tau ~ 5 that no grid resolves (the share of slope energy in m > J/2 stays ~1e-2 for J = 128, 256,
 512 and successive grid differences stop shrinking): MODEL.md section 6, here at f1 = 0.01.
 
+Comparing with the Galerkin solver: for c != 0 the PDE forces V_xx = -2 c V_xt / (T^ - c^2)
+!= 0 at the ends (at c = 0 it vanishes), so the sine coefficients decay like m^-3 and an N-mode
+Galerkin solution converges like N^-3, not spectrally. Measured (Galerkin code as of 842be30,
+ThreeParameterDifferential, ETDRK4, against ``solve_reference_extrapolated(n_intervals=256)``,
+Fig. 4 case, max over f1..f4 and tau in [0, 3]): 1.8e-6, 2.7e-7, 3.5e-8, 4.7e-9 for N = 8, 16,
+32, 64; at c = 0: 5e-9 for every N >= 8 with step 1e-3, 5e-10 with step 5e-4 (the RK4 error).
+So compare against the extrapolated reference (error ~1e-10); the plain J = 256 grid (3.9e-7) is
+no more accurate than N = 16.
+
 Run ``python -m viscostring.reference`` to repeat the Fig. 4 table.
 """
 
