@@ -70,7 +70,7 @@ tau = 10, convergence ratio still ~4); with k3 = 1 (same k1, c, f1) a steep fron
 tau ~ 5 that no grid resolves (the share of slope energy in m > J/2 stays ~1e-2 for J = 128, 256,
 512 and successive grid differences stop shrinking): MODEL.md section 6, here at f1 = 0.01.
 
-Comparing with the Galerkin solver: for c != 0 the PDE forces V_xx = -2 c V_xt / (T^ - c^2)
+Comparing with the Galerkin solver: for c != 0 the PDE forces V_xx = 2 c V_xt / (T^ - c^2 + s + k1^2 V_x^2)
 != 0 at the ends (at c = 0 it vanishes), so the sine coefficients decay like m^-3 and an N-mode
 Galerkin solution converges like N^-3, not spectrally. Measured (Galerkin code as of 842be30,
 ThreeParameterDifferential, ETDRK4, against ``solve_reference_extrapolated(n_intervals=256)``,
