@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from .. import __version__
 from ..integrate import CONVERGENCE_THRESHOLD
-from ..model import MIN_MODES_FOR_INDICATOR, TOP_MODE_SHARE
+from ..model import MIN_MODES_FOR_INDICATOR, MIN_TOP_MODES, TOP_MODE_SHARE
 from ..parameters import MAX_MODES, fig4_physical
 from .table import ModelInfo, Variable
 
@@ -98,7 +98,7 @@ VARIABLES = (
             "two-way coupling with the drive).", ("A", "E1", "T0", "f0")),
     _output("top_energy_fraction", "1",
             f"Convergence indicator: fraction of the modal energy in the top "
-            f"{TOP_MODE_SHARE:.0%} of the modes; above {CONVERGENCE_THRESHOLD:g} the modal "
+            f"{TOP_MODE_SHARE:.0%} of the modes (at least {MIN_TOP_MODES}); above {CONVERGENCE_THRESHOLD:g} the modal "
             f"series is not converged (more modes needed). NaN for fewer than "
             f"{MIN_MODES_FOR_INDICATOR} modes or zero energy.", ("f0", "df0")),
 )

@@ -1,0 +1,166 @@
+"""Helpers for the FMU integration tests: drive a built FMU through fmpy's FMU2Slave with the
+log messages captured, and drive the core solver the way MODEL.md section 8 says the FMU should.
+
+FMU2Slave raises FMICallException on any status above Warning, so a test sees statuses as
+exceptions (``.status``: 2 Discard, 3 Error, 4 Fatal).
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
+
+from viscostring.excitation import Held
+from viscostring.fmi.string_table import MATERIAL_KINDS, STRAIN_KINDS, STRING_FMU
+from viscostring.integrate import Stepper
+from viscostring.materials import make_material
+from viscostring.model import StringModel
+from viscostring.parameters import PhysicalParameters
+
+DISCARD, ERROR, FATAL = 2, 3, 4
+OUTPUT_SCALARS = ("w_mid", "dynamic_tension", "top_energy_fraction")
+
+
+class Session:
+    """One FMU instance, instantiated with loggingOn and a capturing logger.
+
+    ``messages`` collects (status, category, text) of every log message.
+    """
+
+    def __init__(self, path, instance_name="span", start_time=0.0, parameters=None,
+                 unzip_dir=None, initialize=True):
+        self.md = read_model_description(str(path))
+        self._own_dir = unzip_dir is None
+        self.unzip_dir = extract(str(path)) if unzip_dir is None else unzip_dir
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.types = {v.name: v.type for v in self.md.modelVariables}
+        self.n_modes = sum(1 for v in self.md.modelVariables if v.name.startswith("f["))
+        self.messages: list[tuple[int, str, str]] = []
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(self._log)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self._callbacks = cb   # keep the ctypes callbacks alive
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip_dir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier,
+                             instanceName=instance_name)
+        self.fmu.instantiate(callbacks=cb, loggingOn=True)
+        self.time = start_time
+        if initialize:
+            self.fmu.setupExperiment(startTime=start_time)
+            self.fmu.enterInitializationMode()
+            self.set(**(parameters or {}))
+            self.fmu.exitInitializationMode()
+
+    def _log(self, env, name, status, category, message):
+        self.messages.append((status, (category or b"").decode(), message.decode()))
+
+    def set(self, **values):
+        """Set variables by name (``f0[1]`` as ``**{"f0[1]": x}``)."""
+        for name, value in values.items():
+            if self.types[name] == "Integer":
+                self.fmu.setInteger([self.vr[name]], [int(value)])
+            else:
+                self.fmu.setReal([self.vr[name]], [float(value)])
+
+    def get(self, *names):
+        out = []
+        for name in names:
+            if self.types[name] == "Integer":
+                out += self.fmu.getInteger([self.vr[name]])
+            else:
+                out += self.fmu.getReal([self.vr[name]])
+        return out
+
+    def outputs(self) -> np.ndarray:
+        """[f[1..N], w_mid, dynamic_tension, top_energy_fraction]."""
+        names = [f"f[{i}]" for i in range(1, self.n_modes + 1)] + list(OUTPUT_SCALARS)
+        return np.array(self.fmu.getReal([self.vr[n] for n in names]))
+
+    def step(self, h, t=None):
+        """doStep from the current time (or ``t``); advances ``self.time`` on success."""
+        t = self.time if t is None else t
+        self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        self.time = t + h
+
+    def texts(self, status=None):
+        return [m for s, _, m in self.messages if status is None or s == status]
+
+    def close(self):
+        try:
+            self.fmu.terminate()
+        except FMICallException:
+            pass
+        self.fmu.freeInstance()
+        if self._own_dir:
+            shutil.rmtree(self.unzip_dir, ignore_errors=True)
+
+
+def default_parameters() -> dict:
+    """Start values of the FMU's parameters from the table (scalars and arrays by base name)."""
+    out = {}
+    for var in STRING_FMU.variables:
+        if var.causality == "parameter":
+            out[var.name] = var.start
+    return out
+
+
+class CoreDriver:
+    """The core solver driven as MODEL.md section 8 prescribes for a co-simulation step:
+    T and a held, v(t) = v_k + a_k (t - t_k), sub-steps landing on t_k + h."""
+
+    def __init__(self, n_modes, start_time=0.0, **overrides):
+        p = default_parameters()
+        p.update(overrides)
+        self.phys = PhysicalParameters(L=p["L"], rho=p["rho"], A=p["A"], E1=p["E1"], E2=p["E2"],
+                                       eta2=p["eta2"], T0=p["T0"])
+        material = make_material(MATERIAL_KINDS[p["material"]], self.phys.to_nondimensional())
+        self.held = Held()
+        self.model = StringModel(n_modes, material, strain=STRAIN_KINDS[p["strain"]],
+                                 excitation=self.held)
+        f0 = _modal(p["f0"], n_modes)
+        df0 = _modal(p["df0"], n_modes)
+        max_step = None if p["max_step"] == 0.0 else self.phys.tau(p["max_step"])
+        self.stepper = Stepper(self.model, f0, df0, tau0=self.phys.tau(start_time), max_step=max_step)
+        self.time = start_time
+
+    def step(self, h, speed, acceleration, tension, t=None):
+        """One communication step [t, t + h] (t: the master's current time, default own)."""
+        t = self.time if t is None else t
+        st = self.stepper
+        self.held.set(self.phys.speed_to_c(speed), self.phys.acceleration_to_dc(acceleration),
+                      self.phys.tension_ratio(tension), st.tau)
+        st.advance_to(max(st.tau, self.phys.tau(t + h)))
+        self.time = t + h
+
+    def outputs(self) -> np.ndarray:
+        st, n = self.stepper, self.model.n_modes
+        f = st.f
+        w_mid = self.phys.L * float(np.sin(0.5 * np.pi * np.arange(1, n + 1)) @ f)
+        return np.concatenate([f, [w_mid, self.phys.T0 * st.mean_stress(), st.top_energy_fraction()]])
+
+
+def _modal(spec, n):
+    if callable(spec):
+        return np.array([spec(i) for i in range(1, n + 1)], float)
+    if np.ndim(spec) == 0:
+        return np.full(n, float(spec))
+    out = np.zeros(n)
+    out[:len(spec)] = spec
+    return out
+
+
+def array_parameters(prefix, values) -> dict:
+    """{"f0[1]": v1, ...} for setting an array parameter through Session.set."""
+    return {f"{prefix}[{i}]": float(v) for i, v in enumerate(values, start=1)}
+
+
+def temporary_copy(path) -> str:
+    """A private unzip directory of the FMU (for instances that must not share one)."""
+    return extract(str(path), unzipdir=tempfile.mkdtemp(prefix="fmu_"))
