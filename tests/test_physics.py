@@ -8,7 +8,7 @@ import pytest
 from scipy.special import ellipk
 
 from viscostring.excitation import Constant
-from viscostring.integrate import ConvergenceWarning, Stepper, simulate
+from viscostring.integrate import ConvergenceWarning, NonFiniteStateError, Stepper, simulate
 from viscostring.materials import (Elastic, HereditaryKernel, Prony, PronyDifferential, ThreeParameter,
                                    ThreeParameterDifferential, make_material, three_parameter_relaxation)
 from viscostring.model import StringModel, linear_frequencies, linear_system_matrix
@@ -275,3 +275,21 @@ def test_no_convergence_warning_at_small_amplitude():
         warnings.simplefilter("error", ConvergenceWarning)
         res = _steepening_run(0.01)
     assert res.converged and np.nanmax(res.top_energy_fraction) < 3e-4
+
+
+def test_etdrk4_is_fourth_order_and_free_of_the_stiff_step_limit():
+    """ETDRK4 on the differential law: x16 per halving at k3 = 10 (measured 15.9, 16.0); at k3 =
+    1000 it stays stable at k3 d = 40, where classical RK4 diverges (stability ends at 2.78)."""
+    tau = np.linspace(0, 2, 21)
+
+    def run(k3, d, method):
+        model = StringModel(2, ThreeParameterDifferential(20.0, 0.5, k3), excitation=Constant(0.2))
+        return simulate(model, [0.01], None, tau, max_step=d, method=method).f
+    ref = run(10.0, 2e-4, "rk4")
+    errs = [np.abs(run(10.0, d, "etdrk4") - ref).max() for d in (0.02, 0.01, 0.005)]
+    assert all(14.0 < errs[i] / errs[i + 1] < 18.0 for i in range(2)), f"ETDRK4 errors {errs}"
+    stiff_ref = run(1000.0, 1e-4, "rk4")
+    err_stiff = np.abs(run(1000.0, 0.04, "etdrk4") - stiff_ref).max()
+    assert err_stiff < 2e-5, f"ETDRK4 at k3 d = 40: error {err_stiff:.2e}"
+    with pytest.raises(NonFiniteStateError):
+        run(1000.0, 0.004, "rk4")

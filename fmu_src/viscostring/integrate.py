@@ -19,7 +19,12 @@ import numpy as np
 from .model import StringModel
 from .parameters import check_finite, check_positive
 
-METHODS = ("rk4", "adaptive")
+METHODS = ("rk4", "adaptive", "etdrk4")
+
+#: Points on the contour used to evaluate the ETDRK4 coefficients without cancellation
+#: (Kassam & Trefethen 2005): the mean over a circle of radius 1 around each h*L is exact to
+#: round-off for these entire functions with 32 points.
+_ETD_CONTOUR_POINTS = 32
 
 #: Accuracy target of the automatic step: fraction of a period of the fastest linear mode.
 STEPS_PER_RADIAN = 10.0
@@ -146,8 +151,11 @@ class Stepper:
     max_step : float, optional
         Fixed RK4 step bound (method "rk4") or largest step (method "adaptive") in tau;
         default ``default_max_step(model)``.
-    method : {"rk4", "adaptive"}
-        Fixed-step classical Runge-Kutta, or step-doubling RK4 with error control.
+    method : {"rk4", "adaptive", "etdrk4"}
+        Fixed-step classical Runge-Kutta; step-doubling RK4 with error control; or the fixed-step
+        exponential Runge-Kutta ETDRK4 (Cox & Matthews 2002), which treats the stiff relaxation
+        -lam z of internal-variable (differential / Prony) laws exactly and reduces to classical
+        RK4 for the other components: fourth order at any lam * d (no k3 step limit).
     rtol, atol : float
         Tolerances of the adaptive method (per component of [f, f', z]).
     """
@@ -158,6 +166,9 @@ class Stepper:
             raise ValueError(f"model must be a StringModel, got {model!r}")
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+        if method == "etdrk4" and not (model.material.n_internal and hasattr(model.material, "lam")):
+            raise ValueError(f"method 'etdrk4' needs a material with internal relaxation variables "
+                             f"(a differential law), got {model.material.name!r}")
         self.model = model
         self.method = method
         n = model.n_modes
@@ -172,6 +183,7 @@ class Stepper:
         self.history = model.material.init_history(self.e_ref)
         self.n_steps = 0
         self.n_rejected = 0
+        self._etd_cache = {}
         self._h = self.max_step   # adaptive step proposal
 
     # -- state access --------------------------------------------------------------------------
@@ -237,19 +249,20 @@ class Stepper:
             raise ValueError(f"tau_target must be >= the current time {self.tau!r}, got {tau_target!r}")
         if span == 0.0:
             return
-        if self.method == "rk4":
-            self._advance_fixed(tau_target, span)
-        else:
+        if self.method == "adaptive":
             self._advance_adaptive(tau_target)
+        else:
+            self._advance_fixed(tau_target, span)
         self.tau = tau_target
 
     def _advance_fixed(self, tau_target: float, span: float) -> None:
         n = max(1, math.ceil(span / self.max_step * (1.0 - _STEP_SLACK)))
         d = span / n
         tau0 = self.tau
+        step = self._etdrk4 if self.method == "etdrk4" else self._rk4
         for k in range(n):
             tau = tau0 + k * d
-            y_new, e_new = self._rk4(tau, self.y, self.history, self.e_ref, d)
+            y_new, e_new = step(tau, self.y, self.history, self.e_ref, d)
             self._accept(tau + d, y_new, e_new, d)
 
     def _accept(self, tau_new, y_new, e_new, d):
@@ -263,13 +276,53 @@ class Stepper:
         self.n_steps += 1
 
     def _rk4(self, tau, y, history, e_ref, d):
-        rhs = self.model.rhs
+        model = self.model
+        rhs = model.rhs
         h2 = 0.5 * d
-        k1 = rhs(tau, y, history, e_ref, 0.0)
-        k2 = rhs(tau + h2, y + h2 * k1, history, e_ref, h2)
-        k3 = rhs(tau + h2, y + h2 * k2, history, e_ref, h2)
-        k4 = rhs(tau + d, y + d * k3, history, e_ref, d)
+        m0 = model.stage_memory(history, e_ref, 0.0)
+        m_half = model.stage_memory(history, e_ref, h2)
+        k1 = rhs(tau, y, m0)
+        k2 = rhs(tau + h2, y + h2 * k1, m_half)
+        k3 = rhs(tau + h2, y + h2 * k2, m_half)
+        k4 = rhs(tau + d, y + d * k3, model.stage_memory(history, e_ref, d))
         y_new = y + (d / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+        e_new, _ = self.model.strain(y_new[:self.model.n_modes])
+        return y_new, e_new
+
+    def _etd_coefficients(self, d):
+        """ETDRK4 coefficients (E, E2, Q, f1, f2, f3) for the diagonal linear part L of the state."""
+        coeffs = self._etd_cache.get(d)
+        if coeffs is None:
+            model = self.model
+            L = np.zeros(model.size)
+            n2 = 2 * model.n_modes
+            L[n2:n2 + model.n_internal] = -np.repeat(model.material.lam, model.n_points)
+            r = np.exp(1j * np.pi * (np.arange(1, _ETD_CONTOUR_POINTS + 1) - 0.5) / _ETD_CONTOUR_POINTS)
+            LR = d * L[:, None] + r[None, :]
+            eLR = np.exp(LR)
+            Q = d * np.real(np.mean((np.exp(LR / 2) - 1) / LR, axis=1))
+            f1 = d * np.real(np.mean((-4 - LR + eLR * (4 - 3 * LR + LR ** 2)) / LR ** 3, axis=1))
+            f2 = d * np.real(np.mean((2 + LR + eLR * (-2 + LR)) / LR ** 3, axis=1))
+            f3 = d * np.real(np.mean((-4 - 3 * LR - LR ** 2 + eLR * (4 - LR)) / LR ** 3, axis=1))
+            if len(self._etd_cache) > 8:
+                self._etd_cache.clear()
+            coeffs = self._etd_cache[d] = (L, np.exp(d * L), np.exp(0.5 * d * L), Q, f1, f2, f3)
+        return coeffs
+
+    def _etdrk4(self, tau, y, history, e_ref, d):
+        L, E, E2, Q, f1, f2, f3 = self._etd_coefficients(d)
+        model = self.model
+        rhs = model.rhs
+        h2 = 0.5 * d
+        Nu = rhs(tau, y, model.stage_memory(history, e_ref, 0.0)) - L * y
+        a = E2 * y + Q * Nu
+        m_half = model.stage_memory(history, e_ref, h2)
+        Na = rhs(tau + h2, a, m_half) - L * a
+        b = E2 * y + Q * Na
+        Nb = rhs(tau + h2, b, m_half) - L * b
+        c = E2 * a + Q * (2.0 * Nb - Nu)
+        Nc = rhs(tau + d, c, model.stage_memory(history, e_ref, d)) - L * c
+        y_new = E * y + f1 * Nu + 2.0 * f2 * (Na + Nb) + f3 * Nc
         e_new, _ = self.model.strain(y_new[:self.model.n_modes])
         return y_new, e_new
 

@@ -84,6 +84,12 @@ class Material:
         """
         raise NotImplementedError
 
+    def affine_stress(self, history, e_ref, d):
+        """(alpha, beta) with s = alpha e + beta over the current step at offset ``d``, when the
+        law is affine in the current strain given its frozen memory (all laws without internal
+        ODE variables); None otherwise. alpha is a float, beta a float or an array (P,)."""
+        return None
+
     def internal_rate(self, e, z):
         """dz/dtau, shape (n_internal, P)."""
         return np.empty((0, e.shape[0]))
@@ -119,6 +125,9 @@ class Elastic(Material):
 
     def stress(self, e, z, history, e_ref, d):
         return self.k1sq * e
+
+    def affine_stress(self, history, e_ref, d):
+        return self.k1sq, 0.0
 
 
 class Prony(Material):
@@ -169,7 +178,7 @@ class Prony(Material):
             a = np.exp(-x)
             with np.errstate(divide="ignore", invalid="ignore"):
                 b = np.where(x > _SERIES_SWITCH, -np.expm1(-x) / np.where(x > 0, x, 1.0), 1.0 - 0.5 * x)
-            if len(self._cache) > 16:
+            if len(self._cache) > 32:
                 self._cache.clear()
             w = self._cache[d] = (a[:, None], (1.0 - a)[:, None], b[:, None])
         return w
@@ -192,6 +201,27 @@ class Prony(Material):
 
     def effective_internal(self, e, z, history, e_ref, d):
         return self._advance(history, e_ref, e, d)
+
+    def _affine_weights(self, d):
+        """alpha and the per-term weights of H and e_ref in s = alpha e + beta at offset d:
+        h(d) = a H + p e + q e_ref with (p, q) = ((1-a)/2, (1-a)/2) or (1 - b, b - a)."""
+        key = ("affine", d)
+        w = self._cache.get(key)
+        if w is None:
+            a, one_minus_a, b = self._weights(d)
+            if self.scheme == "lee-rogers":
+                p = q = 0.5 * one_minus_a
+            else:
+                p, q = 1.0 - b, b - a
+            alpha = self.k1sq - float((self._col_g * p).sum())
+            w = self._cache[key] = (alpha, self._col_g * a, float((self._col_g * q).sum()))
+        return w
+
+    def affine_stress(self, history, e_ref, d):
+        alpha, cga, cgq = self._affine_weights(d)
+        if cga.shape[0] == 1:
+            return alpha, -(cga[0, 0] * history[0] + cgq * e_ref)
+        return alpha, -((cga * history).sum(axis=0) + cgq * e_ref)
 
     def relaxation(self, tau):
         tau = np.asarray(tau, float)
@@ -372,6 +402,18 @@ class HereditaryKernel(Material):
         avg[:-1] = 0.5 * (s_hist[1:] + s_hist[:-1])
         avg[-1] = 0.5 * (e + s_hist[-1])
         return self.k1sq * (e - weights @ avg)
+
+    def affine_stress(self, history, e_ref, d):
+        # the last interval contributes (1 - phi(d)) (e + e_R)/2: split off its e part
+        n = history.count
+        t = history.times[:n]
+        phi = self.relaxation(t[-1] + d - t)
+        w = np.empty(n)
+        w[:-1] = phi[1:] - phi[:-1]
+        w[-1] = 1.0 - phi[-1]
+        s_hist = history.strains[:n]
+        past = (0.5 * w[:-1]) @ (s_hist[1:] + s_hist[:-1]) + 0.5 * w[-1] * s_hist[-1]
+        return self.k1sq * (1.0 - 0.5 * w[-1]), -self.k1sq * past
 
     def stored_energy(self, e, q):
         """Not defined for a general kernel (no finite internal state): nan."""

@@ -99,12 +99,36 @@ class StringModel:
             parts.append(np.zeros(1))
         return np.concatenate(parts)
 
-    def rhs(self, tau: float, y: np.ndarray, history, e_ref: np.ndarray, d: float) -> np.ndarray:
-        """dy/dtau at ``tau``, an offset ``d`` into the current step (history frozen at its start)."""
+    def stage_memory(self, history, e_ref: np.ndarray, d: float):
+        """What the right-hand side needs of the frozen memory at offset ``d`` into a step.
+
+        For laws affine in the current strain this folds the memory into s = alpha e + beta once
+        per stage offset (a handful per step) instead of once per evaluation."""
+        if not self.track_dissipation:
+            coeffs = self.material.affine_stress(history, e_ref, d)
+            if coeffs is not None:
+                return coeffs
+        return (history, e_ref, d)
+
+    def rhs(self, tau: float, y: np.ndarray, memory) -> np.ndarray:
+        """dy/dtau at ``tau``; ``memory`` from stage_memory for the stage's offset into the step."""
         n = self.n_modes
         f = y[:n]
         g = y[n:2 * n]
         c, dc, T = self.excitation.at(tau)
+        if len(memory) == 2:                       # affine law: s = alpha e + beta
+            alpha, beta = memory
+            if self.local:
+                vx = self._C @ f
+                q = self._P @ (vx * ((0.5 * alpha) * (vx * vx) + beta))
+            else:
+                s = alpha * 0.25 * float(self._K @ (f * f)) + float(np.sum(beta))
+                q = -s * self._K * f
+            out = np.empty(2 * n)
+            out[:n] = g
+            out[n:] = q - self._G @ (2.0 * c * g + dc * f) - ((T - c * c) * self._K) * f
+            return out
+        history, e_ref, d = memory
         e, vx = self.strain(f)
         z = self.internal(y)
         mat = self.material
