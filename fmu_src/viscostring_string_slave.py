@@ -92,7 +92,8 @@ class ViscoelasticString(TableSlave):
         self._held.set(c, dc, phys.tension_ratio(tension), st.tau)
         self._check_supercritical(speed, speed + self.value("acceleration") * step_size, tension)
         try:
-            st.advance_to(tau_end)
+            with np.errstate(all="ignore"):   # overflow is reported as a non-finite state below
+                st.advance_to(tau_end)
         except _integrate.NonFiniteStateError as exc:
             raise StepRejected(f"the solver state became non-finite ({exc}); restore an earlier "
                                f"FMU state, or reduce max_step or the amplitudes",

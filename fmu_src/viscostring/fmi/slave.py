@@ -271,9 +271,10 @@ class TableSlave(Fmi2Slave):
     # -- variable access ------------------------------------------------------------------------
     def _refresh_outputs(self) -> None:
         self._outputs_stale = False
-        ok = self._failure is None
-        if ok and self.phase in (INSTANTIATED, INITIALIZATION):
+        if self.phase in (INSTANTIATED, INITIALIZATION):
             ok = self._ensure_built()   # initial unknowns from the current parameters
+        else:
+            ok = self._failure is None and self._built_with is not None
         values = self.outputs() if ok else {}
         for base, refs in self._outputs_by_base.items():
             v = values.get(base, _NAN)
@@ -299,7 +300,7 @@ class TableSlave(Fmi2Slave):
             if vr in allowed:
                 out.append(cast(self.values[vr]))
             else:
-                self._error(f"fmi2Get{kind}: valueReference {vr} is not a {kind} variable "
+                self._error(f"fmi2Get{kind}: valueReference {vr} is not of type {kind} in "
                             f"of {self.info.model_name}")
                 out.append(fallback)
         return out
@@ -308,7 +309,7 @@ class TableSlave(Fmi2Slave):
         try:
             for vr, value in zip(vrs, values):
                 if vr not in allowed:
-                    self._error(f"fmi2Set{kind}: valueReference {vr} is not a {kind} variable "
+                    self._error(f"fmi2Set{kind}: valueReference {vr} is not of type {kind} in "
                                 f"of {self.info.model_name}; ignored")
                     continue
                 if vr in self._input_refs:
