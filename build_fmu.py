@@ -2,6 +2,10 @@
 
     python build_fmu.py                     # models/ViscoelasticString.fmu with 4 modes
     python build_fmu.py --modes 16 --output /tmp/String16.fmu
+    python build_fmu.py --model BeltDrive --output /tmp/BeltDrive.fmu
+
+Building all models (the default) also writes models/belt_drive.ssp, the belt-drive system
+(BeltDrive + two ViscoelasticString spans) as an SSP archive (viscostring.belt_study).
 
 Each FMU is a pythonfmu slave script in fmu_src/ plus its variable table; the generic machinery
 (vendoring the package, configuration, documentation, checks) is viscostring.fmi.build.
@@ -38,9 +42,16 @@ def _string_info():
     return STRING_FMU
 
 
+def _drive_info():
+    from viscostring.fmi.drive_table import DRIVE_FMU
+    return DRIVE_FMU
+
+
 TARGETS = {
     "ViscoelasticString": Target("ViscoelasticString", SRC / "viscostring_string_slave.py",
                                  _string_info, lambda args: {"n_modes": args.modes}),
+    "BeltDrive": Target("BeltDrive", SRC / "viscostring_beltdrive_slave.py", _drive_info,
+                        lambda args: {}),
 }
 
 
@@ -62,15 +73,15 @@ def _parser() -> argparse.ArgumentParser:
                    help=f"number of sine modes N of the string (default {DEFAULT_MODES}); the "
                         f"FMU then has outputs f[1]..f[N]")
     p.add_argument("--output", type=Path,
-                   help="path of the .fmu to write (only with a single model; default "
-                        "models/<ModelName>.fmu)")
+                   help="path of the .fmu to write (only with a single model, default "
+                        "ViscoelasticString; default path models/<ModelName>.fmu)")
     return p
 
 
 def main(argv=None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
-    names = args.model or sorted(TARGETS)
+    names = args.model or (["ViscoelasticString"] if args.output is not None else sorted(TARGETS))
     if args.output is not None and len(names) != 1:
         parser.error("--output needs exactly one --model")
     from viscostring.fmi.build import BuildError
@@ -83,6 +94,11 @@ def main(argv=None) -> int:
             status = 1
             continue
         print(f"wrote {path}")
+    if status == 0 and args.output is None and {"ViscoelasticString", "BeltDrive"} <= set(names):
+        from viscostring.belt_study import write_belt_ssp
+        ssp = write_belt_ssp(MODELS / "belt_drive.ssp", MODELS / "ViscoelasticString.fmu",
+                             MODELS / "BeltDrive.fmu")
+        print(f"wrote {ssp}")
     return status
 
 

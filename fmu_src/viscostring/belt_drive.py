@@ -216,6 +216,9 @@ class BeltDrive:
         self.dT_slack = 0.0
         k_sum = params.k_tight + params.k_slack
         # Constants of the right-hand side, folded once.
+        self._w = params.excitation_frequency
+        self._V = params.r1 * params.omega_e
+        self._V_eps = self._V * params.eps
         self._K_r2_I2 = params.r2 * k_sum / params.I2
         self._r2_I2 = params.r2 / params.I2
         self._M2_I2 = params.M2 / params.I2
@@ -238,10 +241,9 @@ class BeltDrive:
     def _rates(self, t: float, d: float, omega2: float):
         """(d', omega2') and the crank surface speed/acceleration at (t, d, omega2)."""
         p = self.p
-        w = p.excitation_frequency
-        ph = w * t
-        s1 = p.r1 * p.omega_e * (1.0 + p.eps * math.sin(ph))        # crank surface speed
-        a1 = p.r1 * p.omega_e * p.eps * w * math.cos(ph)            # its derivative
+        ph = self._w * t
+        s1 = self._V + self._V_eps * math.sin(ph)           # crank surface speed r1 theta1'
+        a1 = self._V_eps * self._w * math.cos(ph)           # its derivative
         dd = s1 - p.r2 * omega2
         domega2 = (self._K_r2_I2 * (d + p.beta * dd) + self._r2_I2 * (self.dT_tight - self.dT_slack)
                    - self._M2_I2 - self._c_I2 * omega2)

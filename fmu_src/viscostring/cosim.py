@@ -200,6 +200,10 @@ class CosimResult:
         return self.values[name]
 
 
+#: Log buffers of the live instances by instance name (see _Instance.logger).
+_LOGS: dict[str, list] = {}
+
+
 class _Instance:
     """One loaded FMU instance with its variable table and log."""
 
@@ -215,13 +219,19 @@ class _Instance:
         self.variables = {v.name: v for v in model_description.modelVariables}
         self.messages: list[str] = []
 
+        _LOGS[self.name] = self.messages
+
         def logger(env, instance_name, status, category, message):
+            # pythonfmu keeps one logger per process (the last instance's), so route the message
+            # by the instance name it carries rather than by this closure.
+            name = instance_name.decode("utf-8", "replace") if instance_name else self.name
             text = message.decode("utf-8", "replace") if message else ""
             label = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")[status] if 0 <= status <= 5 else str(status)
-            self.messages.append(f"[{label}] {text}")
-            del self.messages[:-4 * ERROR_LOG_LINES]
+            target = _LOGS.get(name, self.messages)
+            target.append(f"[{label}] {text}")
+            del target[:-4 * ERROR_LOG_LINES]
             if status >= 1:
-                log.warning("%s: [%s] %s", self.name, label, text)
+                log.warning("%s: [%s] %s", name, label, text)
 
         cb = fmi2CallbackFunctions()
         cb.logger = fmi2CallbackLoggerTYPE(logger)
@@ -678,7 +688,7 @@ def write_ssp(system: SystemSpec, path: str | os.PathLike, fmus: Mapping[str, st
     exp = ET.SubElement(root, _q("ssd", "DefaultExperiment"), startTime=repr(float(system.start_time)))
     if system.stop_time is not None:
         exp.set("stopTime", repr(float(system.stop_time)))
-    anns = ET.SubElement(exp, _q("ssc", "Annotations"))
+    anns = ET.SubElement(exp, _q("ssd", "Annotations"))
     ann = ET.SubElement(anns, _q("ssc", "Annotation"), type=MASTER_ANNOTATION)
     master = ET.SubElement(ann, f"{{{MASTER_NS}}}Master", scheme=system.scheme)
     if system.step is not None:
@@ -776,7 +786,7 @@ def read_ssp(path: str | os.PathLike) -> SystemSpec:
         if exp is not None:
             start = float(exp.get("startTime", 0.0))
             stop = float(exp.get("stopTime")) if exp.get("stopTime") is not None else None
-            for ann in exp.findall("ssc:Annotations/ssc:Annotation", SSP_NS):
+            for ann in exp.findall("ssd:Annotations/ssc:Annotation", SSP_NS):
                 if ann.get("type") == MASTER_ANNOTATION:
                     m = ann.find(f"{{{MASTER_NS}}}Master")
                     if m is not None:

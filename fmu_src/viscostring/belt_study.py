@@ -1,0 +1,617 @@
+"""Belt-drive study: the BeltDrive FMU with two ViscoelasticString spans, one run and the rpm sweep.
+
+The system (``models/belt_drive.ssp``, written by ``build_fmu.py``): the drive feeds each span's
+speed, acceleration and tension; each span returns its dynamic tension (used by the drive when
+``two_way``). Components step in the order tight, slack, drive (Gauss-Seidel): the spans use the
+drive's outputs at the start of the step, as MODEL.md section 8 intends, and the drive uses the
+spans' newest dynamic tensions.
+
+Parametric excitation needs a seed: every span starts from f1(0) = ``seed`` (SCENARIO.md). Per run
+the study reports, per span and mode, the steady-state peak of the physical modal amplitude L f_n
+(largest |L f_n| over the last ``window`` of the run) and the growth rate of its envelope (slope of
+ln(block peak) over the growing part of the run). The linear prediction of the band (MODEL.md 7.5
+with the drive's mean tension and tension swing) comes from ``belt_drive.parametric_band``.
+
+Run ``python -m viscostring.belt_study --help``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import hashlib
+import json
+import math
+import os
+import sys
+import tempfile
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from .belt_drive import (DriveParameters, PeriodicSteadyState, parametric_band, span_length)
+from .cosim import ComponentSpec, ConnectionSpec, CosimResult, SystemSpec, read_ssp, simulate, write_ssp
+from .parameters import PhysicalParameters, check_positive, check_range
+
+SPANS = ("tight", "slack")
+DRIVE = "drive"
+STRING_SOURCE = "resources/ViscoelasticString.fmu"
+DRIVE_SOURCE = "resources/BeltDrive.fmu"
+SSP_NAME = "belt_drive"
+
+#: Default communication step [s]: 25 points per period of the order-2 excitation at 6000 rpm
+#: (200 Hz), 35 per period of the tight span's first mode at rest (~110 Hz at 527 N).
+DEFAULT_STEP = 2.0e-4
+#: Default simulated time per sweep point [s]: in the default band the linear growth rate is
+#: ~2.9 1/s (MODEL.md 7.5 with nu = 0.03), so 2 s grow the seed ~300-fold, past saturation.
+DEFAULT_T_END = 2.0
+#: Default internal step bound of the span FMUs [s]. Their automatic step (~2.4e-5 s here) is
+#: sized for large-amplitude local-strain runs; at the default band centre (4632 rpm, 2 s, grown
+#: and saturated) 1e-4 s changes the modal amplitudes by <= 2e-5 (mode 1) ... 9e-4 (mode 4)
+#: relative to the automatic step and runs 3.2x faster (2e-4 s: 3e-4 ... 1.3e-2). The FMUs log
+#: a warning that the step exceeds their automatic one.
+DEFAULT_SPAN_MAX_STEP = 1.0e-4
+#: Default sweep: SCENARIO.md's engine-speed range.
+DEFAULT_RPM = (600.0, 6000.0)
+#: Default rpm spacing: the default tight-span band is ~30 rpm wide (belt_drive.parametric_band),
+#: so a 10 rpm grid puts ~3 points into it.
+DEFAULT_RPM_STEP = 10.0
+
+
+@dataclass(frozen=True)
+class SpanMaterial:
+    """Belt cross-section and three-parameter material of both spans (SCENARIO.md defaults).
+
+    Parameters
+    ----------
+    rho_A : float
+        Mass per length [kg/m].
+    A : float
+        Cross-section area [m2] (only E and rho individually depend on it).
+    E2_over_E1 : float
+        E2 / E1 (9 gives k2 = E1/(E1+E2) = 0.1); E1 A is the drive's EA.
+    relaxation_time : float
+        eta2 / (E1 + E2) [s].
+    material : int
+        String FMU material code (1: three-parameter integral law).
+    strain : int
+        String FMU strain code (1: span-averaged; k1 = sqrt(EA/T) ~ 15 >> 1, so longitudinal waves
+        are much faster than transverse ones and the Kirchhoff-Carrier limit applies, MODEL.md 3).
+    """
+
+    rho_A: float = 0.12
+    A: float = 1.0e-4
+    E2_over_E1: float = 9.0
+    relaxation_time: float = 1.6e-3
+    material: int = 1
+    strain: int = 1
+
+    def __post_init__(self):
+        for name in ("rho_A", "A", "relaxation_time"):
+            check_positive(name, getattr(self, name))
+        check_range("E2_over_E1", self.E2_over_E1, 0.0, math.inf)
+
+    def physical(self, EA: float, L: float, T0: float) -> PhysicalParameters:
+        E1 = EA / self.A
+        E2 = self.E2_over_E1 * E1
+        return PhysicalParameters(L=L, rho=self.rho_A / self.A, A=self.A, E1=E1, E2=E2,
+                                  eta2=self.relaxation_time * (E1 + E2), T0=T0)
+
+
+@dataclass(frozen=True)
+class BeltStudyConfig:
+    """Everything a belt-drive run depends on besides the engine speed.
+
+    Parameters
+    ----------
+    drive : DriveParameters
+        Drive parameters (``drive.rpm`` is replaced by each run's speed).
+    span : SpanMaterial
+    seed : float
+        Initial nondimensional amplitude f1(0) of both spans (physical L * seed).
+    span_max_step : float
+        String FMU internal step bound [s]; 0 = its automatic step (see DEFAULT_SPAN_MAX_STEP).
+    t_end : float
+        Simulated time per run [s].
+    step : float
+        Communication step [s].
+    scheme : {"gauss-seidel", "jacobi"}
+    two_way : bool
+        Feed the spans' dynamic tensions back to the drive.
+    window : float
+        Fraction of the run at its end taken as steady state, in (0, 1].
+    block : float
+        Block length [s] of the envelope (block peaks) used for the growth rate.
+    """
+
+    drive: DriveParameters = field(default_factory=DriveParameters)
+    span: SpanMaterial = field(default_factory=SpanMaterial)
+    seed: float = 1.0e-4
+    span_max_step: float = DEFAULT_SPAN_MAX_STEP
+    t_end: float = DEFAULT_T_END
+    step: float = DEFAULT_STEP
+    scheme: str = "gauss-seidel"
+    two_way: bool = False
+    window: float = 0.25
+    block: float = 0.02
+
+    def __post_init__(self):
+        check_positive("t_end", self.t_end)
+        check_positive("step", self.step)
+        check_range("window", self.window, 0.0, 1.0, low_open=True)
+        check_positive("block", self.block)
+        if self.block * 4 > self.t_end:
+            raise ValueError(f"block = {self.block!r} s must be at most t_end/4 = {self.t_end / 4!r} s "
+                             f"(the growth fit needs several blocks)")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "BeltStudyConfig":
+        d = dict(d)
+        d["drive"] = DriveParameters(**d.get("drive", {}))
+        d["span"] = SpanMaterial(**d.get("span", {}))
+        return cls(**d)
+
+    def at_rpm(self, rpm: float) -> "BeltStudyConfig":
+        return replace(self, drive=self.drive.with_(rpm=float(rpm)))
+
+    def span_parameters(self, span: str) -> PhysicalParameters:
+        """SI parameters of ``span``; T0 is the drive's mean tension of that span."""
+        T0 = PeriodicSteadyState(self.drive).mean_tension(span)
+        return self.span.physical(self.drive.EA, span_length(self.drive, span), T0)
+
+
+# -- the system ----------------------------------------------------------------------------------
+def belt_system_spec(config: BeltStudyConfig | None = None, n_modes: int = 4) -> SystemSpec:
+    """The three-component SystemSpec (archive-relative FMU sources) with ``config``'s values."""
+    config = config or BeltStudyConfig()
+    comps = [ComponentSpec(span, STRING_SOURCE, span_start_values(config, span, n_modes))
+             for span in SPANS]
+    comps.append(ComponentSpec(DRIVE, DRIVE_SOURCE, drive_start_values(config)))
+    cons = []
+    for span in SPANS:
+        for var in ("speed", "acceleration", "tension"):
+            cons.append(ConnectionSpec((DRIVE, f"{span}_{var}"), (span, var)))
+        cons.append(ConnectionSpec((span, "dynamic_tension"), (DRIVE, f"{span}_dynamic_tension")))
+    return SystemSpec(name=SSP_NAME, components=comps, connections=cons, start_time=0.0,
+                      stop_time=config.t_end, step=config.step, scheme=config.scheme,
+                      description="Belt drive (crank, alternator, slack-side tensioner) with the "
+                                  "tight and the slack span as viscoelastic strings")
+
+
+def drive_start_values(config: BeltStudyConfig) -> dict:
+    values = {name: float(getattr(config.drive, name)) for name in DriveParameters.field_names()}
+    values["two_way"] = int(bool(config.two_way))
+    return values
+
+
+def span_start_values(config: BeltStudyConfig, span: str, n_modes: int) -> dict:
+    p = config.span_parameters(span)
+    values = {"L": p.L, "rho": p.rho, "A": p.A, "E1": p.E1, "E2": p.E2, "eta2": p.eta2, "T0": p.T0,
+              "material": int(config.span.material), "strain": int(config.span.strain),
+              "max_step": float(config.span_max_step)}
+    for i in range(1, n_modes + 1):
+        values[f"f0[{i}]"] = float(config.seed) if i == 1 else 0.0
+        values[f"df0[{i}]"] = 0.0
+    return values
+
+
+def string_mode_count(fmu_path) -> int:
+    """Number of modes N of a built string FMU (its outputs f[1]..f[N])."""
+    from fmpy import read_model_description
+    md = read_model_description(str(fmu_path), validate=False)
+    return sum(1 for v in md.modelVariables if v.causality == "output" and v.name.startswith("f["))
+
+
+def write_belt_ssp(path, string_fmu, drive_fmu, config: BeltStudyConfig | None = None) -> Path:
+    """Write the belt-drive system as an SSP archive holding both FMUs."""
+    n = string_mode_count(string_fmu)
+    spec = belt_system_spec(config, n)
+    return write_ssp(spec, path, {STRING_SOURCE: string_fmu, DRIVE_SOURCE: drive_fmu})
+
+
+def configured_system(ssp: SystemSpec | str | os.PathLike, config: BeltStudyConfig) -> tuple[SystemSpec, int]:
+    """The SSP's system with every start value taken from ``config``; returns (spec, n_modes)."""
+    spec = ssp if isinstance(ssp, SystemSpec) else read_ssp(ssp)
+    n = sum(1 for k in spec.component(SPANS[0]).parameters if k.startswith("f0["))
+    fresh = belt_system_spec(config, n)
+    values = {f"{c.name}.{k}": v for c in fresh.components for k, v in c.parameters.items()}
+    spec = spec.with_parameters(values)
+    spec.scheme = config.scheme
+    return spec, n
+
+
+# -- one run ---------------------------------------------------------------------------------------
+@dataclass
+class BeltRun:
+    """Recorded signals of one co-simulation (SI units).
+
+    ``time`` (K,); per span: ``speed``, ``tension``, ``dynamic_tension``, ``w_mid`` (K,) and
+    ``amplitude`` (K, N) = L f_n, the physical modal amplitudes [m].
+    """
+
+    rpm: float
+    time: np.ndarray
+    signals: dict
+    config: BeltStudyConfig
+
+    def amplitude(self, span: str) -> np.ndarray:
+        return self.signals[span]["amplitude"]
+
+
+def record_names(n_modes: int) -> list[str]:
+    names = []
+    for span in SPANS:
+        names += [f"{DRIVE}.{span}_speed", f"{DRIVE}.{span}_tension", f"{span}.dynamic_tension",
+                  f"{span}.w_mid"] + [f"{span}.f[{i}]" for i in range(1, n_modes + 1)]
+    return names
+
+
+def run_belt(ssp, config: BeltStudyConfig, rpm: float, progress: bool = False) -> BeltRun:
+    """Co-simulate the belt drive at ``rpm`` with ``config`` (``ssp``: path or SystemSpec)."""
+    config = config.at_rpm(rpm)
+    spec, n = configured_system(ssp, config)
+    res = simulate(spec, stop_time=config.t_end, step=config.step, record=record_names(n),
+                   progress=progress)
+    return _belt_run(res, config, n)
+
+
+def _belt_run(res: CosimResult, config: BeltStudyConfig, n: int) -> BeltRun:
+    signals = {}
+    for span in SPANS:
+        L = span_length(config.drive, span)
+        signals[span] = {
+            "speed": res[f"{DRIVE}.{span}_speed"],
+            "tension": res[f"{DRIVE}.{span}_tension"],
+            "dynamic_tension": res[f"{span}.dynamic_tension"],
+            "w_mid": res[f"{span}.w_mid"],
+            "amplitude": L * np.column_stack([res[f"{span}.f[{i}]"] for i in range(1, n + 1)]),
+        }
+    return BeltRun(config.drive.rpm, res.time, signals, config)
+
+
+def envelope(t: np.ndarray, x: np.ndarray, block: float) -> tuple[np.ndarray, np.ndarray]:
+    """Block peaks of |x|: (block centre times, max |x| per block) over consecutive blocks."""
+    n_per = max(1, int(round(block / (t[1] - t[0]))))
+    nb = (len(t) - 1) // n_per
+    if nb < 1:
+        raise ValueError(f"block = {block!r} s is longer than the record")
+    xs = np.abs(x[1:1 + nb * n_per]).reshape(nb, n_per)
+    ts = t[1:1 + nb * n_per].reshape(nb, n_per)
+    return ts.mean(axis=1), xs.max(axis=1)
+
+
+#: The growth fit uses the blocks before the envelope first reaches this fraction of its peak
+#: (the exponential phase; beyond it the nonlinear detuning saturates the growth).
+GROWTH_PHASE = 0.5
+#: Fewest blocks in a growth fit.
+MIN_FIT_BLOCKS = 3
+
+
+def growth_rate(t: np.ndarray, x: np.ndarray, block: float) -> float:
+    """Exponential growth rate [1/s] of the envelope of x: least-squares slope of ln(block peak)
+    over the growing phase (all blocks if the envelope never exceeds GROWTH_PHASE of its peak
+    after the start). Near zero or negative outside instability bands."""
+    tc, env = envelope(t, x, block)
+    env = np.maximum(env, np.finfo(float).tiny)
+    above = np.nonzero(env >= GROWTH_PHASE * env.max())[0]
+    end = max(int(above[0]) + 1, MIN_FIT_BLOCKS) if above.size else env.size
+    if end <= MIN_FIT_BLOCKS and above.size and above[0] == 0:
+        end = env.size          # no growth phase: fit everything
+    end = min(end, env.size)
+    return float(np.polyfit(tc[:end], np.log(env[:end]), 1)[0])
+
+
+def point_metrics(run: BeltRun) -> dict:
+    """Table columns of one run (see :func:`metric_columns`)."""
+    cfg = run.config
+    t = run.time
+    k0 = int(np.searchsorted(t, t[-1] - cfg.window * (t[-1] - t[0])))
+    out = {}
+    for span in SPANS:
+        s = run.signals[span]
+        amp = s["amplitude"]
+        for i in range(amp.shape[1]):
+            out[f"{span}_peak_{i + 1}"] = float(np.max(np.abs(amp[k0:, i])))
+            out[f"{span}_growth_{i + 1}"] = growth_rate(t, amp[:, i], cfg.block)
+        out[f"{span}_w_mid_peak"] = float(np.max(np.abs(s["w_mid"][k0:])))
+        out[f"{span}_tension_min"] = float(np.min(s["tension"]))
+        out[f"{span}_tension_max"] = float(np.max(s["tension"]))
+        crit = np.sqrt(np.maximum(s["tension"], 0.0) / cfg.span.rho_A)
+        out[f"{span}_speed_ratio_max"] = float(np.max(s["speed"] / crit))
+    return out
+
+
+def metric_columns(n_modes: int) -> list[str]:
+    cols = []
+    for span in SPANS:
+        cols += [f"{span}_peak_{i}" for i in range(1, n_modes + 1)]
+        cols += [f"{span}_growth_{i}" for i in range(1, n_modes + 1)]
+        cols += [f"{span}_w_mid_peak", f"{span}_tension_min", f"{span}_tension_max",
+                 f"{span}_speed_ratio_max"]
+    return cols
+
+
+# -- the sweep ---------------------------------------------------------------------------------------
+def _ssp_path_from_bytes(blob: bytes) -> str:
+    """A local copy of an SSP archive given as bytes (content-addressed, written once)."""
+    digest = hashlib.sha1(blob).hexdigest()[:16]
+    path = Path(tempfile.gettempdir()) / f"viscostring_{digest}.ssp"
+    if not path.is_file() or path.stat().st_size != len(blob):
+        tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+        tmp.write_bytes(blob)
+        os.replace(tmp, path)
+    return str(path)
+
+
+def sweep_point(point: dict, ssp: bytes, config: dict) -> dict:
+    """One sweep point (module level, so Dask workers import it): co-simulate at point["rpm"]
+    and return its metrics. ``ssp`` is the archive's bytes, ``config`` a BeltStudyConfig dict."""
+    cfg = BeltStudyConfig.from_dict(config)
+    run = run_belt(_ssp_path_from_bytes(ssp), cfg, float(point["rpm"]))
+    return point_metrics(run)
+
+
+def rpm_grid(start: float = DEFAULT_RPM[0], stop: float = DEFAULT_RPM[1],
+             step: float = DEFAULT_RPM_STEP) -> list[float]:
+    """Engine speeds start, start + step, ..., stop (inclusive)."""
+    check_positive("step", step)
+    n = int(math.floor((stop - start) / step + 1e-9))
+    if n < 0:
+        raise ValueError(f"stop must be >= start, got start={start!r}, stop={stop!r}")
+    return [round(start + k * step, 9) for k in range(n + 1)]
+
+
+def resonance_sweep(ssp, config: BeltStudyConfig, rpms: Sequence[float], results, *,
+                    scheduler=None, n_workers: int | None = None, retries: int = 1,
+                    resume: bool = True, overwrite: bool = False, progress: bool = True,
+                    on_result=None):
+    """Run one co-simulation per engine speed on Dask and write the table to ``results`` (CSV).
+
+    Returns the :class:`viscostring.sweep.SweepReport`. See ``viscostring.sweep.run_sweep`` for
+    ``scheduler``, ``n_workers``, ``retries``, ``resume``, ``overwrite``, ``on_result``.
+    """
+    from .sweep import run_sweep
+    blob = Path(ssp).read_bytes()
+    n = sum(1 for k in read_ssp(ssp).component(SPANS[0]).parameters if k.startswith("f0["))
+    meta = {"study": "belt_drive_resonance", "config": config.to_dict(), "n_modes": n,
+            "ssp_sha1": hashlib.sha1(blob).hexdigest()}
+    return run_sweep(sweep_point, [{"rpm": float(r)} for r in rpms], results,
+                     columns=metric_columns(n), meta=meta,
+                     shared={"ssp": blob, "config": config.to_dict()}, scheduler=scheduler,
+                     n_workers=n_workers, retries=retries, resume=resume, overwrite=overwrite,
+                     progress=progress, desc="rpm sweep", on_result=on_result)
+
+
+def predicted_bands(config: BeltStudyConfig, modes: Sequence[int] = (1, 2),
+                    rpm_range: tuple[float, float] = (100.0, 20000.0)) -> dict:
+    """{(span, n): (rpm_low, rpm_centre, rpm_high)} of the principal parametric resonances that
+    linear theory (MODEL.md 7.5, tension fluctuation) places in ``rpm_range``."""
+    out = {}
+    for span in SPANS:
+        for n in modes:
+            try:
+                out[(span, n)] = parametric_band(config.drive, span, config.span.rho_A, n, rpm_range)
+            except ValueError:
+                continue
+    return out
+
+
+# -- monolithic reference --------------------------------------------------------------------------
+def monolithic_run(config: BeltStudyConfig, rpm: float, span: str, t_eval: np.ndarray,
+                   n_modes: int = 4, max_step: float | None = None) -> np.ndarray:
+    """Modal amplitudes L f_n(t) of ``span`` (shape (K, N)) from the drive's exact periodic
+    solution and the core string solver in one process: the inputs are continuous functions of
+    time (no communication step), so this is the limit h -> 0 of the one-way co-simulation.
+
+    ``max_step`` [s] bounds the string solver's RK4 step (default: its automatic step).
+    """
+    from .excitation import Function
+    from .integrate import Stepper
+    from .materials import make_material
+    from .model import StringModel
+    from .fmi.string_table import MATERIAL_KINDS, STRAIN_KINDS
+
+    cfg = config.at_rpm(rpm)
+    phys = cfg.span_parameters(span)
+    pss = PeriodicSteadyState(cfg.drive)
+    key = "tension_tight" if span == "tight" else "tension_slack"
+
+    def inputs(tau):
+        sig = pss.signals(np.array([phys.t(tau)]))
+        return sig
+
+    exc = Function(speed=lambda tau: phys.speed_to_c(float(inputs(tau)["speed"][0])),
+                   acceleration=lambda tau: phys.acceleration_to_dc(float(inputs(tau)["acceleration"][0])),
+                   tension=lambda tau: phys.tension_ratio(float(inputs(tau)[key][0])))
+    material = make_material(MATERIAL_KINDS[cfg.span.material], phys.to_nondimensional())
+    model = StringModel(n_modes, material, strain=STRAIN_KINDS[cfg.span.strain], excitation=exc)
+    st = Stepper(model, [cfg.seed], tau0=0.0, max_step=None if max_step is None else phys.tau(max_step))
+    out = np.empty((len(t_eval), n_modes))
+    for k, t in enumerate(t_eval):
+        st.advance_to(phys.tau(float(t)))
+        out[k] = phys.L * st.f
+    return out
+
+
+# -- plots and tables ---------------------------------------------------------------------------------
+def _pyplot():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def plot_run(run: BeltRun, path) -> Path:
+    """PNG of one run: span speed, tensions, and the modal amplitudes of both spans over time."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+    t = run.time
+    axes[0].plot(t, run.signals["tight"]["speed"], lw=0.8)
+    axes[0].set_ylabel("span speed [m/s]")
+    for span in SPANS:
+        axes[1].plot(t, run.signals[span]["tension"], lw=0.8, label=f"{span} span")
+    axes[1].set_ylabel("tension [N]")
+    axes[1].legend(loc="upper right")
+    for ax, span in zip(axes[2:], SPANS):
+        amp = run.amplitude(span)
+        for i in range(amp.shape[1]):
+            ax.plot(t, 1e3 * amp[:, i], lw=0.7, label=f"mode {i + 1}")
+        ax.set_ylabel(f"{span}: L f_n [mm]")
+        ax.legend(loc="upper right", ncol=amp.shape[1], fontsize=8)
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(f"Belt drive at {run.rpm:g} rpm (order {run.config.drive.order:g}, "
+                 f"eps = {run.config.drive.eps:.3g}), seed f1(0) = {run.config.seed:g}")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def write_run_csv(run: BeltRun, path) -> Path:
+    """CSV of one run's time series (SI units)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cols = ["time_s"]
+    data = [run.time]
+    for span in SPANS:
+        s = run.signals[span]
+        for key, unit in (("speed", "m_s"), ("tension", "N"), ("dynamic_tension", "N"), ("w_mid", "m")):
+            cols.append(f"{span}_{key}_{unit}")
+            data.append(s[key])
+        for i in range(s["amplitude"].shape[1]):
+            cols.append(f"{span}_amplitude_{i + 1}_m")
+            data.append(s["amplitude"][:, i])
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(cols)
+        w.writerows(np.column_stack(data).tolist())
+    return path
+
+
+def plot_resonance_map(rows: Sequence[dict], config: BeltStudyConfig, path, modes: Sequence[int] = (1, 2)) -> Path:
+    """PNG of the resonance map: steady-state peak amplitude and growth rate against rpm per span
+    and mode, with the linear-theory bands shaded and failed points marked."""
+    plt = _pyplot()
+    ok = [r for r in rows if r["status"] == "ok"]
+    bad = [r for r in rows if r["status"] != "ok"]
+    bands = predicted_bands(config, modes)
+    fig, axes = plt.subplots(2, 2, figsize=(12, 8), sharex=True)
+    rpm = np.array([r["rpm"] for r in ok], float)
+    for col, span in enumerate(SPANS):
+        ax_a, ax_g = axes[0, col], axes[1, col]
+        n = sum(1 for k in (ok[0] if ok else {}) if k.startswith(f"{span}_peak_"))
+        for i in range(1, n + 1):
+            ax_a.semilogy(rpm, [1e3 * r[f"{span}_peak_{i}"] for r in ok], ".-", lw=0.7, ms=3,
+                          label=f"mode {i}")
+            ax_g.plot(rpm, [r[f"{span}_growth_{i}"] for r in ok], ".-", lw=0.7, ms=3, label=f"mode {i}")
+        for (s, m), (lo, c, hi) in bands.items():
+            if s != span:
+                continue
+            for ax in (ax_a, ax_g):
+                ax.axvspan(lo, hi, color="orange", alpha=0.3, lw=0)
+                ax.axvline(c, color="orange", lw=0.8, ls="--")
+            ax_a.annotate(f"2 f{m}(1-c²)", (c, 1.0), xycoords=("data", "axes fraction"),
+                          ha="center", va="top", fontsize=8, color="darkorange")
+        for r in bad:
+            for ax in (ax_a, ax_g):
+                ax.axvline(r["rpm"], color="red", lw=0.5, alpha=0.5)
+        ax_a.set_title(f"{span} span (L = {span_length(config.drive, span):g} m)")
+        ax_a.set_ylabel("steady-state peak L f_n [mm]")
+        ax_g.set_ylabel("envelope growth rate [1/s]")
+        ax_g.set_xlabel("engine speed [rpm]")
+        ax_a.legend(loc="upper left", fontsize=8)
+    if bad:
+        fig.text(0.01, 0.005, f"red lines: {len(bad)} failed point(s), e.g. {bad[0]['error'][:140]}",
+                 fontsize=7, color="red")
+    fig.suptitle(f"Resonance map: order {config.drive.order:g}, eps_idle = {config.drive.eps_idle:g}, "
+                 f"seed f1(0) = {config.seed:g}, {config.t_end:g} s per point; shaded: linear theory")
+    fig.tight_layout(rect=(0, 0.02, 1, 1))
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+# -- command line ------------------------------------------------------------------------------------
+def _default_ssp() -> Path:
+    return Path(__file__).resolve().parents[2] / "models" / f"{SSP_NAME}.ssp"
+
+
+def _config_from_args(args) -> BeltStudyConfig:
+    drive = DriveParameters().with_(**{k: v for k, v in (("T_pre", args.T_pre), ("L_t", args.L_t),
+                                                         ("L_s", args.L_s), ("M2", args.M2),
+                                                         ("eps_idle", args.eps_idle)) if v is not None})
+    return BeltStudyConfig(drive=drive, seed=args.seed, t_end=args.t_end, step=args.step,
+                           scheme=args.scheme, two_way=args.two_way)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m viscostring.belt_study",
+                                description="Belt-drive co-simulation: drive FMU + tight and slack "
+                                            "span FMUs (models/belt_drive.ssp, built by build_fmu.py).")
+    sub = p.add_subparsers(dest="command", required=True)
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--ssp", type=Path, default=_default_ssp(), help="system file (default: %(default)s)")
+    common.add_argument("--out", type=Path, default=Path("out"), help="output folder (default: out/)")
+    common.add_argument("--t-end", type=float, default=DEFAULT_T_END, help="simulated time per run [s]")
+    common.add_argument("--step", type=float, default=DEFAULT_STEP, help="communication step [s]")
+    common.add_argument("--scheme", choices=("gauss-seidel", "jacobi"), default="gauss-seidel")
+    common.add_argument("--seed", type=float, default=1e-4, help="initial f1(0) of both spans")
+    common.add_argument("--two-way", action="store_true", help="feed span dynamic tension back to the drive")
+    for name, unit in (("T_pre", "N"), ("L_t", "m"), ("L_s", "m"), ("M2", "N m"), ("eps_idle", "-")):
+        common.add_argument(f"--{name.replace('_', '-')}", dest=name, type=float, default=None,
+                            help=f"drive parameter {name} [{unit}] (default: SCENARIO.md)")
+    run = sub.add_parser("run", parents=[common], help="one co-simulation: time plots and CSV")
+    run.add_argument("--rpm", type=float, default=4630.0, help="engine speed [rpm]")
+    sw = sub.add_parser("sweep", parents=[common], help="engine-speed sweep on Dask: resonance map")
+    sw.add_argument("--rpm-start", type=float, default=DEFAULT_RPM[0])
+    sw.add_argument("--rpm-stop", type=float, default=DEFAULT_RPM[1])
+    sw.add_argument("--rpm-step", type=float, default=DEFAULT_RPM_STEP)
+    sw.add_argument("--scheduler", default=None,
+                    help="'serial', a scheduler address tcp://host:port, or omit for a local cluster")
+    sw.add_argument("--workers", type=int, default=None, help="local cluster workers (default: one per core)")
+    sw.add_argument("--results", type=Path, default=None, help="results CSV (default: OUT/resonance.csv)")
+    sw.add_argument("--overwrite", action="store_true", help="discard existing results instead of resuming")
+    return p
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        config = _config_from_args(args)
+    except ValueError as exc:
+        print(f"belt_study: {exc}", file=sys.stderr)
+        return 2
+    if not args.ssp.is_file():
+        print(f"belt_study: {args.ssp} not found; build it with `python build_fmu.py`", file=sys.stderr)
+        return 2
+    out = args.out
+    if args.command == "run":
+        run = run_belt(args.ssp, config, args.rpm, progress=True)
+        png = plot_run(run, out / f"belt_run_{args.rpm:g}rpm.png")
+        table = write_run_csv(run, out / f"belt_run_{args.rpm:g}rpm.csv")
+        print(json.dumps(point_metrics(run), indent=1))
+        print(f"wrote {png} and {table}")
+        return 0
+    rpms = rpm_grid(args.rpm_start, args.rpm_stop, args.rpm_step)
+    results = args.results or out / "resonance.csv"
+    report = resonance_sweep(args.ssp, config, rpms, results, scheduler=args.scheduler,
+                             n_workers=args.workers, overwrite=args.overwrite)
+    png = plot_resonance_map(report.rows, config, results.with_suffix(".png"))
+    print(f"{len(report.computed)} points computed, {len(report.reused)} reused, "
+          f"{len(report.failed)} failed; wrote {results} and {png}")
+    for r in report.failed:
+        print(f"  failed at {r['rpm']:g} rpm: {r['error']}", file=sys.stderr)
+    return 1 if report.failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
