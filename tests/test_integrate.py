@@ -30,10 +30,11 @@ def test_steps_land_exactly_on_arbitrary_times():
 
 
 def test_many_small_calls_equal_one_call_at_the_same_step_grid():
-    """Communication points that fall on the internal grid reproduce the one-call run to round-off."""
-    a = Stepper(fig4_model(), [0.01], max_step=0.01)
+    """Communication points that fall on the internal grid reproduce the one-call run to round-off
+    (elastic law: no initial-layer grading, so both runs use the same uniform grid)."""
+    a = Stepper(fig4_model("elastic"), [0.01], max_step=0.01)
     a.advance_to(1.0)
-    b = Stepper(fig4_model(), [0.01], max_step=0.01)
+    b = Stepper(fig4_model("elastic"), [0.01], max_step=0.01)
     for k in range(1, 101):
         b.advance_to(k * 0.01)
     assert np.abs(a.f - b.f).max() < 1e-15, np.abs(a.f - b.f).max()
@@ -160,7 +161,7 @@ def test_prony_history_does_not_grow_with_the_run():
     st = Stepper(fig4_model(), [0.01], max_step=0.01)
     shape = st.history.shape
     st.advance_to(5.0)
-    assert st.history.shape == shape and st.n_steps == 500
+    assert st.history.shape == shape and st.n_steps >= 500
 
 
 def test_kernel_history_memory_is_bounded():

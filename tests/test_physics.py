@@ -221,20 +221,22 @@ def test_glassy_limit_is_the_elastic_string_with_the_instantaneous_modulus():
 
 
 def test_relaxed_limit_is_the_elastic_string_with_the_long_time_modulus():
-    """k3 -> infinity: modulus k1^2 (1 - k2). The strain jump at tau = 0 meets the glassy modulus
-    for 1/k3 in reality but for RK4's first stage in the discrete run: an initial-layer error of
-    O(d) (measured 6.0e-4 of f1 at d = 0.005, 3.0e-4 at d = 0.0025), which vanishes with d."""
+    """k3 -> infinity: modulus k1^2 (1 - k2), with a viscous correction k1^2 k2 e'/k3. The strain
+    jump at tau = 0 meets the glassy modulus for ~1/k3; the graded first steps resolve that layer,
+    so the deviation is the physical O(1/k3) (measured 1.25e-5 of f1 at k3 = 1e5, 1.25e-7 at 1e7,
+    the same at d = 0.005 and 0.0025)."""
     tau = np.linspace(0, 2, 11)
 
-    def deviation(d):
-        visco = simulate(StringModel(4, ThreeParameter(20.0, 0.5, 1e7, scheme="linear"), excitation=Constant(0.2)),
+    def deviation(k3, d):
+        visco = simulate(StringModel(4, ThreeParameter(20.0, 0.5, k3, scheme="linear"), excitation=Constant(0.2)),
                          [0.02], None, tau, max_step=d, warn=False).f
         elastic = simulate(StringModel(4, Elastic(20.0 * math.sqrt(0.5)), excitation=Constant(0.2)),
                            [0.02], None, tau, max_step=d, warn=False).f
         return np.abs(visco - elastic).max() / 0.02
-    dev1, dev2 = deviation(0.005), deviation(0.0025)
-    assert dev1 < 1e-3, f"relaxed limit off by {dev1:.2e} of f1"
-    assert 1.8 < dev1 / dev2 < 2.2, f"initial-layer error not O(d): {dev1:.2e} -> {dev2:.2e}"
+    dev5, dev7 = deviation(1e5, 0.005), deviation(1e7, 0.005)
+    assert dev7 < 2e-7, f"relaxed limit off by {dev7:.2e} of f1 at k3 = 1e7"
+    assert 80.0 < dev5 / dev7 < 120.0, f"deviation not O(1/k3): {dev5:.2e} (1e5) vs {dev7:.2e} (1e7)"
+    assert deviation(1e7, 0.0025) == pytest.approx(dev7, rel=0.05), "deviation depends on the step"
 
 
 def test_averaged_strain_keeps_a_single_mode_single_at_rest():

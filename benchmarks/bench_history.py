@@ -1,0 +1,61 @@
+"""History independence of the hereditary integral (issue: solver core, benchmark 1).
+
+Three-parameter integral law with the exact O(1) recursion against the paper's literal
+full-history Lee-Rogers sum (HereditaryKernel with the same kernel: O(R) per step, O(R^2) per
+run), N = 4, Fig. 4 parameters, the same step d = 0.01, tau in [0, 10] and [0, 100].
+Prints wall time and peak traced memory and the [0,100]/[0,10] ratios (targets for the recursion:
+time ratio within 10 % of 10, memory flat).
+
+Run:  python benchmarks/bench_history.py
+"""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _common import best_time, peak_memory  # noqa: E402
+
+from viscostring.excitation import Constant  # noqa: E402
+from viscostring.integrate import Stepper  # noqa: E402
+from viscostring.materials import HereditaryKernel, ThreeParameter, three_parameter_relaxation  # noqa: E402
+from viscostring.model import StringModel  # noqa: E402
+
+STEP = 0.01
+SPANS = (10.0, 100.0)
+
+
+def run(material_factory, tau_end):
+    model = StringModel(4, material_factory(), excitation=Constant(0.2))
+    st = Stepper(model, [0.01], max_step=STEP)
+    st.advance_to(tau_end)
+    return st
+
+
+LAWS = {
+    "recursion (O(1)/step)": lambda: ThreeParameter(20.0, 0.5, 1000.0),
+    "full history sum (paper)": lambda: HereditaryKernel(20.0, three_parameter_relaxation(0.5, 1000.0)),
+}
+
+
+def main():
+    print(f"{'law':28s} {'tau_end':>8s} {'wall [s]':>10s} {'peak mem [kB]':>14s}")
+    results = {}
+    for name, factory in LAWS.items():
+        for tau_end in SPANS:
+            repeats = 5 if "recursion" in name else 1
+            wall, _ = best_time(lambda: run(factory, tau_end), repeats)
+            mem = peak_memory(lambda: run(factory, tau_end))
+            results[name, tau_end] = (wall, mem)
+            print(f"{name:28s} {tau_end:8.0f} {wall:10.3f} {mem / 1024:14.1f}", flush=True)
+    print()
+    for name in LAWS:
+        (w1, m1), (w2, m2) = results[name, SPANS[0]], results[name, SPANS[1]]
+        print(f"{name:28s} time ratio [0,100]/[0,10] = {w2 / w1:6.2f}   memory ratio = {m2 / m1:6.2f}")
+    rec = results["recursion (O(1)/step)", SPANS[1]][0]
+    full = results["full history sum (paper)", SPANS[1]][0]
+    print(f"\nfull-history sum / recursion on [0,100]: {full / rec:.1f}x slower")
+
+
+if __name__ == "__main__":
+    main()
