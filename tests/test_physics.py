@@ -78,7 +78,7 @@ def test_H_conserved_with_drift_at_fourth_order_in_the_step(strain):
 # -- 7.3 the dissipation identity W ------------------------------------------------------------
 @pytest.mark.parametrize("material, d, tol", [
     (ThreeParameterDifferential(20.0, 0.5, 10.0), 0.004, 1e-7),
-    (ThreeParameter(20.0, 0.5, 10.0), 0.004, 2e-4),
+    (ThreeParameter(20.0, 0.5, 10.0, scheme="lee-rogers"), 0.004, 2e-4),
     (ThreeParameter(20.0, 0.5, 10.0, scheme="linear"), 0.004, 2e-4),
     (PronyDifferential(20.0, [0.3, 0.2], [2.0, 40.0]), 0.002, 1e-7),   # lam d = 0.08: measured 6e-8
 ])
@@ -96,7 +96,8 @@ def test_W_non_increasing_and_budget_closes(material, d, tol):
 
 def test_integral_law_budget_error_is_second_order():
     def budget(d):
-        model = StringModel(4, ThreeParameter(20.0, 0.5, 10.0), excitation=Constant(0.2), track_dissipation=True)
+        model = StringModel(4, ThreeParameter(20.0, 0.5, 10.0, scheme="lee-rogers"), excitation=Constant(0.2),
+                            track_dissipation=True)
         res = simulate(model, [0.02], None, np.linspace(0, 2, 5), max_step=d, energy=True)
         return np.abs(res.energy + res.dissipated - res.energy[0]).max()
     ratio = budget(0.01) / budget(0.005)
@@ -165,7 +166,7 @@ def test_integral_method_converges_to_the_differential_method_at_second_order():
     tau = np.linspace(0, 2, 21)
     ref = simulate(StringModel(2, ThreeParameterDifferential(20.0, 0.5, 10.0), excitation=Constant(0.2)),
                    [0.01], None, tau, max_step=1e-3).f
-    errs = [_fig5_error(ThreeParameter(20.0, 0.5, 10.0), d, ref) for d in (0.02, 0.01, 0.005)]
+    errs = [_fig5_error(ThreeParameter(20.0, 0.5, 10.0, scheme="lee-rogers"), d, ref) for d in (0.02, 0.01, 0.005)]
     ratios = [errs[i] / errs[i + 1] for i in range(2)]
     assert all(3.5 < r < 4.5 for r in ratios), f"integral-method error ratios {ratios} (errors {errs})"
     diffs = [_fig5_error(ThreeParameterDifferential(20.0, 0.5, 10.0), d, ref) for d in (0.02, 0.01)]
@@ -177,15 +178,16 @@ def test_fig5_steps_integral_error_shrinks_with_the_step():
     tau = np.linspace(0, 2, 21)
     ref = simulate(StringModel(2, ThreeParameterDifferential(20.0, 0.5, 1000.0), excitation=Constant(0.2)),
                    [0.01], None, tau, max_step=1e-4).f
-    e_coarse = _fig5_error(ThreeParameter(20.0, 0.5, 1000.0), 0.01, ref)
-    e_fine = _fig5_error(ThreeParameter(20.0, 0.5, 1000.0), 0.001, ref)
+    e_coarse = _fig5_error(ThreeParameter(20.0, 0.5, 1000.0, scheme="lee-rogers"), 0.01, ref)
+    e_fine = _fig5_error(ThreeParameter(20.0, 0.5, 1000.0, scheme="lee-rogers"), 0.001, ref)
     assert e_fine < e_coarse / 3.0, f"error {e_coarse:.2e} at 0.01, {e_fine:.2e} at 0.001"
 
 
 def test_full_history_kernel_sum_equals_the_recursion_to_round_off():
     phi = three_parameter_relaxation(0.5, 10.0)
     tau = np.linspace(0, 1, 11)
-    fast = simulate(StringModel(3, ThreeParameter(20.0, 0.5, 10.0)), [0.02], None, tau, max_step=0.01).f
+    fast = simulate(StringModel(3, ThreeParameter(20.0, 0.5, 10.0, scheme="lee-rogers")), [0.02], None, tau,
+                    max_step=0.01).f
     full = simulate(StringModel(3, HereditaryKernel(20.0, phi)), [0.02], None, tau, max_step=0.01).f
     assert np.abs(fast - full).max() < 1e-13 * 0.02, np.abs(fast - full).max()
 

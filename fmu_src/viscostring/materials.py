@@ -141,14 +141,16 @@ class Prony(Material):
       h_i <- a_i h_i + e_new - a_i e_ref - (e_new - e_ref)(1 - a_i)/(lam_i d),
       which stays accurate when lam_i d >> 1 (stiff kernels, e.g. k3 = 1000 at d = 0.01).
 
-    Both are second order in d; h_0 = 0 (the strain jumps to e(0) at tau = 0).
+    Both are second order in d; h_0 = 0 (the strain jumps to e(0) at tau = 0). The default is
+    "linear": at the paper's k3 = 1000 it reaches 1e-6 at a step 80x larger than Lee-Rogers
+    (benchmarks/bench_solve_ivp.py); pass scheme="lee-rogers" to reproduce the paper's eq. 11.
     """
 
     name = "prony"
     order = 2
     SCHEMES = ("lee-rogers", "linear")
 
-    def __init__(self, k1: float, g, lam, scheme: str = "lee-rogers"):
+    def __init__(self, k1: float, g, lam, scheme: str = "linear"):
         super().__init__(k1)
         g = np.atleast_1d(np.asarray(g, float))
         lam = np.atleast_1d(np.asarray(lam, float))
@@ -240,7 +242,7 @@ class ThreeParameter(Prony):
 
     name = "three-parameter"
 
-    def __init__(self, k1: float, k2: float, k3: float, scheme: str = "lee-rogers"):
+    def __init__(self, k1: float, k2: float, k3: float, scheme: str = "linear"):
         nd = NondimensionalParameters(k1, k2, k3)
         super().__init__(nd.k1, [nd.k2], [nd.k3], scheme=scheme)
         self.k2, self.k3 = nd.k2, nd.k3
@@ -427,7 +429,7 @@ class HereditaryKernel(Material):
 MATERIALS = ("elastic", "three-parameter", "three-parameter-differential")
 
 
-def make_material(kind: str, nd: NondimensionalParameters, scheme: str = "lee-rogers") -> Material:
+def make_material(kind: str, nd: NondimensionalParameters, scheme: str = "linear") -> Material:
     """Build a named law from the nondimensional set.
 
     Parameters
@@ -436,8 +438,9 @@ def make_material(kind: str, nd: NondimensionalParameters, scheme: str = "lee-ro
         Which law.
     nd : NondimensionalParameters
         k1, k2, k3.
-    scheme : {"lee-rogers", "linear"}
-        Hereditary step rule of the integral law (ignored by the others).
+    scheme : {"linear", "lee-rogers"}
+        Hereditary step rule of the integral law (ignored by the others); "lee-rogers" is the
+        paper's eq. 11, "linear" the more accurate product integration (default).
     """
     if kind == "elastic":
         return Elastic(nd.k1)
