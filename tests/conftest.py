@@ -34,3 +34,21 @@ def build_string_fmu(tmp_path_factory):
 def string_fmu(build_string_fmu) -> Path:
     """The default build (4 modes)."""
     return build_string_fmu(4)
+
+
+@pytest.fixture(scope="session")
+def drive_fmu(tmp_path_factory) -> Path:
+    """A BeltDrive FMU built for this session (``build_fmu.py --model BeltDrive``)."""
+    out = tmp_path_factory.mktemp("drive_fmu") / "BeltDrive.fmu"
+    proc = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--model", "BeltDrive",
+                           "--output", str(out)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, f"build_fmu.py --model BeltDrive failed:\n{proc.stderr}"
+    return out
+
+
+@pytest.fixture(scope="session")
+def belt_ssp(tmp_path_factory, string_fmu, drive_fmu) -> Path:
+    """The belt-drive system (drive + tight and slack span) as an SSP archive, written by the same
+    function build_fmu.py uses for models/belt_drive.ssp."""
+    from viscostring.belt_study import write_belt_ssp
+    return write_belt_ssp(tmp_path_factory.mktemp("ssp") / "belt_drive.ssp", string_fmu, drive_fmu)

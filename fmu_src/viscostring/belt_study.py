@@ -142,9 +142,6 @@ class BeltStudyConfig:
         check_positive("step", self.step)
         check_range("window", self.window, 0.0, 1.0, low_open=True)
         check_positive("block", self.block)
-        if self.block * 4 > self.t_end:
-            raise ValueError(f"block = {self.block!r} s must be at most t_end/4 = {self.t_end / 4!r} s "
-                             f"(the growth fit needs several blocks)")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -295,7 +292,10 @@ MIN_FIT_BLOCKS = 3
 def growth_rate(t: np.ndarray, x: np.ndarray, block: float) -> float:
     """Exponential growth rate [1/s] of the envelope of x: least-squares slope of ln(block peak)
     over the growing phase (all blocks if the envelope never exceeds GROWTH_PHASE of its peak
-    after the start). Near zero or negative outside instability bands."""
+    after the start). Near zero or negative outside instability bands; NaN for a record shorter
+    than MIN_FIT_BLOCKS blocks."""
+    if (t[-1] - t[0]) < MIN_FIT_BLOCKS * block:
+        return math.nan   # too short a record for a fit
     tc, env = envelope(t, x, block)
     env = np.maximum(env, np.finfo(float).tiny)
     above = np.nonzero(env >= GROWTH_PHASE * env.max())[0]
