@@ -1,0 +1,157 @@
+"""Run a Case with the core solver or through the ViscoelasticString FMU (fmpy), and write the
+results as CSV and PNG. Orchestration and I/O only: the physics is in the core modules."""
+
+from __future__ import annotations
+
+import csv
+import math
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .case import Case
+from .integrate import CONVERGENCE_THRESHOLD, Stepper
+
+ENGINES = ("fmu", "core")
+
+
+@dataclass
+class RunResult:
+    """Time series of one run.
+
+    Attributes
+    ----------
+    t : ndarray, shape (K,)
+        Time [s].
+    f : ndarray, shape (K, N)
+        Nondimensional modal amplitudes.
+    w_mid : ndarray, shape (K,)
+        Midspan displacement [m].
+    top_energy_fraction : ndarray, shape (K,)
+        Convergence indicator.
+    engine : str
+        "core" or "fmu".
+    """
+
+    t: np.ndarray
+    f: np.ndarray
+    w_mid: np.ndarray
+    top_energy_fraction: np.ndarray
+    engine: str
+
+    @property
+    def converged(self) -> bool:
+        frac = self.top_energy_fraction
+        return not (np.any(np.isfinite(frac)) and np.nanmax(frac) > CONVERGENCE_THRESHOLD)
+
+
+def run_core(case: Case, progress: Callable[[int, int], None] | None = None) -> RunResult:
+    """Integrate the case with the core solver (continuous speed and tension programme)."""
+    p = case.physical()
+    model = case.model()
+    st = Stepper(model, case.f0, case.df0)
+    t = case.times()
+    N = case.modes
+    f = np.empty((t.size, N))
+    frac = np.empty(t.size)
+    mid = np.sin(np.arange(1, N + 1) * np.pi / 2)
+    for k, tk in enumerate(t):
+        st.advance_to(p.tau(tk))
+        f[k] = st.y[:N]
+        frac[k] = st.top_energy_fraction()
+        if progress is not None:
+            progress(k + 1, t.size)
+    return RunResult(t, f, p.L * (f @ mid), frac, "core")
+
+
+def input_signals(case: Case) -> np.ndarray:
+    """Structured input array (time, speed, acceleration, tension) for fmpy.simulate_fmu,
+    sampled at the communication points."""
+    t = case.times()
+    sig = np.zeros(t.size, dtype=[("time", float), ("speed", float), ("acceleration", float), ("tension", float)])
+    sig["time"] = t
+    sig["speed"] = case.speed_at(t)
+    sig["acceleration"] = case.acceleration_at(t)
+    sig["tension"] = case.tension_at(t)
+    return sig
+
+
+def fmu_mode_count(fmu_path) -> int:
+    """Mode count N of a built ViscoelasticString FMU (number of f[n] outputs)."""
+    from fmpy import read_model_description
+    md = read_model_description(str(fmu_path))
+    return sum(1 for v in md.modelVariables if v.name.startswith("f[") and v.causality == "output")
+
+
+def run_fmu(case: Case, fmu_path, progress: Callable[[int, int], None] | None = None) -> RunResult:
+    """Run the case through a built ViscoelasticString FMU with fmpy.simulate_fmu (co-simulation,
+    communication step = case.output_interval, inputs held over each step)."""
+    from fmpy import simulate_fmu
+    n_fmu = fmu_mode_count(fmu_path)
+    if n_fmu != case.modes:
+        raise ValueError(f"modes = {case.modes} but the FMU {str(fmu_path)!r} was built with {n_fmu} modes "
+                         f"(rebuild with: python build_fmu.py --modes {case.modes})")
+    t = case.times()
+    names = [f"f[{i + 1}]" for i in range(case.modes)] + ["w_mid", "top_energy_fraction"]
+    total = t.size
+    step_cb = None
+    if progress is not None:
+        def step_cb(time, recorder):
+            progress(min(total, int(round(time / case.output_interval)) + 1), total)
+            return True
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        res = simulate_fmu(str(fmu_path), start_values=case.fmu_start_values(), input=input_signals(case),
+                           output=names, stop_time=float(t[-1]), output_interval=case.output_interval,
+                           step_finished=step_cb)
+    if res["time"].size < t.size or not math.isclose(res["time"][-1], t[-1], rel_tol=1e-9, abs_tol=1e-12):
+        raise RuntimeError(f"the FMU stopped early at t = {res['time'][-1]:.6g} s of {t[-1]:.6g} s "
+                           f"(a step failed; run with the core engine or see the FMU log)")
+    f = np.column_stack([res[n] for n in names[:case.modes]])
+    return RunResult(res["time"], f, res["w_mid"], res["top_energy_fraction"], "fmu")
+
+
+def write_csv(result: RunResult, path) -> Path:
+    """CSV with columns t_s, f1..fN, w_mid_m, top_energy_fraction."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    N = result.f.shape[1]
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["t_s"] + [f"f{i + 1}" for i in range(N)] + ["w_mid_m", "top_energy_fraction"])
+        for k in range(result.t.size):
+            w.writerow([f"{result.t[k]:.9g}"] + [f"{v:.10g}" for v in result.f[k]]
+                       + [f"{result.w_mid[k]:.10g}", f"{result.top_energy_fraction[k]:.4g}"])
+    return path
+
+
+def plot_amplitudes(result: RunResult, case: Case, path) -> Path:
+    """PNG of the modal amplitudes against time, one panel per mode (up to 4) and midspan."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    n_panels = min(4, result.f.shape[1])
+    fig, axes = plt.subplots(n_panels + 1, 1, figsize=(8, 1.8 * (n_panels + 1)), sharex=True)
+    t_ms = 1e3 * result.t
+    for i in range(n_panels):
+        axes[i].plot(t_ms, result.f[:, i], lw=1)
+        axes[i].set_ylabel(f"f{i + 1}")
+        axes[i].grid(alpha=0.3)
+    axes[-1].plot(t_ms, 1e3 * result.w_mid, lw=1, color="k")
+    axes[-1].set_ylabel("w(L/2) [mm]")
+    axes[-1].set_xlabel("t [ms]")
+    axes[-1].grid(alpha=0.3)
+    p = case.physical().to_nondimensional()
+    status = "converged in N" if result.converged else "NOT converged in N (top-mode energy above threshold)"
+    axes[0].set_title(f"{case.material}, {case.strain} strain, N = {case.modes} ({result.engine} engine), "
+                      f"k1 = {p.k1:.3g}, k2 = {p.k2:.3g}, k3 = {p.k3:.4g}\n"
+                      f"speed {case.speed:.4g} m/s, tension {case.tension:.4g} N; {status}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
