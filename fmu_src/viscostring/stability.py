@@ -48,8 +48,9 @@ from .parameters import check_finite, check_mode_count, check_nonnegative, check
 MAGNUS_STEP_NORM = 2.0
 
 #: At least this many Magnus steps per cycle of the fastest excitation component (the generator
-#: varies as sin(Omega tau); a sixth-order rule on 3 Gauss nodes resolves a cycle well with 8).
-MIN_STEPS_PER_CYCLE = 8
+#: varies as sin(Omega tau)). It decides the step for few modes: at 8 a Mathieu tongue edge was
+#: off by 1e-7 relative, at 16 by < 1e-9 (tests/test_stability.py, zero-speed Mathieu limit).
+MIN_STEPS_PER_CYCLE = 16
 
 #: Scaling threshold of the batched matrix exponential: X / 2^s has ||.||_1 <= 1, where the
 #: degree-19 Taylor polynomial has truncation error <= e / 20! ~ 1e-18, below round-off (a Magnus
@@ -783,6 +784,140 @@ def tension_tongue_theory(n: int, b0: float, nu: float) -> Tongue:
     coupling = n * math.pi if b0 == 0.0 else abs(math.sin(n * math.pi * b0)) / abs(b0)
     return Tongue(centre=2.0 * n * math.pi * (1.0 - b0 ** 2), half_width=nu * coupling / 2.0,
                   growth_rate=nu * coupling / 4.0)
+
+
+def _travelling_overlap(k: np.ndarray, j: np.ndarray, c: float) -> np.ndarray:
+    """D_kj = int_0^1 conj(phi_k) phi_j'' dx for phi_k = sin(k pi x) exp(i k pi c x), k, j != 0.
+
+    phi_k' = k pi [(1+c)/2 e^{i k pi (c+1) x} + (1-c)/2 e^{i k pi (c-1) x}], and D_kj =
+    -int conj(phi_k') phi_j' (the phi vanish at both ends), a sum of four exponential integrals.
+    """
+    out = np.zeros(np.broadcast(k, j).shape, complex)
+    for sk, ak in ((1.0, 0.5 * (1 + c)), (-1.0, 0.5 * (1 - c))):
+        for sj, aj in ((1.0, 0.5 * (1 + c)), (-1.0, 0.5 * (1 - c))):
+            theta = np.pi * (j * (c + sj) - k * (c + sk))
+            small = np.abs(theta) < 1e-12
+            e = np.where(small, 1.0 + 0j, (np.exp(1j * theta) - 1.0) / (1j * np.where(small, 1.0, theta)))
+            out += ak * aj * e
+    return -(k * j * np.pi ** 2) * out
+
+
+def tension_tongue_ladder(n: int, b0: float, nu: float, rungs: int = 12) -> Tongue:
+    """First-order averaging of the continuum string for the principal tension tongue of mode n.
+
+    The travelling modes phi_k = sin(k pi x) exp(i k pi b0 x), omega_k = k pi (1 - b0^2), have an
+    exactly commensurate spectrum, so at Omega_f = 2 omega_n the tension term couples mode n not
+    only to itself (the sum resonance of MODEL.md 7.5, ``rungs=0``) but, through difference
+    resonances omega_{k+2n} - omega_k = Omega_f, to the whole ladder k = n (2m + 1), m in Z
+    (negative k are the complex conjugates). The averaged amplitudes obey beta' = M beta with
+
+        M_kk = -i k sigma / (2 n),   M_kj = -i omega_k nu D_kj / (2 m_k),  |j - k| = 2 n,
+
+    sigma = Omega_f - 2 omega_n, m_k = (k pi)^2 (1 - b0^2) (Wickert-Mote modal mass), D from
+    :func:`_travelling_overlap`. Returns centre, half-width (edges of max Re eig M > 0) and growth
+    at the centre, first order in nu; ``rungs`` ladder levels on each side (the result converges
+    by rungs ~ 5: b0 = 0.3 gives growth 0.98672 and half-width 1.00478 times the one-rung formula).
+    """
+    n = check_mode_count("n", n)
+    b0 = check_finite("b0", b0)
+    nu = abs(check_finite("nu", nu))
+    if not abs(b0) < 1.0:
+        raise ValueError(f"b0 must lie in (-1, 1) (subcritical), got {b0!r}")
+    rungs = int(rungs)
+    if rungs < 0:
+        raise ValueError(f"rungs must be >= 0, got {rungs!r}")
+    if b0 == 0.0 or nu == 0.0:
+        return tension_tongue_theory(n, b0, nu)         # modes decouple: the Mathieu tongue
+    ks = n * (2 * np.arange(-rungs - 1, rungs + 1) + 1)
+    kk, jj = np.meshgrid(ks, ks, indexing="ij")
+    omega = ks * np.pi * (1 - b0 ** 2)
+    mass = (ks * np.pi) ** 2 * (1 - b0 ** 2)
+    couple = np.where(np.abs(jj - kk) == 2 * n,
+                      -1j * (omega * nu / (2 * mass))[:, None] * _travelling_overlap(kk, jj, b0), 0.0)
+
+    def growth(sigma):
+        m = couple + np.diag(-1j * ks * sigma / (2 * n))
+        return float(np.linalg.eigvals(m).real.max())
+
+    g0 = growth(0.0)
+    one_rung = tension_tongue_theory(n, b0, nu)
+    # edges: bisection on growth > tiny (first order, so edges are symmetric about sigma = 0)
+    thresh = 1e-9 * max(g0, 1e-300)
+    lo, hi = 0.0, 4.0 * one_rung.half_width
+    while growth(hi) > thresh:
+        hi *= 2.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if growth(mid) > thresh else (lo, mid)
+    return Tongue(centre=one_rung.centre, half_width=0.5 * (lo + hi), growth_rate=g0)
+
+
+def round_trip_map(b0, b1, Omega0, trips: int = 2000, transient: int = 500):
+    """Exact continuum (N -> infinity) stability of the linear string under c = b0 + b1 sin(Omega0 tau), T^ = 1.
+
+    With T^ = 1 the linear operator factors, (d_t + (c+1) d_x)(d_t + (c-1) d_x) V = 0 (c depends
+    on tau only), so V = F(x - X+(tau)) + G(x - X-(tau)), X+- = int_0^tau c +- tau. A wave leaving
+    x = 0 at tau returns there, after reflections at x = 1 and x = 0, at R(tau) with
+    int_tau^t1 (1 + c) = 1 and int_t1^R (1 - c) = 1. R is the lift of a circle map (period
+    2 pi / Omega0). Where it is phase-locked (rational rotation number) pulses are compressed
+    onto the attracting orbit by R'(tau) per round trip, and the energy grows like 1 / prod R':
+    the amplitude growth rate (in the energy norm, comparable with a Floquet growth rate) is
+    -<ln R'> / (2 <R - tau>). Where it is not locked, nothing grows.
+
+    Parameters
+    ----------
+    b0, b1, Omega0 : float or array_like (broadcast), with |b0| + |b1| < 1 (subcritical always).
+    trips : int
+        Round trips averaged (after ``transient`` round trips discarded).
+
+    Returns
+    -------
+    rotation : ndarray
+        Mean round-trip time in excitation periods (integer/rational where locked).
+    growth_rate : ndarray
+        Continuum amplitude growth rate [1/tau] (~0 up to O(1/trips) where not locked).
+    """
+    b0, b1, w = (np.asarray(v, float) for v in np.broadcast_arrays(b0, b1, Omega0))
+    shape = b0.shape
+    b0, b1, w = b0.ravel(), b1.ravel(), w.ravel()
+    if np.any(np.abs(b0) + np.abs(b1) >= 1.0):
+        raise ValueError("round_trip_map needs |b0| + |b1| < 1 (subcritical at every instant)")
+    if np.any(w <= 0.0):
+        raise ValueError("Omega0 must be > 0")
+    c = lambda t: b0 + b1 * np.sin(w * t)
+    P = lambda t: b0 * t + (b1 / w) * (1.0 - np.cos(w * t))
+
+    def solve(t_from, sign):
+        # int_{t_from}^{t} (1 + sign c) = 1 by Newton from the constant-speed guess (monotone, convex-safe)
+        target = t_from + sign * P(t_from) + 1.0
+        t = t_from + 1.0 / (1.0 + sign * b0)
+        for _ in range(50):
+            g = t + sign * P(t) - target
+            t_new = t - g / (1.0 + sign * c(t))
+            if np.all(np.abs(t_new - t) <= 1e-14 * np.maximum(1.0, np.abs(t_new))):
+                t = t_new
+                break
+            t = t_new
+        return t
+
+    def trip(tau):
+        t1 = solve(tau, 1.0)
+        t2 = solve(t1, -1.0)
+        log_d = (np.log1p(c(tau)) - np.log1p(c(t1)) + np.log1p(-c(t1)) - np.log1p(-c(t2)))
+        return t2, log_d
+
+    tau = np.zeros_like(b0)
+    for _ in range(int(transient)):
+        tau, _ = trip(tau)
+    start = tau.copy()
+    total = np.zeros_like(b0)
+    for _ in range(int(trips)):
+        tau, log_d = trip(tau)
+        total += log_d
+    span = tau - start
+    rotation = span / trips / (2 * np.pi / w)
+    growth = -total / (2.0 * span)
+    return rotation.reshape(shape), growth.reshape(shape)
 
 
 def tongue_edges(n_modes: int, vary: str, inside: float, scan_width: float, *, fixed: dict,
