@@ -1,0 +1,125 @@
+"""The command-line tool as a user runs it: subcommands on small cases, exit codes, messages, files."""
+
+import csv
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from viscostring.case import Case, case_to_toml, load_case
+from viscostring.readme import render
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = ["--duration", "0.005", "--output-interval", "0.0005", "--quiet"]
+
+
+def run_cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "viscostring.cli", *map(str, args)], capture_output=True,
+                          text=True, cwd=cwd, timeout=600)
+
+
+def read_csv(path):
+    with open(path) as fh:
+        rows = list(csv.reader(fh))
+    return rows[0], np.array(rows[1:], dtype=float)
+
+
+def test_help_explains_every_simulate_option_with_units():
+    out = run_cli("simulate", "--help").stdout
+    for option, unit in (("--speed", "[m/s]"), ("--tension", "[N]"), ("--duration", "[s]"),
+                         ("--eta2", "[Pa s]"), ("--output-interval", "[s]"), ("--L", "[m]")):
+        assert option in out and unit in out, f"{option} / {unit} missing from --help"
+    top = run_cli("--help")
+    assert top.returncode == 0 and "simulate" in top.stdout and "build" in top.stdout
+
+
+def test_simulate_core_writes_csv_and_png(tmp_path):
+    proc = run_cli("simulate", "--engine", "core", "--modes", "3", *SMALL, "--out", tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    header, data = read_csv(tmp_path / "simulate.csv")
+    assert header == ["t_s", "f1", "f2", "f3", "w_mid_m", "top_energy_fraction"]
+    assert data.shape == (11, 6) and data[0, 1] == pytest.approx(0.01)
+    assert data[-1, 0] == pytest.approx(0.005)
+    import matplotlib.image
+    img = matplotlib.image.imread(tmp_path / "simulate.png")
+    assert img.shape[0] > 100 and img.shape[1] > 100
+
+
+def test_simulate_through_the_fmu_matches_the_core(tmp_path, string_fmu):
+    """Constant speed and tension: the FMU's held inputs are exact, so both engines step the same
+    equations on the same internal grid."""
+    fmu = run_cli("simulate", "--engine", "fmu", "--fmu", string_fmu, *SMALL, "--out", tmp_path, "--name", "fmu")
+    core = run_cli("simulate", "--engine", "core", *SMALL, "--out", tmp_path, "--name", "core")
+    assert fmu.returncode == 0 and core.returncode == 0, fmu.stderr + core.stderr
+    _, a = read_csv(tmp_path / "fmu.csv")
+    _, b = read_csv(tmp_path / "core.csv")
+    assert np.abs(a[:, 1:6] - b[:, 1:6]).max() < 1e-12
+
+
+def test_case_file_round_trip_and_override(tmp_path):
+    case = Case(modes=3, speed=10.0, f0=[0.002, 0.001], tension_amplitude=5.0, tension_frequency=50.0)
+    path = tmp_path / "case.toml"
+    path.write_text(case_to_toml(case))
+    back = load_case(path, speed=12.0)
+    assert back.modes == 3 and back.f0 == [0.002, 0.001] and back.speed == 12.0
+    assert back.tension_amplitude == 5.0
+    proc = run_cli("simulate", "--engine", "core", "--case", path, *SMALL, "--out", tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    header, _ = read_csv(tmp_path / "simulate.csv")
+    assert header[1:4] == ["f1", "f2", "f3"]
+
+
+def test_readme_case_file_example_is_valid(tmp_path):
+    text = (ROOT / "README.md").read_text()
+    block = re.search(r"```toml\n(.*?)```", text, re.S).group(1)
+    path = tmp_path / "readme_case.toml"
+    path.write_text(block)
+    case = load_case(path)
+    nd = case.physical().to_nondimensional()
+    # the belt values of SCENARIO.md: EA = 1.2e5 N, k2 = 0.1, relaxation time 1.6 ms
+    assert case.E1 * case.A == pytest.approx(1.2e5) and nd.k2 == pytest.approx(0.1)
+    assert case.eta2 / (case.E1 + case.E2) == pytest.approx(1.6e-3)
+
+
+def test_readme_fmu_table_is_generated_from_the_fmu_table():
+    text = (ROOT / "README.md").read_text()
+    assert render(text) == text, "README FMU table is stale: run python -m viscostring.readme README.md"
+
+
+@pytest.mark.parametrize("args, message", [
+    (["simulate", "--modes", "0"], "modes must be an integer in [1, "),
+    (["simulate", "--tension", "-5"], "tension must be > 0"),
+    (["simulate", "--material", "steel"], "material must be one of"),
+    (["simulate", "--duration", "nan"], "duration must be a finite real number"),
+    (["simulate", "--case", "/nonexistent/case.toml"], "does not exist"),
+    (["simulate", "--engine", "fmu", "--fmu", "/nonexistent.fmu"], "does not exist"),
+])
+def test_bad_values_give_one_line_and_exit_1(args, message):
+    engine = [] if "--engine" in args else ["--engine", "core"]
+    proc = run_cli(args[0], *SMALL, *engine, *args[1:])      # the options under test come last and win
+    assert proc.returncode == 1, (proc.returncode, proc.stderr)
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("args", [["simulate", "--modes", "four"], ["simulate", "--no-such"], ["frobnicate"], []])
+def test_bad_options_give_one_line_and_exit_2(args):
+    proc = run_cli(*args)
+    assert proc.returncode == 2, (proc.returncode, proc.stderr)
+    assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+
+
+def test_bad_case_file_key_is_named(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text("[excitation]\nspeeed = 3.0\n")
+    proc = run_cli("simulate", "--engine", "core", "--case", path, *SMALL)
+    assert proc.returncode == 1 and "excitation.speeed is unknown" in proc.stderr, proc.stderr
+
+
+def test_simulate_warns_of_supercritical_speed(tmp_path):
+    proc = run_cli("simulate", "--engine", "core", "--speed", "120", *SMALL, "--out", tmp_path)
+    assert "critical speed" in proc.stderr, proc.stderr
