@@ -297,3 +297,35 @@ def test_etdrk4_is_fourth_order_and_free_of_the_stiff_step_limit():
     assert err_stiff < 2e-5, f"ETDRK4 at k3 d = 40: error {err_stiff:.2e}"
     with pytest.raises(NonFiniteStateError):
         run(1000.0, 0.004, "rk4")
+
+
+# -- every law, both strain measures ------------------------------------------------------------
+LAW_REGISTRY = {
+    "elastic": lambda: Elastic(20.0),
+    "three-parameter lee-rogers": lambda: ThreeParameter(20.0, 0.5, 10.0, scheme="lee-rogers"),
+    "three-parameter linear": lambda: ThreeParameter(20.0, 0.5, 10.0, scheme="linear"),
+    "prony": lambda: Prony(20.0, [0.3, 0.2], [2.0, 40.0]),
+    "three-parameter differential": lambda: ThreeParameterDifferential(20.0, 0.5, 10.0),
+    "prony differential": lambda: PronyDifferential(20.0, [0.3, 0.2], [2.0, 40.0]),
+    "kernel": lambda: HereditaryKernel(20.0, three_parameter_relaxation(0.5, 10.0)),
+}
+
+
+@pytest.mark.parametrize("strain", ["local", "averaged"])
+@pytest.mark.parametrize("law", sorted(LAW_REGISTRY))
+def test_every_law_with_either_strain(law, strain):
+    """Each law: (1) at tiny amplitude the motion is the linear string's (viscoelasticity acts
+    through the nonlinear terms only): f1 follows cos(pi tau) to 1e-6 relative at c = 0;
+    (2) W never increases (the kernel law has no finite internal state: checked against the
+    three-parameter recursion instead, which it must equal)."""
+    tau = np.linspace(0, 2, 21)
+    tiny = simulate(StringModel(4, LAW_REGISTRY[law](), strain=strain), [1e-5], None, tau, max_step=0.005)
+    assert np.abs(tiny.f[:, 0] / 1e-5 - np.cos(np.pi * tau)).max() < 1e-6, law
+    model = StringModel(4, LAW_REGISTRY[law](), strain=strain, excitation=Constant(0.2))
+    res = simulate(model, [0.01, 0.002], None, tau, max_step=0.005, energy=True, warn=False)
+    if law == "kernel":
+        twin = simulate(StringModel(4, LAW_REGISTRY["three-parameter lee-rogers"](), strain=strain,
+                                    excitation=Constant(0.2)), [0.01, 0.002], None, tau, max_step=0.005, warn=False)
+        assert np.abs(res.f - twin.f).max() < 1e-14
+    else:
+        assert np.all(np.diff(res.energy) <= 1e-7 * res.energy[0]), f"{law}/{strain}: W increased"
