@@ -85,12 +85,19 @@ class ViscoelasticString(TableSlave):
 
     def step(self, current_time: float, step_size: float) -> None:
         phys, st = self._phys, self._stepper
-        speed, tension = self.value("speed"), self.value("tension")
+        speed, acceleration, tension = (self.value(n) for n in ("speed", "acceleration", "tension"))
         c = phys.speed_to_c(speed)
-        dc = phys.acceleration_to_dc(self.value("acceleration"))
+        dc = phys.acceleration_to_dc(acceleration)
+        t_hat = phys.tension_ratio(tension)
+        if not (math.isfinite(c) and math.isfinite(dc) and 0.0 < t_hat < math.inf):
+            # the inputs passed their range checks; only an overflow of the scaling gets here
+            raise StepRejected(f"speed = {speed!r} m/s, acceleration = {acceleration!r} m/s2, "
+                               f"tension = {tension!r} N overflow in nondimensional form "
+                               f"(c = {c!r}, dc/dtau = {dc!r}, T/T0 = {t_hat!r})")
         tau_end = max(st.tau, phys.tau(current_time + step_size))
-        self._held.set(c, dc, phys.tension_ratio(tension), st.tau)
-        self._check_supercritical(speed, speed + self.value("acceleration") * step_size, tension)
+        # MODEL.md 8: v = v_k + a_k (t - t_k) and T = T_k held over the step
+        self._held.set_state((c, dc, t_hat, st.tau))
+        self._check_supercritical(speed, speed + acceleration * step_size, tension)
         try:
             with np.errstate(all="ignore"):   # overflow is reported as a non-finite state below
                 st.advance_to(tau_end)

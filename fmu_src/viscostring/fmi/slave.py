@@ -86,10 +86,14 @@ class TableSlave(Fmi2Slave):
         self._param_refs = frozenset(s.value_reference for s in self.scalars
                                      if s.variable.causality == "parameter")
         self._param_order = sorted(self._param_refs)
-        self._outputs_by_base: dict[str, list[int]] = {}
+        # outputs as (base name, first vr, end vr): an array's elements are contiguous
+        spans: dict[str, list[int]] = {}
         for s in self.scalars:
             if s.variable.causality == "output":
-                self._outputs_by_base.setdefault(s.variable.name, []).append(s.value_reference)
+                spans.setdefault(s.variable.name, []).append(s.value_reference)
+        self._output_spans = [(base, refs[0], refs[-1] + 1, s_var.is_array)
+                              for base, refs in spans.items()
+                              for s_var in [next(v for v in info.variables if v.name == base)]]
         self.time = 0.0
         self.phase = INSTANTIATED
         self._built_with = None        # parameter values the solver was built from
@@ -275,15 +279,16 @@ class TableSlave(Fmi2Slave):
             ok = self._ensure_built()   # initial unknowns from the current parameters
         else:
             ok = self._failure is None and self._built_with is not None
-        values = self.outputs() if ok else {}
-        for base, refs in self._outputs_by_base.items():
-            v = values.get(base, _NAN)
-            if len(refs) == 1 and np.ndim(v) == 0:
-                self.values[refs[0]] = float(v)
+        computed = self.outputs() if ok else {}
+        values = self.values
+        for base, lo, hi, is_array in self._output_spans:
+            v = computed.get(base, _NAN)
+            if not is_array:
+                values[lo] = float(v)
+            elif np.ndim(v) == 0:
+                values[lo:hi] = [float(v)] * (hi - lo)
             else:
-                arr = np.broadcast_to(np.asarray(v, float), (len(refs),))
-                for vr, x in zip(refs, arr.tolist()):
-                    self.values[vr] = x
+                values[lo:hi] = np.asarray(v, float).tolist()
 
     def _get(self, vrs, allowed: frozenset, kind: str, cast, fallback):
         try:

@@ -72,8 +72,8 @@ VARIABLES = (
            "time tau = c2 t / L and the nondimensional material.", minimum=0.0, min_open=True),
     Variable("material", "Integer", "parameter", "fixed",
              "Constitutive law: 0 elastic (sigma = E1 e), 1 three-parameter solid as an "
-             "integral (Boltzmann) law with the Lee-Rogers recursion, 2 the same solid in "
-             "differential form.", start=1, initial="exact", minimum=0, maximum=2,
+             "integral (Boltzmann) law, its hereditary integral updated by an exact O(1) "
+             "recursion per step, 2 the same solid in differential (internal-variable) form.", start=1, initial="exact", minimum=0, maximum=2,
              choices=((0, "elastic"), (1, "three-parameter integral law"),
                       (2, "three-parameter differential law"))),
     Variable("strain", "Integer", "parameter", "fixed",

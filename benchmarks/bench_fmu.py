@@ -1,0 +1,247 @@
+"""Per-doStep wall time of the ViscoelasticString FMU against an empty pythonfmu FMU (the floor).
+
+Setup (issue "FMI 2.0 co-simulation FMU", benchmark): communication step 1e-4 s, default
+parameters (Fig. 4 material k1 = 20, k2 = 0.5, k3 = 1000, f1(0) = 0.01, at rest, T = T0), N = 4,
+8, 16, internal error about 1e-6. The internal error is the relative max-norm error of f over a
+calibration run (CALIBRATION_STEPS communication steps from t = 0, which includes the initial
+relaxation layer) against a converged reference (the differential form of the same law at a
+much smaller step, MODEL.md 4: both forms converge to the same solution). The automatic step
+(max_step = 0) is used when its error is within half a decade of the target; otherwise max_step
+is halved until the error is below the target.
+
+Both FMUs are built into a temporary folder in subprocesses and driven in this process through
+fmpy's FMU2Slave (loggingOn off, as in a production run), so the floor contains the same ctypes,
+wrapper and Python-call overhead. Reported: the floor, the FMU's doStep, their ratio, a full
+master step (set 3 inputs, doStep, get all outputs), the core solver's own time for the same
+advance, and the adapter's overhead (doStep - floor - core).
+
+Run:  python benchmarks/bench_fmu.py                 (about a minute)
+      python benchmarks/bench_fmu.py --steps 500 --repeats 3   (quicker, noisier)
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+H = 1e-4                      # communication step [s]
+TARGET_ERROR = 1e-6           # the issue's "internal error about 1e-6"
+#: "About": the automatic step is kept if its error is within half a decade of the target.
+TARGET_BAND = 10 ** 0.5
+CALIBRATION_STEPS = 200       # 0.02 s = 2 tau: the initial layer and a fifth of a period
+REFERENCE_DIVISOR = 16        # reference step = automatic step / this, differential law
+MAX_HALVINGS = 8              # give up looking for the target step below automatic / 2^8
+MODES = (4, 8, 16)
+
+_EMPTY_SLAVE = textwrap.dedent('''
+    """The platform floor: a pythonfmu slave with no variables whose doStep does nothing."""
+    from pythonfmu import Fmi2Slave
+
+
+    class EmptyFloor(Fmi2Slave):
+        def do_step(self, current_time, step_size):
+            return True
+''')
+
+
+def build(folder: Path) -> tuple[Path, dict[int, Path]]:
+    """Build the floor FMU and one string FMU per mode count (each in its own subprocess)."""
+    script = folder / "viscostring_bench_empty_slave.py"
+    script.write_text(_EMPTY_SLAVE)
+    subprocess.run([sys.executable, "-c", "import sys; from pythonfmu.builder import FmuBuilder; "
+                    "FmuBuilder.build_FMU(sys.argv[1], dest=sys.argv[2])", str(script), str(folder)],
+                   check=True, capture_output=True)
+    strings = {}
+    for n in MODES:
+        out = folder / f"ViscoelasticString_N{n}.fmu"
+        subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--modes", str(n), "--output",
+                        str(out)], check=True, capture_output=True)
+        strings[n] = out
+    return folder / "EmptyFloor.fmu", strings
+
+
+# -- internal error of the core at a given max_step ------------------------------------------------
+def core_run(n: int, material: str, max_step_tau: float | None, steps: int):
+    """f at each communication point, the stepper (for its step count) and the wall time."""
+    from viscostring.excitation import Held
+    from viscostring.fmi.string_table import STRING_FMU
+    from viscostring.integrate import Stepper
+    from viscostring.materials import make_material
+    from viscostring.model import StringModel
+    from viscostring.parameters import fig4_physical
+
+    phys = fig4_physical()
+    held = Held()
+    model = StringModel(n, make_material(material, phys.to_nondimensional()), excitation=held)
+    f0 = next(v for v in STRING_FMU.variables if v.name == "f0").start
+    st = Stepper(model, [f0(i) for i in range(1, n + 1)], tau0=0.0, max_step=max_step_tau)
+    rows = np.empty((steps, n))
+    t0 = time.perf_counter()
+    for k in range(steps):
+        held.set(0.0, 0.0, 1.0, st.tau)
+        st.advance_to(phys.tau((k + 1) * H))
+        rows[k] = st.f
+    return rows, st, time.perf_counter() - t0
+
+
+def _fig4():
+    from viscostring.parameters import fig4_physical
+    return fig4_physical()
+
+
+def automatic_step(n: int, material: str) -> float:
+    from viscostring.integrate import default_max_step
+    _, st, _ = core_run(n, material, None, 1)
+    return default_max_step(st.model)
+
+
+def calibrate(n: int) -> dict:
+    """max_step [s] for the default (integral) law meeting TARGET_ERROR, and its error."""
+    from viscostring.parameters import fig4_physical
+    ts = fig4_physical().time_scale
+    d_auto = automatic_step(n, "three-parameter")
+    d_ref = min(d_auto, automatic_step(n, "three-parameter-differential")) / REFERENCE_DIVISOR
+    ref, _, _ = core_run(n, "three-parameter-differential", d_ref, CALIBRATION_STEPS)
+    ref2, _, _ = core_run(n, "three-parameter-differential", d_ref / 2, CALIBRATION_STEPS)
+    scale = np.abs(ref2).max()
+    ref_error = np.abs(ref - ref2).max() / scale
+    auto_error = None
+    for j in range(MAX_HALVINGS + 1):
+        d = None if j == 0 else d_auto / 2 ** j * (1 - 1e-12)
+        f, st, _ = core_run(n, "three-parameter", d, CALIBRATION_STEPS)
+        err = np.abs(f - ref2).max() / scale
+        auto_error = err if j == 0 else auto_error
+        if err <= TARGET_ERROR * (TARGET_BAND if j == 0 else 1.0):
+            break
+    return {"max_step_s": 0.0 if j == 0 else d * ts, "halvings": j, "error": err,
+            "auto_error": auto_error, "reference_error": ref_error,
+            "substeps": st.n_steps / CALIBRATION_STEPS}
+
+
+# -- timing through fmpy ------------------------------------------------------------------------------
+def open_fmu(path: Path, start_values: dict):
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    md = read_model_description(str(path), validate=False)   # the floor has no variables at all
+    unzip = extract(str(path))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName="bench")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    for name, value in start_values.items():
+        fmu.setReal([vr[name]], [value])
+    fmu.exitInitializationMode()
+    return fmu, vr, md
+
+
+class FmuRunner:
+    """Steps one FMU instance through fmpy; ``round(steps)`` returns the mean wall time [s]."""
+
+    def __init__(self, path: Path, start_values=None, master=False):
+        self.fmu, vr, md = open_fmu(path, start_values or {})
+        self.inputs = [vr[n] for n in ("speed", "acceleration", "tension") if n in vr]
+        self.values = [0.0, 0.0, 100.0][:len(self.inputs)]
+        self.outputs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
+        self.master = master
+        self.k = 0
+
+    def round(self, steps: int) -> float:
+        do_step, set_real, get_real = self.fmu.doStep, self.fmu.setReal, self.fmu.getReal
+        inputs, values, outputs, k = self.inputs, self.values, self.outputs, self.k
+        t0 = time.perf_counter()
+        if self.master:
+            for k in range(k, k + steps):
+                set_real(inputs, values)
+                do_step(k * H, H)
+                get_real(outputs)
+        else:
+            for k in range(k, k + steps):
+                do_step(k * H, H)
+        wall = time.perf_counter() - t0
+        self.k = k + 1
+        return wall / steps
+
+    def close(self):
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+
+
+class CoreRunner:
+    """The core alone, stepped like the FMU (held inputs, advance to each communication point)."""
+
+    def __init__(self, n: int, max_step_tau: float | None):
+        _, self.st, _ = core_run(n, "three-parameter", max_step_tau, 1)
+        self.held, self.phys = self.st.model.excitation, _fig4()
+        self.k = 1
+
+    def round(self, steps: int) -> float:
+        st, held, tau = self.st, self.held, self.phys.tau
+        t0 = time.perf_counter()
+        for k in range(self.k, self.k + steps):
+            held.set(0.0, 0.0, 1.0, st.tau)
+            st.advance_to(tau((k + 1) * H))
+        self.k += steps
+        return (time.perf_counter() - t0) / steps
+
+    def close(self):
+        pass
+
+
+def best_interleaved(runners, steps: int, repeats: int) -> list[float]:
+    """Best mean time per step of each runner; rounds interleaved so that load changes on the
+    shared machine hit all of them alike. The first round only warms up."""
+    best = [math.inf] * len(runners)
+    for rep in range(repeats + 1):
+        for i, runner in enumerate(runners):
+            wall = runner.round(steps)
+            if rep:
+                best[i] = min(best[i], wall)
+    for runner in runners:
+        runner.close()
+    return best
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--steps", type=int, default=2000, help="doSteps per timed round (default 2000)")
+    p.add_argument("--repeats", type=int, default=5, help="timed rounds, best kept (default 5)")
+    args = p.parse_args(argv)
+    sys.path.insert(0, str(ROOT / "fmu_src"))
+    with tempfile.TemporaryDirectory(prefix="bench_fmu_") as tmp:
+        floor_fmu, string_fmus = build(Path(tmp))
+        print(f"communication step {H:g} s, default parameters, {args.steps} doSteps x "
+              f"{args.repeats} rounds (best, interleaved), target internal error {TARGET_ERROR:g}")
+        print(f"{'N':>3} {'max_step [s]':>13} {'sub/step':>8} {'error':>9} {'floor [us]':>10} "
+              f"{'doStep [us]':>11} {'x floor':>8} {'master [us]':>11} {'core [us]':>9} "
+              f"{'adapter [us]':>12}")
+        for n in MODES:
+            cal = calibrate(n)
+            start = {"max_step": cal["max_step_s"]} if cal["max_step_s"] else {}
+            d = None if not cal["max_step_s"] else _fig4().tau(cal["max_step_s"])
+            floor, fmu_t, master_t, core_t = best_interleaved(
+                [FmuRunner(floor_fmu), FmuRunner(string_fmus[n], start),
+                 FmuRunner(string_fmus[n], start, master=True), CoreRunner(n, d)],
+                args.steps, args.repeats)
+            print(f"{n:3d} {cal['max_step_s']:13.4g} {cal['substeps']:8.2f} {cal['error']:9.2e} "
+                  f"{1e6 * floor:10.2f} {1e6 * fmu_t:11.1f} {fmu_t / floor:8.1f} "
+                  f"{1e6 * master_t:11.1f} {1e6 * core_t:9.1f} {1e6 * (fmu_t - floor - core_t):12.1f}",
+                  flush=True)
+        print("max_step 0 = automatic; error: relative max-norm error of f over "
+              f"{CALIBRATION_STEPS} steps (reference self-error "
+              f"{cal['reference_error']:.1e} at N = {MODES[-1]})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
