@@ -127,3 +127,23 @@ def test_foreign_or_corrupt_state_is_refused(string_fmu, build_string_fmu):
             assert np.all(np.isnan(s.outputs())), "outputs after a failed restore must be NaN"
         finally:
             s.close()
+
+
+def test_reset_returns_to_a_fresh_instance(string_fmu):
+    fresh = Session(string_fmu, parameters=PARAMS)
+    try:
+        expected = run(fresh, 0, 10)
+    finally:
+        fresh.close()
+    s = Session(string_fmu, parameters={"L": -1.0})   # a failed instance, then reset
+    try:
+        s.fmu.reset()
+        s.fmu.setupExperiment(startTime=0.0)
+        s.fmu.enterInitializationMode()
+        s.set(**PARAMS)
+        s.fmu.exitInitializationMode()
+        s.time = 0.0
+        again = run(s, 0, 10)
+    finally:
+        s.close()
+    assert again.tobytes() == expected.tobytes(), "a reset instance differs from a fresh one"

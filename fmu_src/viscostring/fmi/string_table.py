@@ -143,8 +143,12 @@ tearing down the instance) and log a message naming the variable, its value and 
 range; the message carries status Error for a persistent failure (bad parameters, non-finite
 state: every later step is rejected until an earlier FMU state is restored) and Discard for a
 rejected step (the master may retry with other inputs). Supercritical speed (at or above
-sqrt(T/(rho A))) is simulated and logged as a Warning. Outputs of an instance whose parameters
-are invalid are NaN.</p>
+sqrt(T/(rho A))) is simulated and logged as a Warning (the step itself returns fmi2OK). Outputs
+of an instance whose parameters are invalid, or whose state became non-finite, are NaN.</p>
+<p>Note for FMPy users: <code>simulate_fmu</code> ends a co-simulation quietly at the first
+Discard and returns the results up to that time; compare the last time in the result with the
+stop time, or pass <code>debug_logging=True</code> to see the message. Drive the FMU with
+<code>fmpy.fmi2.FMU2Slave</code> to get an exception on every failing call.</p>
 <p>The pythonfmu wrapper forwards log messages only when the instance was created with
 <b>loggingOn = true</b> (or after <code>fmi2SetDebugLogging</code>); enable it to see the
 messages. Setting a fixed parameter after initialization, or an output, is refused with an

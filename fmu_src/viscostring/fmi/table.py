@@ -18,9 +18,10 @@ TYPES = ("Real", "Integer", "Boolean")
 CAUSALITIES = ("parameter", "calculatedParameter", "input", "output", "local")
 VARIABILITIES = ("constant", "fixed", "tunable", "discrete", "continuous")
 
-#: Units a table may use, as exponents of the SI base units (FMI 2.0 <BaseUnit> attributes).
+#: Units a table may use, as exponents of the SI base units (FMI 2.0 <BaseUnit> attributes);
+#: an optional "factor" converts to the base units (value_SI = factor * value, e.g. rev/min).
 #: Names follow the Modelica convention ("m/s2", "Pa.s"); "1" marks a nondimensional quantity.
-SI_UNITS: Mapping[str, Mapping[str, int]] = {
+SI_UNITS: Mapping[str, Mapping[str, float]] = {
     "1": {},
     "s": {"s": 1},
     "1/s": {"s": -1},
@@ -42,6 +43,8 @@ SI_UNITS: Mapping[str, Mapping[str, int]] = {
     "rad": {"rad": 1},
     "rad/s": {"rad": 1, "s": -1},
     "rad/s2": {"rad": 1, "s": -2},
+    "rev/min": {"rad": 1, "s": -1, "factor": 2.0 * math.pi / 60.0},
+    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
 }
 
 

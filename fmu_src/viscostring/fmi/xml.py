@@ -97,9 +97,12 @@ def _unit_definitions(root: Element, scalars: list[Scalar]) -> None:
     units = SubElement(root, "UnitDefinitions")
     for name in used:
         unit = SubElement(units, "Unit", {"name": name})
-        exponents = SI_UNITS[name]
-        if exponents:
-            SubElement(unit, "BaseUnit", {k: str(exponents[k]) for k in _BASE_UNITS if k in exponents})
+        spec = SI_UNITS[name]
+        if spec:
+            attrib = {k: str(int(spec[k])) for k in _BASE_UNITS if k in spec}
+            if "factor" in spec:
+                attrib["factor"] = _number(float(spec["factor"]))
+            SubElement(unit, "BaseUnit", attrib)
 
 
 def _scalar_variable(s: Scalar) -> Element:
