@@ -352,6 +352,17 @@ class PeriodicSteadyState:
             "stretch": self.d_mean + (self.d_amp * e).real,
         }
 
+    def at(self, t: float) -> tuple[float, float, float, float]:
+        """(speed [m/s], acceleration [m/s2], tension_tight [N], tension_slack [N]) at scalar t
+        (the fast path of :meth:`signals` for per-stage evaluation)."""
+        p = self.p
+        e = cmath.exp(1j * self.omega * t)
+        iw = 1j * self.omega
+        su = (self.s_amp + self.u_amp) * e
+        stretch_term = self.d_mean + (self.stretch_amplitude * e).real
+        return (p.belt_speed + 0.5 * su.real, (0.5 * iw * su).real,
+                p.T_pre + p.k_tight * stretch_term, p.T_pre - p.k_slack * stretch_term)
+
     # -- summary numbers used by the resonance prediction -------------------------------------
     @property
     def stretch_amplitude(self) -> complex:

@@ -291,19 +291,22 @@ MIN_FIT_BLOCKS = 3
 
 def growth_rate(t: np.ndarray, x: np.ndarray, block: float) -> float:
     """Exponential growth rate [1/s] of the envelope of x: least-squares slope of ln(block peak)
-    over the growing phase (all blocks if the envelope never exceeds GROWTH_PHASE of its peak
-    after the start). Near zero or negative outside instability bands; NaN for a record shorter
-    than MIN_FIT_BLOCKS blocks."""
+    over the second half of the growing phase (the blocks before the envelope first reaches
+    GROWTH_PHASE of its peak; the whole record if there is no such phase). Near zero
+    or negative outside instability bands; NaN for a record shorter than MIN_FIT_BLOCKS blocks."""
     if (t[-1] - t[0]) < MIN_FIT_BLOCKS * block:
         return math.nan   # too short a record for a fit
     tc, env = envelope(t, x, block)
     env = np.maximum(env, np.finfo(float).tiny)
     above = np.nonzero(env >= GROWTH_PHASE * env.max())[0]
-    end = max(int(above[0]) + 1, MIN_FIT_BLOCKS) if above.size else env.size
-    if end <= MIN_FIT_BLOCKS and above.size and above[0] == 0:
-        end = env.size          # no growth phase: fit everything
-    end = min(end, env.size)
-    return float(np.polyfit(tc[:end], np.log(env[:end]), 1)[0])
+    end = int(above[0]) + 1 if above.size else env.size
+    if end < 2 * MIN_FIT_BLOCKS:
+        start, end = 0, env.size          # no growth phase: fit everything
+    else:
+        # Skip the first half of the growing phase: a pure-sine seed starts with equal parts of the
+        # growing and the decaying Floquet solution (envelope ~ cosh(sigma t), slope sigma tanh(sigma t)).
+        start = end // 2
+    return float(np.polyfit(tc[start:end], np.log(env[start:end]), 1)[0])
 
 
 def point_metrics(run: BeltRun) -> dict:
@@ -419,15 +422,10 @@ def monolithic_run(config: BeltStudyConfig, rpm: float, span: str, t_eval: np.nd
     cfg = config.at_rpm(rpm)
     phys = cfg.span_parameters(span)
     pss = PeriodicSteadyState(cfg.drive)
-    key = "tension_tight" if span == "tight" else "tension_slack"
-
-    def inputs(tau):
-        sig = pss.signals(np.array([phys.t(tau)]))
-        return sig
-
-    exc = Function(speed=lambda tau: phys.speed_to_c(float(inputs(tau)["speed"][0])),
-                   acceleration=lambda tau: phys.acceleration_to_dc(float(inputs(tau)["acceleration"][0])),
-                   tension=lambda tau: phys.tension_ratio(float(inputs(tau)[key][0])))
+    col = 2 if span == "tight" else 3
+    exc = Function(speed=lambda tau: phys.speed_to_c(pss.at(phys.t(tau))[0]),
+                   acceleration=lambda tau: phys.acceleration_to_dc(pss.at(phys.t(tau))[1]),
+                   tension=lambda tau: phys.tension_ratio(pss.at(phys.t(tau))[col]))
     material = make_material(MATERIAL_KINDS[cfg.span.material], phys.to_nondimensional())
     model = StringModel(n_modes, material, strain=STRAIN_KINDS[cfg.span.strain], excitation=exc)
     st = Stepper(model, [cfg.seed], tau0=0.0, max_step=None if max_step is None else phys.tau(max_step))
@@ -436,6 +434,41 @@ def monolithic_run(config: BeltStudyConfig, rpm: float, span: str, t_eval: np.nd
         st.advance_to(phys.tau(float(t)))
         out[k] = phys.L * st.f
     return out
+
+
+def floquet_growth(config: BeltStudyConfig, rpm: float, span: str = "tight", n_modes: int = 4,
+                   rtol: float = 1e-10) -> float:
+    """Largest Floquet growth rate [1/s] of the linearized span under the drive's exact periodic
+    speed, acceleration and tension (one-way): the linear Galerkin system
+    f'' + 2 c G f' + c' G f + (T^ - c^2) K f = 0 over one drive period (scipy DOP853, ``rtol``).
+
+    This is the exact linear theory of the co-simulated system (both the tension and the speed
+    fluctuation, all N modes); its band centre is what 2 f1 (1 - c^2) approximates.
+    """
+    from scipy.integrate import solve_ivp
+    from .basis import SineBasis
+
+    cfg = config.at_rpm(rpm)
+    phys = cfg.span_parameters(span)
+    pss = PeriodicSteadyState(cfg.drive)
+    col = 2 if span == "tight" else 3
+    basis = SineBasis(n_modes)
+    G, K = basis.G, np.diag(basis.K)
+    n = n_modes
+    eye = np.eye(n)
+
+    def rhs(tau, y):
+        sig = pss.at(phys.t(tau))
+        c = phys.speed_to_c(sig[0])
+        dc = phys.acceleration_to_dc(sig[1])
+        T = phys.tension_ratio(sig[col])
+        A = np.block([[np.zeros((n, n)), eye], [-(T - c * c) * K - dc * G, -2.0 * c * G]])
+        return (A @ y.reshape(2 * n, 2 * n)).ravel()
+
+    period = phys.tau(2.0 * math.pi / cfg.drive.excitation_frequency)
+    sol = solve_ivp(rhs, (0.0, period), np.eye(2 * n).ravel(), method="DOP853", rtol=rtol, atol=rtol * 1e-2)
+    mu = np.linalg.eigvals(sol.y[:, -1].reshape(2 * n, 2 * n))
+    return float(np.log(np.max(np.abs(mu))) / period / phys.time_scale)
 
 
 # -- plots and tables ---------------------------------------------------------------------------------
