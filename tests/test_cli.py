@@ -123,3 +123,15 @@ def test_bad_case_file_key_is_named(tmp_path):
 def test_simulate_warns_of_supercritical_speed(tmp_path):
     proc = run_cli("simulate", "--engine", "core", "--speed", "120", *SMALL, "--out", tmp_path)
     assert "critical speed" in proc.stderr, proc.stderr
+
+
+def test_readme_python_example_runs():
+    text = (ROOT / "README.md").read_text()
+    block = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    namespace = {}
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        exec(compile(block, "README.md", "exec"), namespace)
+    res = namespace["res"]
+    assert res.f.shape == (1001, 16) and abs(res.f[0, 0] - 0.01) < 1e-15

@@ -9,6 +9,7 @@ times, so a co-simulation master can ask for any communication point.
 
 from __future__ import annotations
 
+import ast
 import io
 import math
 import warnings
@@ -126,7 +127,6 @@ class StepperState:
                 hist.strains[:times.size] = strains
                 hist.count = times.size
             exc = tuple(float(v) for v in data["excitation"]) if "excitation" in data else None
-            import ast
             sig = dict(ast.literal_eval(str(data["signature"])))
             return cls(float(data["tau"]), data["y"].copy(), data["e_ref"].copy(), hist, exc, sig,
                        float(data["step_hint"]), float(data["layer_step"]))
