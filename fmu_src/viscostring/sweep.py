@@ -4,8 +4,9 @@
 appends one CSV row per finished point as it arrives (flushed and fsync'ed), so an interrupted
 sweep loses at most the points that were running. Called again on the same file it computes only
 the points that are missing or failed before. A point whose function raises is retried
-``retries`` times, then written with ``status = failed`` and the error text: never dropped.
-A worker that dies mid-task is replaced by Dask and its task rescheduled.
+``retries`` times, then written with ``status = failed``, the number of attempts and the error
+text: never dropped. A worker that dies mid-task is replaced by the cluster and Dask reschedules
+its task (after repeated losses Dask gives up with KilledWorker, which counts as a failed attempt).
 
 Where the work runs (``scheduler``):
 
@@ -35,7 +36,7 @@ from typing import Callable, Iterable, Mapping, Sequence
 STATUS_OK = "ok"
 STATUS_FAILED = "failed"
 #: Bookkeeping columns written after the point fields and before the result columns.
-META_COLUMNS = ("status", "error", "wall_s", "worker")
+META_COLUMNS = ("status", "attempts", "error", "wall_s", "worker")
 #: Longest error text kept in the table (the full traceback goes to the log).
 MAX_ERROR_CHARS = 2000
 
@@ -287,9 +288,10 @@ def run_sweep(func: Callable, points: Sequence[Mapping], path, *, columns: Seque
     rows = dict(existing)
     computed: list[dict] = []
 
-    def record(point, outcome: dict | None, error: str | None):
+    def record(point, outcome: dict | None, error: str | None, attempts: int):
         row = {**point, **(outcome or {})}
         row["status"] = STATUS_OK if error is None else STATUS_FAILED
+        row["attempts"] = attempts
         row["error"] = "" if error is None else error
         results.append(row)
         text_row = {c: _fmt(row.get(c, "")) for c in results.header}
@@ -313,7 +315,7 @@ def run_sweep(func: Callable, points: Sequence[Mapping], path, *, columns: Seque
             bar.close()
     compute_time = time.perf_counter() - t_compute
     results.compact(keys, rows)
-    table = [{c: (_parse(v) if v != "" else math.nan) if c in results.columns or c in fields or c == "wall_s" else v
+    table = [{c: (_parse(v) if v != "" else math.nan) if c in results.columns or c in fields or c in ("wall_s", "attempts") else v
               for c, v in rows[k].items()} for k in keys if k in rows]
     failed = [r for r in table if r["status"] == STATUS_FAILED]
     reused = [p for k, p in zip(keys, points) if k in done]
@@ -329,14 +331,14 @@ def _bar(total: int, desc: str):
 def _run_serial(func, todo, shared, retries, record, bar) -> None:
     for _, point in todo:
         error = None
-        for _attempt in range(retries + 1):
+        for attempt in range(1, retries + 2):
             try:
                 outcome = _evaluate(func, point, shared)
                 error = None
                 break
             except Exception as exc:   # a failed point is recorded, never dropped
                 error = _error_text(exc)
-        record(point, None if error else outcome, error)
+        record(point, None if error else outcome, error, attempt)
         if bar is not None:
             bar.update(1)
 
@@ -368,15 +370,22 @@ def _run_dask(func, todo, shared, retries, record, bar, scheduler, n_workers):
         shared_f = {k: client.scatter(v, broadcast=True, hash=False) for k, v in shared.items()}
         futures = {}
         for _, point in todo:
-            fut = client.submit(_evaluate, func, point, shared_f, retries=retries, pure=False)
-            futures[fut] = point
-        for fut in as_completed(futures):
-            point = futures[fut]
+            fut = client.submit(_evaluate, func, point, shared_f, pure=False)
+            futures[fut] = (point, 1)
+        pending = as_completed(list(futures))
+        for fut in pending:
+            point, attempt = futures.pop(fut)
             try:
                 outcome = fut.result()
-                record(point, outcome, None)
             except Exception as exc:   # includes KilledWorker after repeated worker loss
-                record(point, None, _error_text(exc))
+                if attempt <= retries:     # retry: resubmit and keep waiting for it
+                    again = client.submit(_evaluate, func, point, shared_f, pure=False)
+                    futures[again] = (point, attempt + 1)
+                    pending.add(again)
+                    continue
+                record(point, None, _error_text(exc), attempt)
+            else:
+                record(point, outcome, None, attempt)
             if bar is not None:
                 bar.update(1)
         return n_used, t_compute

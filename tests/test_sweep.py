@@ -1,0 +1,114 @@
+"""Belt-drive sweeps on Dask: a 2-worker local cluster gives the serial table, a worker killed
+mid-sweep loses no point, a resumed sweep computes only what is missing (or failed), and a failing
+point is retried, then reported with its error. Real FMUs, a real LocalCluster, no mocks."""
+
+from __future__ import annotations
+
+import csv
+import os
+import shutil
+import signal
+
+import pytest
+
+from viscostring.belt_study import BeltStudyConfig, resonance_sweep
+from viscostring.sweep import STATUS_FAILED, STATUS_OK
+
+#: 1700 rpm sits on the drive's rotational resonance: the belt goes slack and the point fails.
+RPMS = [1000.0, 1700.0, 2500.0, 4632.0, 5200.0, 5800.0]
+SLACK_RPM = 1700.0
+CONFIG = BeltStudyConfig(t_end=0.1, block=0.01)
+IGNORED = ("wall_s", "worker")        # differ between runs by nature
+
+
+def comparable(rows):
+    return [{k: v for k, v in r.items() if k not in IGNORED} for r in rows]
+
+
+@pytest.fixture(scope="module")
+def serial(belt_ssp, tmp_path_factory):
+    path = tmp_path_factory.mktemp("sweep") / "serial.csv"
+    report = resonance_sweep(belt_ssp, CONFIG, RPMS, path, scheduler="serial", retries=1, progress=False)
+    return report
+
+
+def test_serial_sweep_reports_every_point_and_retries_the_failure(serial):
+    rows = {r["rpm"]: r for r in serial.rows}
+    assert sorted(rows) == sorted(RPMS), f"table rows {sorted(rows)}, expected every point {RPMS}"
+    bad = rows[SLACK_RPM]
+    assert bad["status"] == STATUS_FAILED and bad["attempts"] == 2, \
+        f"the slack point should fail after 1 retry: status {bad['status']}, attempts {bad['attempts']}"
+    assert "tight span tension" in bad["error"] and "drive" in bad["error"], f"error text: {bad['error']!r}"
+    for rpm, r in rows.items():
+        if rpm != SLACK_RPM:
+            assert r["status"] == STATUS_OK and r["attempts"] == 1, f"{rpm} rpm: {r['status']} {r['error']}"
+            assert r["tight_peak_1"] > 0.0, f"{rpm} rpm: no amplitude"
+    with open(serial.path, newline="") as fh:
+        file_rows = list(csv.DictReader(fh))
+    assert [float(r["rpm"]) for r in file_rows] == RPMS, "the CSV holds one row per point, in order"
+
+
+def test_local_cluster_gives_the_serial_table(belt_ssp, serial, tmp_path):
+    report = resonance_sweep(belt_ssp, CONFIG, RPMS, tmp_path / "dask.csv", n_workers=2, retries=1,
+                             progress=False)
+    assert report.n_workers == 2, f"expected a 2-worker local cluster, got {report.n_workers}"
+    assert comparable(report.rows) == comparable(serial.rows), "Dask table differs from the serial one"
+    assert len({r["worker"] for r in report.rows if r["status"] == STATUS_OK}) == 2, \
+        "both workers should have computed points"
+
+
+def test_killing_a_worker_mid_sweep_loses_no_point(belt_ssp, serial, tmp_path):
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                      silence_logs=50) as cluster, Client(cluster) as client:
+        pids = set(client.run(os.getpid).values())
+        killed = []
+
+        def kill_the_other_worker(row):
+            if killed:
+                return
+            finished_on = int(row["worker"].rsplit(":", 1)[1])
+            victim = next(iter(pids - {finished_on}))   # busy with the next point right now
+            os.kill(victim, signal.SIGKILL)
+            killed.append(victim)
+
+        report = resonance_sweep(belt_ssp, CONFIG, RPMS, tmp_path / "killed.csv", scheduler=client,
+                                 retries=1, progress=False, on_result=kill_the_other_worker)
+    assert killed, "no worker was killed"
+    assert comparable(report.rows) == comparable(serial.rows), \
+        "after a worker was killed the table must still hold every point with the serial values"
+
+
+def test_resume_computes_only_missing_and_failed_points(belt_ssp, serial, tmp_path):
+    path = tmp_path / "resume.csv"
+    shutil.copy(serial.path, path)
+    shutil.copy(serial.path.with_name(serial.path.name + ".meta.json"),
+                path.with_name(path.name + ".meta.json"))
+    with open(path) as fh:
+        lines = fh.readlines()
+    dropped = [1000.0, 5200.0]
+    kept = [ln for ln in lines if not any(ln.startswith(f"{r!r},") for r in dropped)]
+    assert len(kept) == len(lines) - 2
+    with open(path, "w") as fh:
+        fh.writelines(kept)
+        fh.write("5800.0,ok,1,,0.1")            # a row cut off by an interrupted write
+    report = resonance_sweep(belt_ssp, CONFIG, RPMS, path, scheduler="serial", retries=0, progress=False)
+    computed = sorted(p["rpm"] for p in report.computed)
+    assert computed == sorted(dropped + [SLACK_RPM]), \
+        f"resumed sweep computed {computed}; expected only the missing {dropped} and the failed {SLACK_RPM}"
+    assert sorted(p["rpm"] for p in report.reused) == [2500.0, 4632.0, 5800.0]
+    assert comparable(report.rows)[0] == comparable(serial.rows)[0]
+    ok = [r for r in comparable(report.rows) if r["status"] == STATUS_OK]
+    assert ok == [r for r in comparable(serial.rows) if r["status"] == STATUS_OK], \
+        "the resumed table differs from the uninterrupted one"
+
+
+def test_resume_refuses_a_differently_configured_study(belt_ssp, serial, tmp_path):
+    path = tmp_path / "other.csv"
+    shutil.copy(serial.path, path)
+    shutil.copy(serial.path.with_name(serial.path.name + ".meta.json"),
+                path.with_name(path.name + ".meta.json"))
+    other = BeltStudyConfig(t_end=0.2, block=0.01)
+    with pytest.raises(ValueError, match="different settings"):
+        resonance_sweep(belt_ssp, other, RPMS, path, scheduler="serial", progress=False)
