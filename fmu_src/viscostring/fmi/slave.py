@@ -86,14 +86,14 @@ class TableSlave(Fmi2Slave):
         self._param_refs = frozenset(s.value_reference for s in self.scalars
                                      if s.variable.causality == "parameter")
         self._param_order = sorted(self._param_refs)
-        # outputs as (base name, first vr, end vr): an array's elements are contiguous
+        # outputs as (base name, first vr, end vr, is array): an array's elements are contiguous
         spans: dict[str, list[int]] = {}
         for s in self.scalars:
             if s.variable.causality == "output":
                 spans.setdefault(s.variable.name, []).append(s.value_reference)
-        self._output_spans = [(base, refs[0], refs[-1] + 1, s_var.is_array)
-                              for base, refs in spans.items()
-                              for s_var in [next(v for v in info.variables if v.name == base)]]
+        is_array = {v.name: v.is_array for v in info.variables}
+        self._output_spans = [(base, refs[0], refs[-1] + 1, is_array[base])
+                              for base, refs in spans.items()]
         self.time = 0.0
         self.phase = INSTANTIATED
         self._built_with = None        # parameter values the solver was built from

@@ -114,8 +114,9 @@ e = V_x^2 / 2,   s = Ebar(0) e + int_0^tau Ebar'(tau - u) e(u) du,
 Ebar(tau) = k1^2 [(1 - k2) + k2 exp(-k3 tau)],
 k1^2 = E1 A / T0,  k2 = E1 / (E1 + E2),  k3 = (E1 + E2) L / (eta2 c2).</pre>
 <p>The solution is expanded in N sine modes, V = sum f_n(tau) sin(n pi xi) (Galerkin), and
-integrated with fixed-step classical RK4; the hereditary integral is updated exactly per step
-(O(1) memory per quadrature point). N is fixed when the FMU is built
+integrated with fixed steps (classical RK4 with the hereditary update at every stage; ETDRK4 for
+the differential law); the hereditary integral is carried by an O(1)-per-step recursion (O(1)
+memory per quadrature point, whatever the history length). N is fixed when the FMU is built
 (<code>python build_fmu.py --modes N</code>); this FMU has N = {n_modes}.</p>
 <p>Defaults: the paper's Fig. 4 case, k1 = 20, k2 = 0.5, k3 = 1000, f1(0) = 0.01 (the figure
 itself also uses c = 0.2, i.e. speed = 0.2 c2 = {fig4_speed:.6g} m/s).
@@ -157,8 +158,9 @@ Error message and has no effect.</p>"""),
 <p><code>canGetAndSetFMUstate</code> and <code>canSerializeFMUstate</code> are supported. A state
 is an immutable binary snapshot (all variable values, time, solver state including the
 hereditary memory and the held inputs), so restoring it twice replays identically, and a
-serialized state restores in another process (instantiate, initialize with the same parameters,
-then <code>fmi2DeSerializeFMUstate</code> + <code>fmi2SetFMUstate</code>).</p>"""),
+serialized state restores in another process (instantiate and initialize the FMU, then
+<code>fmi2DeSerializeFMUstate</code> + <code>fmi2SetFMUstate</code>; the state carries its own
+parameter values). A state of another build (other N) is refused with an Error message.</p>"""),
     ("Running the FMU", """
 <p>This is a <a href="https://github.com/NTNU-IHB/PythonFMU">PythonFMU</a> (0.7) co-simulation
 FMU: the binary embeds calls into the Python interpreter of the process that loads it. It needs
