@@ -101,3 +101,18 @@ def test_span_amplitudes_are_physical_and_span_lengths_differ(coupling_errors):
         a0 = run.amplitude(span)[0, 0]
         assert a0 == pytest.approx(L * run.config.seed, rel=1e-12), \
             f"{span}: initial L f1 = {a0!r} m, expected L * seed = {L * run.config.seed!r} m"
+
+
+def test_a_failing_drive_stops_the_run_with_its_own_message(belt_ssp):
+    """Bad drive parameter: the drive outputs NaN, the span that steps first fails on its NaN
+    input, and the error names that span, the time and the drive's own message as the cause."""
+    from viscostring.cosim import CosimError
+    spec, _ = configured_system(belt_ssp, BeltStudyConfig(t_end=0.01))
+    spec = spec.with_parameters({"drive.r2": -0.03})
+    with pytest.raises(CosimError) as info:
+        simulate(spec, stop_time=0.01, step=2e-4, record=["tight.f[1]"])
+    err = info.value
+    assert err.component == "tight" and err.time == 0.0, f"{err.component} at {err.time}"
+    text = str(err)
+    assert "= nan" in text, f"the span's own complaint is missing: {text}"
+    assert "also drive" in text and "r2" in text, f"the drive's message (the cause) is missing: {text}"

@@ -32,10 +32,14 @@ def test_model_description_is_valid_with_units_and_structure(drive_fmu):
     sv = {v.get("name"): v for v in root.iter("ScalarVariable")}
     units = {"tight_speed": "m/s", "tight_acceleration": "m/s2", "tight_tension": "N",
              "slack_speed": "m/s", "slack_acceleration": "m/s2", "slack_tension": "N",
-             "tight_dynamic_tension": "N", "L_t": "m", "I2": "kg.m2", "M2": "N.m", "beta": "s"}
+             "tight_dynamic_tension": "N", "L_t": "m", "I2": "kg.m2", "M2": "N.m", "beta": "s",
+             "rpm": "rev/min", "rpm_idle": "rev/min", "c_alt": "N.m.s/rad"}
     for name, unit in units.items():
         got = sv[name].find("Real").get("unit")
         assert got == unit, f"{name} has unit {got!r}, expected {unit!r}"
+    rev = root.find("UnitDefinitions/Unit[@name='rev/min']/BaseUnit")
+    assert rev is not None and float(rev.get("factor")) == pytest.approx(2 * math.pi / 60, rel=1e-15), \
+        "rev/min must be defined as rad/s with factor 2 pi / 60"
     assert all(sv[n].get("description") for n in sv), "every variable needs a description"
     index = {v.get("name"): str(i + 1) for i, v in enumerate(root.iter("ScalarVariable"))}
     initial = {u.get("index") for u in root.find("ModelStructure/InitialUnknowns")}

@@ -73,8 +73,10 @@ def test_killing_a_worker_mid_sweep_loses_no_point(belt_ssp, serial, tmp_path):
             os.kill(victim, signal.SIGKILL)
             killed.append(victim)
 
-        report = resonance_sweep(belt_ssp, CONFIG, RPMS, tmp_path / "killed.csv", scheduler=client,
-                                 retries=1, progress=False, on_result=kill_the_other_worker)
+        # an existing cluster, reached by its scheduler address (as a remote one would be)
+        report = resonance_sweep(belt_ssp, CONFIG, RPMS, tmp_path / "killed.csv",
+                                 scheduler=cluster.scheduler_address, retries=1, progress=False,
+                                 on_result=kill_the_other_worker)
     assert killed, "no worker was killed"
     assert comparable(report.rows) == comparable(serial.rows), \
         "after a worker was killed the table must still hold every point with the serial values"

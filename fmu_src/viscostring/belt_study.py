@@ -55,9 +55,13 @@ DEFAULT_T_END = 2.0
 DEFAULT_SPAN_MAX_STEP = 1.0e-4
 #: Default sweep: SCENARIO.md's engine-speed range.
 DEFAULT_RPM = (600.0, 6000.0)
-#: Default rpm spacing: the default tight-span band is ~30 rpm wide (belt_drive.parametric_band),
-#: so a 10 rpm grid puts ~3 points into it.
-DEFAULT_RPM_STEP = 10.0
+#: Default rpm spacing of the uniform grid; around every band that linear theory predicts in the
+#: range the grid is refined to DEFAULT_REFINE_STEP over +-REFINE_HALFWIDTHS half-widths (at least
+#: +-MIN_REFINE_RPM): the default tight-span band is only ~30 rpm wide (belt_drive.parametric_band).
+DEFAULT_RPM_STEP = 25.0
+DEFAULT_REFINE_STEP = 5.0
+REFINE_HALFWIDTHS = 2.0
+MIN_REFINE_RPM = 10.0
 
 
 @dataclass(frozen=True)
@@ -369,6 +373,23 @@ def rpm_grid(start: float = DEFAULT_RPM[0], stop: float = DEFAULT_RPM[1],
     return [round(start + k * step, 9) for k in range(n + 1)]
 
 
+def sweep_rpms(config: BeltStudyConfig, start: float = DEFAULT_RPM[0], stop: float = DEFAULT_RPM[1],
+               step: float = DEFAULT_RPM_STEP, refine_step: float = DEFAULT_REFINE_STEP) -> list[float]:
+    """The uniform grid :func:`rpm_grid` plus, if ``refine_step`` > 0, points every
+    ``refine_step`` rpm over +-REFINE_HALFWIDTHS half-widths (at least +-MIN_REFINE_RPM) around each
+    band of :func:`predicted_bands` inside [start, stop]; sorted, without duplicates."""
+    rpms = set(rpm_grid(start, stop, step))
+    if refine_step > 0:
+        for lo, c, hi in predicted_bands(config).values():
+            half = max(REFINE_HALFWIDTHS * 0.5 * (hi - lo), MIN_REFINE_RPM)
+            # multiples of refine_step, so the refined points read as round numbers
+            a = max(start, math.ceil((c - half) / refine_step) * refine_step)
+            b = min(stop, math.floor((c + half) / refine_step) * refine_step)
+            if a <= b:
+                rpms.update(r for r in rpm_grid(a, b, refine_step))
+    return sorted(rpms)
+
+
 def resonance_sweep(ssp, config: BeltStudyConfig, rpms: Sequence[float], results, *,
                     scheduler=None, n_workers: int | None = None, retries: int = 1,
                     resume: bool = True, overwrite: bool = False, progress: bool = True,
@@ -607,7 +628,9 @@ def _parser() -> argparse.ArgumentParser:
     sw = sub.add_parser("sweep", parents=[common], help="engine-speed sweep on Dask: resonance map")
     sw.add_argument("--rpm-start", type=float, default=DEFAULT_RPM[0])
     sw.add_argument("--rpm-stop", type=float, default=DEFAULT_RPM[1])
-    sw.add_argument("--rpm-step", type=float, default=DEFAULT_RPM_STEP)
+    sw.add_argument("--rpm-step", type=float, default=DEFAULT_RPM_STEP, help="uniform grid spacing [rpm]")
+    sw.add_argument("--refine-step", type=float, default=DEFAULT_REFINE_STEP,
+                    help="spacing [rpm] near the bands linear theory predicts (0: no refinement)")
     sw.add_argument("--scheduler", default=None,
                     help="'serial', a scheduler address tcp://host:port, or omit for a local cluster")
     sw.add_argument("--workers", type=int, default=None, help="local cluster workers (default: one per core)")
@@ -634,7 +657,7 @@ def main(argv=None) -> int:
         print(json.dumps(point_metrics(run), indent=1))
         print(f"wrote {png} and {table}")
         return 0
-    rpms = rpm_grid(args.rpm_start, args.rpm_stop, args.rpm_step)
+    rpms = sweep_rpms(config, args.rpm_start, args.rpm_stop, args.rpm_step, args.refine_step)
     results = args.results or out / "resonance.csv"
     report = resonance_sweep(args.ssp, config, rpms, results, scheduler=args.scheduler,
                              n_workers=args.workers, overwrite=args.overwrite)

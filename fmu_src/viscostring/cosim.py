@@ -191,10 +191,11 @@ def _split_name(key: str) -> tuple[str, str]:
 @dataclass
 class CosimResult:
     """Recorded outputs: ``time`` [s], shape (K,), and ``values[name]``, shape (K,), per
-    recorded ``"component.variable"``."""
+    recorded ``"component.variable"``; ``messages[component]``: the FMU's last log messages."""
 
     time: np.ndarray
     values: dict
+    messages: dict = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.values[name]
@@ -230,8 +231,12 @@ class _Instance:
             target = _LOGS.get(name, self.messages)
             target.append(f"[{label}] {text}")
             del target[:-4 * ERROR_LOG_LINES]
-            if status >= 1:
+            # FMU warnings (e.g. supercritical speed) stay in the buffer and go to INFO: a sweep
+            # would repeat them for every point; failures (Discard and worse) go to WARNING.
+            if status >= 2:
                 log.warning("%s: [%s] %s", name, label, text)
+            elif status == 1:
+                log.info("%s: [%s] %s", name, label, text)
 
         cb = fmi2CallbackFunctions()
         cb.logger = fmi2CallbackLoggerTYPE(logger)
@@ -386,14 +391,21 @@ class Master:
 
     # -- guarded FMI calls -----------------------------------------------------------------------
     def _call(self, inst: _Instance, fname: str, fn, *args):
+        """``fn(*args)``; an FMI status above Warning becomes a CosimError for ``inst``."""
         from fmpy.fmi1 import FMICallException
         try:
             return fn(*args)
         except FMICallException as exc:
             status = ("ok", "warning", "discard", "error", "fatal", "pending")[exc.status] \
                 if 0 <= exc.status <= 5 else str(exc.status)
-            raise CosimError(inst.name, exc.function, self.time, status,
-                             inst.messages[-ERROR_LOG_LINES:]) from exc
+            messages = inst.messages[-ERROR_LOG_LINES:]
+            # A failure often propagates: an FMU with bad parameters outputs NaN and its partner
+            # fails first on the NaN input. Quote the others' errors so the cause is visible.
+            for other in self.instances:
+                if other is not inst:
+                    errors = [m for m in other.messages if m.startswith(("[ERROR]", "[FATAL]"))]
+                    messages += [f"(also {other.name}: {m})" for m in errors[-2:]]
+            raise CosimError(inst.name, exc.function or fname, self.time, status, messages) from exc
 
     def _read_outputs(self, inst: _Instance) -> None:
         pairs = self._out_vrs[inst.name]
@@ -449,14 +461,12 @@ class Master:
             for inst in self.instances:
                 for (vr, key, f, o), val in zip(self._in_links[inst.name], self._write_inputs(inst)):
                     current[(inst.name, vr)] = val
-            if previous is not None and all(
-                    abs(current[k] - previous[k]) <= INIT_RTOL * max(1.0, abs(previous[k])) for k in current):
+            if previous is not None and all(_settled(current[k], previous[k]) for k in current):
                 return
             previous = current
         for inst in self.instances:
             self._read_outputs(inst)
-        bad = [f"{k[0]}[vr={k[1]}]" for k in current
-               if not abs(current[k] - previous[k]) <= INIT_RTOL * max(1.0, abs(previous[k]))]
+        bad = [f"{k[0]}[vr={k[1]}]" for k in current if not _settled(current[k], previous[k])]
         if bad:
             raise RuntimeError(f"initial exchange did not settle after {passes} passes (algebraic loop?): "
                                f"inputs still changing: {bad}")
@@ -489,6 +499,9 @@ class Master:
         STEP_COUNT_RTOL); communication points are start + k * step (no accumulated round-off).
         """
         keys = self.record(record)
+        if self._initialized:      # outputs registered after initialize() have no value yet
+            for inst in self.instances:
+                self._read_outputs(inst)
         t0 = self.time
         if not (step > 0.0 and math.isfinite(step)):
             raise ValueError(f"step must be finite and > 0, got {step!r}")
@@ -514,7 +527,8 @@ class Master:
         finally:
             if bar is not None:
                 bar.close()
-        return CosimResult(times, {key: rec[:, i].copy() for i, key in enumerate(keys)})
+        return CosimResult(times, {key: rec[:, i].copy() for i, key in enumerate(keys)},
+                           {inst.name: list(inst.messages) for inst in self.instances})
 
     def close(self) -> None:
         """Terminate and free every instance, remove the extracted files (idempotent)."""
@@ -540,6 +554,14 @@ class Master:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _settled(a: float, b: float) -> bool:
+    """Two passes of the initial exchange agree (NaN from a failed FMU counts as settled: the
+    first step then reports that FMU's failure)."""
+    if math.isnan(a) and math.isnan(b):
+        return True
+    return abs(a - b) <= INIT_RTOL * max(1.0, abs(b))
 
 
 def _progress_bar(total: int, desc: str):

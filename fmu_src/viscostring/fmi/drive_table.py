@@ -1,9 +1,7 @@
 """The variable table of the BeltDrive FMU (declared once; see ``table``).
 
 Defaults are the typical values of shared/belt_drive/SCENARIO.md (``belt_drive.DriveParameters``).
-Engine speeds are in revolutions per minute; ``table.SI_UNITS`` has no unit with a scale factor,
-so ``rpm`` and ``rpm_idle`` carry no unit attribute (their descriptions say rev/min), and neither
-does the alternator's rotational damping ``c_alt`` (N m s/rad is not in the unit list).
+Engine speeds are in revolutions per minute (unit "rev/min", BaseUnit rad/s with factor 2 pi/60).
 """
 
 from __future__ import annotations
@@ -45,14 +43,12 @@ VARIABLES = (
           "Dynamic tension of the slack span from its transverse vibration, held over the step; "
           "used only when two_way = 1.", start=0.0),
     # -- parameters -----------------------------------------------------------------------------
-    _positive("rpm", None, "Mean engine (crank) speed in revolutions per minute (rev/min); "
-              "Omega_e = 2 pi rpm / 60."),
+    _positive("rpm", "rev/min", "Mean engine (crank) speed; Omega_e = 2 pi rpm / 60."),
     _positive("r1", "m", "Crank pulley radius."),
     _positive("r2", "m", "Alternator pulley radius."),
     _positive("I2", "kg.m2", "Inertia of the alternator rotor and pulley."),
     _param("M2", "N.m", "Alternator load torque (negative: motoring)."),
-    _param("c_alt", None, "Alternator viscous loss in N m s/rad (torque c_alt theta2').",
-           minimum=0.0),
+    _param("c_alt", "N.m.s/rad", "Alternator viscous loss (torque c_alt theta2').", minimum=0.0),
     _positive("EA", "N", "Longitudinal stiffness of the belt."),
     _positive("L_t", "m", "Length of the tight span (crank -> alternator); its stiffness is EA/L_t."),
     _positive("L_s", "m", "Length of the slack span (alternator -> crank), in series with the "
@@ -66,7 +62,7 @@ VARIABLES = (
     _param("eps_idle", "1", "Relative crank speed fluctuation at idle; at speed rpm it is "
            "eps = eps_idle (rpm_idle/rpm)^2, and theta1' = Omega_e (1 + eps sin(k Omega_e t)).",
            minimum=0.0, maximum=1.0, max_open=True),
-    _positive("rpm_idle", None, "Idle speed in revolutions per minute (rev/min)."),
+    _positive("rpm_idle", "rev/min", "Idle speed."),
     Variable("two_way", "Integer", "parameter", "fixed",
              "Span feedback: 0 one-way (the drive ignores its inputs), 1 two-way (the spans' "
              "dynamic tensions act on the alternator).", start=0, initial="exact",
