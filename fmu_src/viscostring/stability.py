@@ -100,6 +100,7 @@ class LinearizedString:
         w = (self.G @ self.G) / root[:, None] / root[None, :]
         z = np.zeros((n, n))
         diag = np.diag(lam)
+        self._g_hat_neg, self._g_hat_t, self._w_plus = -g_hat, g_hat.T.copy(), w + diag
         self.A0 = np.block([[z, diag], [z, z]])
         self.A1 = np.block([[-g_hat, z], [z, g_hat.T]])
         self.A2 = np.block([[z, z], [w + diag, z]])
@@ -116,6 +117,24 @@ class LinearizedString:
         T = np.asarray(T, float)
         ce, te = c[..., None, None], T[..., None, None]
         return self.A0 + ce * self.A1 + (ce * ce) * self.A2 + te * self.A3
+
+    def assemble(self, w: np.ndarray) -> np.ndarray:
+        """sum_m w[..., m] A_m for coefficient arrays w of shape (..., 4), by blocks.
+
+        A0 and A3 are diagonal blocks, A1 block-diagonal, A2 one block: this is four times cheaper
+        than four full products, and elementwise, so each matrix is rounded the same way
+        whatever stack it sits in.
+        """
+        n = self.n_modes
+        out = np.zeros(w.shape[:-1] + (2 * n, 2 * n))
+        w0, w1, w2, w3 = (w[..., m, None, None] for m in range(4))
+        out[..., :n, :n] = w1 * self._g_hat_neg
+        out[..., n:, n:] = w1 * self._g_hat_t
+        out[..., n:, :n] = w2 * self._w_plus
+        d = np.arange(n)
+        out[..., d, n + d] = w0[..., 0] * self.wavenumbers
+        out[..., n + d, d] -= w3[..., 0] * self.wavenumbers
+        return out
 
     def norm_bound(self, c_max, T_max) -> np.ndarray:
         """Upper bound of ||A(c, T)||_1 over |c| <= c_max, T <= T_max (arrays broadcast)."""
@@ -170,15 +189,23 @@ _TAYLOR_BLOCKS = np.array([[1.0 / math.factorial(4 * i + r) for r in range(4)]
 
 def _taylor(x: np.ndarray) -> np.ndarray:
     """sum_{j<=19} x^j / j! by Paterson-Stockmeyer in x^4 (7 matrix products)."""
-    eye = np.broadcast_to(np.eye(x.shape[-1]), x.shape)
+    diag = np.arange(x.shape[-1])
     x2 = x @ x
     x3 = x2 @ x
     x4 = x2 @ x2
-    # all five blocks sum_r c_{4i+r} x^r in one BLAS call
-    blocks = np.tensordot(_TAYLOR_BLOCKS, np.stack([eye, x, x2, x3]), axes=1)
-    acc = blocks[-1]
-    for i in range(blocks.shape[0] - 2, -1, -1):
-        acc = blocks[i] + x4 @ acc
+    def block(i):
+        # elementwise, not one BLAS call over the stack: a GEMM's rounding may depend on where a
+        # matrix sits in the stack, and charts must not depend on how points are batched
+        c = _TAYLOR_BLOCKS[i]
+        out = x3 * c[3]
+        out += x2 * c[2]
+        out += x * c[1]
+        out[..., diag, diag] += c[0]
+        return out
+
+    acc = block(_TAYLOR_BLOCKS.shape[0] - 1)
+    for i in range(_TAYLOR_BLOCKS.shape[0] - 2, -1, -1):
+        acc = block(i) + x4 @ acc
     return acc
 
 
@@ -208,7 +235,6 @@ def _propagate(system: LinearizedString, coefficients, periods: np.ndarray, n_st
     p = periods.shape[0]
     dim = 2 * system.n_modes
     h = periods / n_steps
-    basis = system.generator_basis.reshape(4, dim * dim)
     y = np.broadcast_to(np.eye(dim), (p, dim, dim)).copy()
     for k in range(n_steps):
         t0 = k * h
@@ -217,8 +243,10 @@ def _propagate(system: LinearizedString, coefficients, periods: np.ndarray, n_st
         for j, node in enumerate(_GAUSS3):
             c, T = coefficients(t0 + node * h)
             coef[j] = np.stack([np.ones(p), c, c * c, T], axis=-1)
-        alpha = np.tensordot(_ALPHA, coef, axes=1) * h[None, :, None]
-        alpha = (alpha.reshape(3 * p, 4) @ basis).reshape(3, p, dim, dim)
+        # alpha_i = h sum_j ALPHA_ij A(node j), elementwise (batch-independent rounding)
+        w = (_ALPHA[:, 0, None, None] * coef[0] + _ALPHA[:, 1, None, None] * coef[1]
+             + _ALPHA[:, 2, None, None] * coef[2]) * h[None, :, None]
+        alpha = system.assemble(w)
         y = expm_batch(_magnus6(alpha[0], alpha[1], alpha[2])) @ y
     return y
 
@@ -440,7 +468,8 @@ def sine_mode_energy(system: LinearizedString, c0, z: np.ndarray) -> np.ndarray:
     c0 = np.broadcast_to(np.asarray(c0, float), (z.shape[0],))
     f = z[:, :n] * system._unbalance[:n]
     p = z[:, n:] * system._unbalance[n:]
-    df = p - c0[:, None] * (f @ system.G.T)
+    gf = np.array([system.G @ row for row in f]).reshape(f.shape)   # per row: batch-independent
+    df = p - c0[:, None] * gf
     e = np.abs(df) ** 2 + system.K * np.abs(f) ** 2
     return e / e.sum(axis=-1, keepdims=True)
 
@@ -471,11 +500,12 @@ def travelling_mode_shares(system: LinearizedString, c_mean, z: np.ndarray) -> n
         v = v[:, order]
         sv = s @ v
         vnorm = np.einsum("ik,ik->k", v.conj(), sv).real
-        zz = z[rows]
-        proj = zz.conj() @ sv                                  # (rows, 2N): <z, v_k>_S
-        znorm = np.einsum("ri,ij,rj->r", zz.conj(), s, zz).real
-        share = np.abs(proj) ** 2 / vnorm[None, :] / znorm[:, None]
-        out[rows] = share.reshape(len(rows), n, 2).sum(axis=-1)
+        for r in rows:                                         # per vector: batch-independent
+            zr = z[r]
+            proj = zr.conj() @ sv                              # <z, v_k>_S, shape (2N,)
+            znorm = (zr.conj() @ (s @ zr)).real
+            share = np.abs(proj) ** 2 / vnorm / znorm
+            out[r] = share.reshape(n, 2).sum(axis=-1)
     return out
 
 

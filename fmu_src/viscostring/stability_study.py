@@ -1,0 +1,724 @@
+"""Stability studies above the physics line: Dask charts, nonlinear saturation runs, the paper's Figs. 9-10, CSV and plots.
+
+The numbers come from :mod:`viscostring.stability` (linear Floquet theory) and from the
+nonlinear solver (:mod:`viscostring.model`, :mod:`viscostring.integrate`); this module only
+distributes, measures, writes and draws.
+
+    python -m viscostring.stability_study chart --x Omega0 --x-range 2 12 --y b1 --y-range 0 0.2 \\
+        --fixed b0=0.3 --modes 8 --grid 100 100 --out out/stability
+    python -m viscostring.stability_study paper --out out/stability
+    python -m viscostring.stability_study saturation --out out/stability
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import stability as st
+from .excitation import Harmonic
+
+# --------------------------------------------------------------------------------------------
+# Charts on Dask
+# --------------------------------------------------------------------------------------------
+
+
+class ChartTaskError(RuntimeError):
+    """Some row chunks of a chart failed after all retries; ``partial`` holds the rest (NaN rows)."""
+
+    def __init__(self, failures, partial):
+        self.failures = failures
+        self.partial = partial
+        lines = "; ".join(f"rows {f['rows'][0]}-{f['rows'][-1]}: {f['error']}" for f in failures)
+        super().__init__(f"{len(failures)} chart task(s) failed after retries: {lines}")
+
+
+@dataclass
+class ChartRun:
+    """A chart with its execution record.
+
+    Attributes
+    ----------
+    chart : stability.Chart
+    wall_time : float
+        Seconds including cluster start-up.
+    compute_time : float
+        Seconds from the first submission to the last result.
+    n_tasks, n_workers : int
+    attempts : dict
+        Row chunk (first row) -> attempts the scheduler made (> 1 means retried), where known.
+    failures : list of dict
+        Chunks that failed after the retries (empty unless ``allow_partial``).
+    """
+
+    chart: st.Chart
+    wall_time: float
+    compute_time: float
+    n_tasks: int
+    n_workers: int
+    attempts: dict = field(default_factory=dict)
+    failures: list = field(default_factory=list)
+
+    @property
+    def retried(self) -> dict:
+        """Chunks that needed more than one attempt."""
+        return {k: v for k, v in self.attempts.items() if v and v > 1}
+
+
+def chart_chunks(spec: st.ChartSpec, rows_per_task: int | None = None, n_workers: int = 2) -> list:
+    """Row chunks (arrays of row indices) for the tasks; default about 4 tasks per worker."""
+    ny = spec.shape[0]
+    if rows_per_task is None:
+        rows_per_task = max(1, math.ceil(ny / (4 * max(1, n_workers))))
+    rows_per_task = int(rows_per_task)
+    if rows_per_task < 1:
+        raise ValueError(f"rows_per_task must be >= 1, got {rows_per_task!r}")
+    return [np.arange(i, min(i + rows_per_task, ny)) for i in range(0, ny, rows_per_task)]
+
+
+def _chart_task(spec: st.ChartSpec, rows: np.ndarray) -> dict:
+    """The unit of work on a worker: one chunk of grid rows."""
+    return st.chart_rows(spec, rows)
+
+
+def run_chart(spec: st.ChartSpec, *, scheduler=None, n_workers: int = 2, threads_per_worker: int = 1,
+              rows_per_task: int | None = None, retries: int = 2, allow_partial: bool = False,
+              progress: bool = False, task=None) -> ChartRun:
+    """Compute a stability chart on Dask, one task per chunk of grid rows.
+
+    Parameters
+    ----------
+    spec : stability.ChartSpec
+    scheduler : None, "serial", a scheduler address ("tcp://...") or a distributed.Client
+        None starts a LocalCluster(n_workers, threads_per_worker) for this call; "serial" runs
+        the same chunks in this process (the reference: the result is bitwise identical).
+    retries : int
+        Extra attempts per failing task (dask's ``retries=``).
+    allow_partial : bool
+        Return a chart with NaN rows for chunks that still fail (listed in ``failures``) instead of
+        raising ChartTaskError.
+    progress : bool
+        tqdm bar over the tasks.
+    task : callable, optional
+        Replacement for the per-chunk function ``(spec, rows) -> fields`` (fault injection in tests).
+
+    Returns
+    -------
+    ChartRun
+    """
+    if not (isinstance(retries, int) and retries >= 0):
+        raise ValueError(f"retries must be an integer >= 0, got {retries!r}")
+    task = _chart_task if task is None else task
+    t_start = time.perf_counter()
+    if scheduler == "serial":
+        chunks = chart_chunks(spec, rows_per_task, 1)
+        t0 = time.perf_counter()
+        pieces, failures = [], []
+        for rows in _bar(chunks, progress, "chart"):
+            for attempt in range(retries + 1):
+                try:
+                    pieces.append((rows, task(spec, rows)))
+                    break
+                except Exception as exc:        # noqa: BLE001 - reported, never dropped
+                    if attempt == retries:
+                        failures.append({"rows": rows.tolist(), "error": _error_text(exc)})
+        compute = time.perf_counter() - t0
+        chart = _finish(spec, pieces, failures, allow_partial)
+        return ChartRun(chart, time.perf_counter() - t_start, compute, len(chunks), 1, {}, failures)
+
+    from distributed import Client, LocalCluster, as_completed
+
+    own_cluster = own_client = None
+    if scheduler is None:
+        own_cluster = LocalCluster(n_workers=n_workers, threads_per_worker=threads_per_worker,
+                                   processes=True, dashboard_address=":0")
+        client = own_client = Client(own_cluster)
+    elif isinstance(scheduler, str):
+        client = own_client = Client(scheduler)
+    elif isinstance(scheduler, Client):
+        client = scheduler
+    else:
+        raise ValueError(f"scheduler must be None, 'serial', an address or a distributed.Client, "
+                         f"got {scheduler!r}")
+    try:
+        workers = max(1, len(client.scheduler_info().get("workers", {})))
+        chunks = chart_chunks(spec, rows_per_task, workers)
+        spec_future = client.scatter(spec, broadcast=True)
+        t0 = time.perf_counter()
+        futures = {}
+        for rows in chunks:
+            fut = client.submit(task, spec_future, rows, retries=retries, pure=False,
+                                key=f"stability-chart-rows-{rows[0]}-{rows[-1]}-{id(spec):x}-{time.time_ns()}")
+            futures[fut] = rows
+        pieces, failures = [], []
+        for fut in _bar(as_completed(futures), progress, "chart", total=len(futures)):
+            rows = futures[fut]
+            if fut.status == "finished":
+                pieces.append((rows, fut.result()))
+            else:
+                failures.append({"rows": rows.tolist(), "error": _error_text(fut.exception())})
+        compute = time.perf_counter() - t0
+        attempts = _attempts(client, {int(r[0]): f.key for f, r in futures.items()})
+    finally:
+        if own_client is not None:
+            own_client.close()
+        if own_cluster is not None:
+            own_cluster.close()
+    chart = _finish(spec, pieces, failures, allow_partial)
+    return ChartRun(chart, time.perf_counter() - t_start, compute, len(chunks), workers, attempts, failures)
+
+
+def _finish(spec, pieces, failures, allow_partial):
+    if failures:
+        ny, nx = spec.shape
+        filler = {k: np.full((1, nx), np.nan) for k in ("growth_rate", "max_multiplier", "mode_share",
+                                                        "period")}
+        filler.update({k: np.zeros((1, nx), int) for k in ("mode", "second_mode", "sine_mode", "steps")})
+        filler["unstable"] = np.zeros((1, nx), bool)
+        for f in failures:
+            rows = np.asarray(f["rows"])
+            pieces.append((rows, {k: np.repeat(v, rows.size, axis=0) for k, v in filler.items()}))
+        partial = st.assemble_chart(spec, pieces)
+        if not allow_partial:
+            raise ChartTaskError(failures, partial)
+        return partial
+    return st.assemble_chart(spec, pieces)
+
+
+def _attempts(client, keys: dict) -> dict:
+    """Attempts per task from the scheduler's transition log (None where the log is unavailable)."""
+    def count(dask_scheduler, keys):
+        out = {}
+        for name, key in keys.items():
+            try:
+                story = dask_scheduler.story(key)
+                out[name] = sum(1 for e in story if len(e) > 2 and e[1] == "waiting" and e[2] == "processing")
+            except Exception:                     # noqa: BLE001 - diagnostics only
+                out[name] = None
+        return out
+    try:
+        return client.run_on_scheduler(count, keys=keys)
+    except Exception:                             # noqa: BLE001 - diagnostics only
+        return {name: None for name in keys}
+
+
+def _error_text(exc) -> str:
+    return "".join(traceback.format_exception_only(type(exc), exc)).strip()[:2000]
+
+
+def _bar(iterable, enabled, desc, total=None):
+    if not enabled:
+        return iterable
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        return iterable
+    return tqdm(iterable, desc=desc, total=total, unit="task", file=sys.stderr)
+
+
+# --------------------------------------------------------------------------------------------
+# Tables
+# --------------------------------------------------------------------------------------------
+
+def save_chart_csv(chart: st.Chart, path) -> Path:
+    """One row per grid point: the two axes and CHART_FIELDS; '#' header lines hold the spec."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    spec = chart.spec
+    meta = {"x": spec.x, "y": spec.y, "fixed": dict(spec.fixed), "n_modes": spec.n_modes,
+            "nx": len(spec.x_values), "ny": len(spec.y_values),
+            "growth_rate": "ln max|mu| / period [1/tau]",
+            "mode": "travelling mode (1-based) with the largest energy share; 0 = stable"}
+    yy, xx = np.meshgrid(spec.y_values, spec.x_values, indexing="ij")
+    with path.open("w", newline="") as fh:
+        fh.write("# viscostring stability chart " + json.dumps(meta) + "\n")
+        w = csv.writer(fh)
+        w.writerow([spec.y, spec.x, *st.CHART_FIELDS])
+        for i in range(yy.shape[0]):
+            for j in range(yy.shape[1]):
+                vals = []
+                for k in st.CHART_FIELDS:
+                    v = chart[k][i, j]
+                    vals.append(int(v) if chart[k].dtype.kind in "bi" else repr(float(v)))
+                w.writerow([repr(float(yy[i, j])), repr(float(xx[i, j])), *vals])
+    return path
+
+
+def load_chart_csv(path) -> st.Chart:
+    """Inverse of :func:`save_chart_csv` (values round-trip exactly)."""
+    path = Path(path)
+    with path.open() as fh:
+        first = fh.readline()
+        if not first.startswith("# viscostring stability chart "):
+            raise ValueError(f"{path} is not a stability chart table (header {first[:40]!r})")
+        meta = json.loads(first[len("# viscostring stability chart "):])
+        rows = list(csv.DictReader(fh))
+    ny, nx = meta["ny"], meta["nx"]
+    if len(rows) != nx * ny:
+        raise ValueError(f"{path}: expected {nx * ny} rows, found {len(rows)}")
+    y_vals = [float(rows[i * nx][meta["y"]]) for i in range(ny)]
+    x_vals = [float(rows[j][meta["x"]]) for j in range(nx)]
+    spec = st.ChartSpec(x=meta["x"], x_values=x_vals, y=meta["y"], y_values=y_vals,
+                        fixed=meta["fixed"], n_modes=meta["n_modes"])
+    fields = {}
+    for k in st.CHART_FIELDS:
+        kind = bool if k == "unstable" else (int if k in ("mode", "second_mode", "sine_mode", "steps") else float)
+        vals = [float(r[k]) for r in rows]
+        fields[k] = np.array(vals, dtype=float).astype(kind).reshape(ny, nx)
+    return st.Chart(spec, fields)
+
+
+# --------------------------------------------------------------------------------------------
+# Plots (matplotlib, Agg)
+# --------------------------------------------------------------------------------------------
+
+_FREQUENCY_AXES = ("Omega0", "Omega_f")
+_LABELS = {"b0": "mean speed $b_0$", "b1": "speed amplitude $b_1$", "Omega0": r"speed frequency $\Omega_0$",
+           "nu": r"tension amplitude $\nu$", "Omega_f": r"tension frequency $\Omega_f$"}
+
+
+def _pyplot():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def plot_chart(chart: st.Chart, path, title: str | None = None, resonances: int = 3) -> Path:
+    """Growth-rate map with the stability boundary and the resonance lines 2 omega_n, omega_m + omega_n.
+
+    The resonance lines use the Galerkin natural frequencies at the mean speed b0 (a row value if
+    b0 is the y axis) and are drawn when x is an excitation frequency.
+    """
+    plt = _pyplot()
+    spec = chart.spec
+    x = np.asarray(spec.x_values)
+    y = np.asarray(spec.y_values)
+    g = np.where(chart["unstable"], chart["growth_rate"], np.nan)
+    fig, ax = plt.subplots(figsize=(7.5, 5.0), dpi=120)
+    ax.set_facecolor("#f4f4f4")
+    mesh = ax.pcolormesh(x, y, g, shading="nearest", cmap="magma_r")
+    fig.colorbar(mesh, ax=ax, label=r"growth rate $\ln\max|\mu| / T$  [1/$\tau$]")
+    if chart["unstable"].any() and not chart["unstable"].all() and min(x.size, y.size) > 1:
+        ax.contour(x, y, chart["unstable"].astype(float), levels=[0.5], colors="k", linewidths=0.6)
+    if spec.x in _FREQUENCY_AXES and resonances > 0:
+        fixed = dict(spec.fixed)
+        system = st.LinearizedString(spec.n_modes)
+        speeds = y if spec.y == "b0" else np.full(y.size, fixed.get("b0", 0.0))
+        sub = np.abs(speeds) < 1.0
+        if sub.any():
+            w = np.array([system.natural_frequencies(c) if s else np.full(spec.n_modes, np.nan)
+                          for c, s in zip(speeds, sub)])
+            for m in range(resonances):
+                for n in range(m, resonances):
+                    line = w[:, m] + w[:, n]
+                    style = "-" if m == n else "--"
+                    label = (rf"$2\omega_{m + 1}$" if m == n else rf"$\omega_{m + 1}+\omega_{n + 1}$")
+                    ax.plot(line, y, style, color="tab:blue" if m == n else "tab:green", lw=0.8,
+                            alpha=0.8, label=label)
+            ax.set_xlim(x.min(), x.max())
+            ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
+    ax.set_xlabel(_LABELS.get(spec.x, spec.x))
+    ax.set_ylabel(_LABELS.get(spec.y, spec.y))
+    fixed_txt = ", ".join(f"{k} = {v:g}" for k, v in spec.fixed)
+    ax.set_title(title or f"Floquet stability, N = {spec.n_modes}" + (f" ({fixed_txt})" if fixed_txt else ""),
+                 fontsize=10)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+# --------------------------------------------------------------------------------------------
+# Nonlinear saturation
+# --------------------------------------------------------------------------------------------
+
+#: The paper's material (Fig. 4): k1 = 20, k2 = 0.5, k3 = 1000.
+PAPER_MATERIAL = {"kind": "three-parameter", "k1": 20.0, "k2": 0.5, "k3": 1000.0}
+
+#: Linear-phase window for the growth fit: from LINEAR_FROM e-folds after the start until the
+#: amplitude first reaches LINEAR_UNTIL times its peak (the cubic terms are then < 1e-4 of the
+#: linear ones, since they scale with the amplitude squared relative to saturation).
+LINEAR_FROM = 1.0
+LINEAR_UNTIL = 0.01
+
+
+@dataclass
+class SaturationResult:
+    """One nonlinear transient at a point of a tongue.
+
+    Attributes
+    ----------
+    point : dict
+        Harmonic parameters.
+    floquet_growth : float
+        Linear growth rate from the multipliers [1/tau].
+    measured_growth : float
+        Growth rate fitted to the nonlinear run in its small-amplitude phase [1/tau].
+    peak_displacement : float
+        Largest |V| = |w| / L over the span and the run.
+    saturated_displacement : float
+        Mean over the last third of the run of the per-period maxima of max_x |V|.
+    tau, amplitude, displacement : ndarray
+        Output times, energy-like modal amplitude, max_x |V|.
+    converged : bool
+        The solver's modal-convergence verdict (MODEL.md section 6).
+    top_energy_fraction : float
+        Worst share of modal energy in the top modes.
+    saturated : bool
+        The run reached its peak before its last third (otherwise still growing: extend tau_end).
+    """
+
+    point: dict
+    floquet_growth: float
+    measured_growth: float
+    peak_displacement: float
+    saturated_displacement: float
+    tau: np.ndarray
+    amplitude: np.ndarray
+    displacement: np.ndarray
+    converged: bool
+    top_energy_fraction: float
+    saturated: bool
+    wall_time: float = 0.0
+
+
+def _material(spec: dict):
+    from .materials import make_material
+    from .parameters import NondimensionalParameters
+    spec = dict(spec)
+    kind = spec.pop("kind")
+    return make_material(kind, NondimensionalParameters(spec["k1"], spec.get("k2", 0.5), spec.get("k3", 1000.0)))
+
+
+def saturation_run(excitation: Harmonic, n_modes: int = 8, material: dict | None = None,
+                   strain: str = "local", a0: float = 1e-7, tau_end: float | None = None,
+                   max_step: float = 0.01, method: str = "rk4", samples_per_period: int = 32,
+                   floquet_modes: int | None = None) -> SaturationResult:
+    """Nonlinear transient from a small multiple of the dominant Floquet solution.
+
+    Parameters
+    ----------
+    excitation : Harmonic
+        A point inside a tongue (unstable in the N-mode linear theory).
+    n_modes : int
+        Galerkin modes of the nonlinear run (and of its Floquet analysis unless ``floquet_modes``).
+    material : dict
+        ``{"kind": "three-parameter" | "elastic" | "three-parameter-differential", "k1":, "k2":, "k3":}``;
+        default PAPER_MATERIAL. k1 = 0 gives the linear string.
+    strain : {"local", "averaged"}
+    a0 : float
+        Initial largest modal amplitude (f units, i.e. w / L); small enough that the run has a
+        clean linear phase below LINEAR_UNTIL times its peak (1e-7: about 5 e-folds at k1 = 20).
+    tau_end : float, optional
+        Default 1.5 ln(1/a0) / growth: the growth to O(1) at the Floquet rate and half as long again
+        (saturation at k1 = 20 sets in near w/L ~ 1e-2, well before).
+    max_step, method
+        Passed to ``integrate.simulate``.
+    """
+    from .integrate import simulate
+    from .model import StringModel
+
+    material = dict(PAPER_MATERIAL if material is None else material)
+    fl = st.floquet(excitation, n_modes if floquet_modes is None else floquet_modes)
+    if not fl.unstable:
+        raise ValueError(f"point {excitation!r} is linearly stable (growth {fl.growth_rate:.3g}): "
+                         "nothing to saturate")
+    T = fl.period
+    if tau_end is None:
+        tau_end = 1.5 * math.log(1.0 / a0) / fl.growth_rate
+    n_periods = max(3, int(math.ceil(tau_end / T)))
+    tau = np.linspace(0.0, n_periods * T, n_periods * samples_per_period + 1)
+    # real part of the dominant Floquet solution at tau = 0 (normalised so its largest entry is 1)
+    y0 = np.real(fl.eigenvector)
+    nf = y0.size // 2
+    n = n_modes
+    f0, df0 = np.zeros(n), np.zeros(n)
+    m = min(n, nf)
+    f0[:m], df0[:m] = y0[:m], y0[nf:nf + m]
+    scale = a0 / np.abs(f0).max()
+    model = StringModel(n, _material(material), strain=strain, excitation=excitation)
+    t0 = time.perf_counter()
+    res = simulate(model, f0 * scale, df0 * scale, tau, max_step=max_step, method=method, warn=False)
+    wall = time.perf_counter() - t0
+    amp = st.modal_amplitude(res.f, res.df)
+    x = np.linspace(0.0, 1.0, 4 * n + 1)
+    disp = np.abs(res.f @ np.sin(np.outer(np.arange(1, n + 1) * np.pi, x))).max(axis=1)
+    peak = float(amp.max())
+    k_peak = int(np.argmax(amp))
+    start = LINEAR_FROM / fl.growth_rate
+    reach = np.flatnonzero(amp >= LINEAR_UNTIL * peak)
+    stop = tau[reach[0]] if reach.size else tau[-1]
+    try:
+        g = st.fit_growth_rate(tau, amp, T, window=(start, stop))
+    except ValueError:
+        g = float("nan")
+    last = tau >= tau[-1] * 2.0 / 3.0
+    kk = np.floor(tau[last] / T).astype(int)
+    per_max = [disp[last][kk == j].max() for j in np.unique(kk)]
+    return SaturationResult(
+        point={"b0": excitation.b0, "b1": excitation.b1, "Omega0": excitation.Omega0,
+               "nu": excitation.nu, "Omega_f": excitation.Omega_f},
+        floquet_growth=fl.growth_rate, measured_growth=g, peak_displacement=float(disp.max()),
+        saturated_displacement=float(np.mean(per_max)), tau=tau, amplitude=amp, displacement=disp,
+        converged=bool(res.converged), top_energy_fraction=float(np.nanmax(res.top_energy_fraction)),
+        saturated=bool(tau[k_peak] < tau[-1] * 2.0 / 3.0), wall_time=wall)
+
+
+SATURATION_COLUMNS = ("floquet_growth", "measured_growth", "peak_displacement", "saturated_displacement",
+                      "saturated", "converged", "top_energy_fraction", "sim_wall_s")
+
+
+def saturation_point(point: dict, n_modes: int, material: dict, strain: str, a0: float,
+                     max_step: float, method: str, tau_end) -> dict:
+    """run_sweep task: one saturation run; linearly stable points give zeros (not an error)."""
+    ex = Harmonic(**{k: float(point.get(k, 0.0)) for k in st.PARAMETERS})
+    fl = st.floquet(ex, n_modes)
+    if not fl.unstable:
+        return {"floquet_growth": fl.growth_rate, "measured_growth": float("nan"), "peak_displacement": 0.0,
+                "saturated_displacement": 0.0, "saturated": True, "converged": True,
+                "top_energy_fraction": 0.0, "sim_wall_s": 0.0}
+    r = saturation_run(ex, n_modes, material, strain, a0, tau_end, max_step, method)
+    return {"floquet_growth": r.floquet_growth, "measured_growth": r.measured_growth,
+            "peak_displacement": r.peak_displacement, "saturated_displacement": r.saturated_displacement,
+            "saturated": r.saturated, "converged": r.converged,
+            "top_energy_fraction": r.top_energy_fraction, "sim_wall_s": r.wall_time}
+
+
+def saturation_map(spec: st.ChartSpec, path, *, material: dict | None = None, strain: str = "local",
+                   a0: float = 1e-7, max_step: float = 0.01, method: str = "rk4", tau_end=None,
+                   scheduler=None, n_workers: int = 2, retries: int = 1, progress: bool = False):
+    """Saturated amplitude over a (small) grid: one nonlinear run per unstable point via sweep.run_sweep.
+
+    The table at ``path`` is written incrementally and resumed if the call is repeated; failed
+    points are retried, then kept as ``status = failed`` rows. Returns (SweepReport, arrays) with
+    arrays a dict of (ny, nx) arrays of SATURATION_COLUMNS.
+    """
+    from .sweep import run_sweep
+
+    material = dict(PAPER_MATERIAL if material is None else material)
+    pts = spec.point_arrays(np.arange(spec.shape[0]))
+    points = [{spec.y: float(pts[spec.y][i]), spec.x: float(pts[spec.x][i])} for i in range(pts["b0"].size)]
+    fixed = dict(spec.fixed)
+    shared = {"n_modes": spec.n_modes, "material": material, "strain": strain, "a0": a0,
+              "max_step": max_step, "method": method, "tau_end": tau_end}
+    meta = {"study": "saturation", "fixed": fixed, **{k: v for k, v in shared.items()}}
+    report = run_sweep(_SaturationTask(fixed), points, path, columns=SATURATION_COLUMNS, meta=meta,
+                       shared=shared, scheduler=scheduler, n_workers=n_workers, retries=retries,
+                       progress=progress, desc="saturation")
+    ny, nx = spec.shape
+    arrays = {c: np.full((ny, nx), np.nan) for c in SATURATION_COLUMNS}
+    for idx, row in enumerate(report.rows):
+        i, j = divmod(idx, nx)
+        for c in SATURATION_COLUMNS:
+            v = row.get(c, "")
+            arrays[c][i, j] = (1.0 if v == "true" else 0.0 if v == "false" else float(v)) if v != "" else np.nan
+    return report, arrays
+
+
+class _SaturationTask:
+    """Picklable callable: adds the fixed chart parameters to a sweep point."""
+
+    def __init__(self, fixed: dict):
+        self.fixed = dict(fixed)
+        self.__name__ = "saturation_point"
+
+    def __call__(self, point, **shared):
+        return saturation_point({**self.fixed, **point}, **shared)
+
+
+def plot_saturation(spec: st.ChartSpec, arrays: dict, path, chart: st.Chart | None = None) -> Path:
+    """Map of the saturated displacement max|w|/L (grey: linearly stable; hatched: not converged)."""
+    plt = _pyplot()
+    x, y = np.asarray(spec.x_values), np.asarray(spec.y_values)
+    sat = np.where(arrays["peak_displacement"] > 0, arrays["saturated_displacement"], np.nan)
+    fig, ax = plt.subplots(figsize=(7.0, 4.8), dpi=120)
+    ax.set_facecolor("#e8e8e8")
+    mesh = ax.pcolormesh(x, y, sat, shading="nearest", cmap="viridis")
+    fig.colorbar(mesh, ax=ax, label="saturated displacement max$_x|w|/L$ (last third)")
+    bad = (arrays["converged"] == 0.0) & np.isfinite(sat)
+    if bad.any():
+        yy, xx = np.meshgrid(y, x, indexing="ij")
+        ax.plot(xx[bad], yy[bad], "rx", ms=4, label="modal series not converged")
+        ax.legend(loc="upper right", fontsize=7)
+    if chart is not None and chart["unstable"].any() and min(x.size, y.size) > 1:
+        cx, cy = np.asarray(chart.spec.x_values), np.asarray(chart.spec.y_values)
+        ax.contour(cx, cy, chart["unstable"].astype(float), levels=[0.5], colors="w", linewidths=0.7)
+    ax.set_xlabel(_LABELS.get(spec.x, spec.x))
+    ax.set_ylabel(_LABELS.get(spec.y, spec.y))
+    ax.set_title(f"Nonlinear saturation, N = {spec.n_modes}", fontsize=10)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+# --------------------------------------------------------------------------------------------
+# The paper's Figs. 9 and 10
+# --------------------------------------------------------------------------------------------
+
+#: Fung, Huang & Chen (1997), section 6: beta0 = 0.5 and Omega0 = pi sqrt(1 - beta0^2) (Fig. 9) or
+#: 2 pi sqrt(1 - beta0^2) (Fig. 10); the paper: "the transient amplitudes increase with time and
+#: the string system is unstable" (conclusion 4).
+PAPER_CASES = (
+    ("Fig. 9", 0.5, math.pi * math.sqrt(0.75), (0.0, 0.4, 0.6)),
+    ("Fig. 10", 0.5, 2.0 * math.pi * math.sqrt(0.75), (0.0, 0.3, 0.4)),
+)
+PAPER_STATEMENT = "unstable: the transient amplitudes increase with time"
+
+#: A continuum round-trip growth rate above this (1/tau) counts as unstable; unlocked maps give
+#: |rate| ~ 1e-4 after the default 2000 round trips (an O(1/trips) average of a bounded sum).
+CONTINUUM_GROWTH_TOL = 1e-3
+
+
+def paper_verdicts(mode_counts=(2, 4, 8, 16, 32)) -> list[dict]:
+    """Floquet multipliers of the Figs. 9-10 conditions for several N, the continuum round-trip map, a verdict.
+
+    Returns one dict per case: figure, b0, b1, Omega0, c_max, growth (dict N -> rate),
+    unstable (dict N -> bool), modes (dict N -> dominant travelling mode), continuum rotation
+    and growth (NaN if supercritical), verdict text, and agreement with the paper (True/False).
+    """
+    out = []
+    for fig, b0, om, b1s in PAPER_CASES:
+        for b1 in b1s:
+            ex = Harmonic(b0=b0, b1=b1, Omega0=om)
+            growth, unstable, modes = {}, {}, {}
+            for n in mode_counts:
+                r = st.floquet(ex, n)
+                growth[n], unstable[n], modes[n] = r.growth_rate, r.unstable, (r.dominant_mode if r.unstable else 0)
+            c_max = b0 + abs(b1)
+            if c_max < 1.0 and b1 != 0.0:
+                rot, cg = st.round_trip_map(b0, b1, om)
+                rot, cg = float(rot), float(cg)
+            else:
+                rot, cg = (float(2.0 / (1 - b0 ** 2) / (2 * math.pi / om)), 0.0) if b1 == 0.0 else (math.nan, math.nan)
+            verdict, agrees = _verdict(b1, c_max, growth, unstable, rot, cg)
+            out.append({"figure": fig, "b0": b0, "b1": b1, "Omega0": om, "c_max": c_max,
+                        "growth": growth, "unstable": unstable, "modes": modes,
+                        "continuum_rotation": rot, "continuum_growth": cg,
+                        "verdict": verdict, "agrees_with_paper": agrees})
+    return out
+
+
+def _verdict(b1, c_max, growth, unstable, rot, cg):
+    ns = sorted(growth)
+    flags = "".join("U" if unstable[n] else "s" for n in ns)
+    if b1 == 0.0:
+        return ("neutral: constant speed, multipliers on the unit circle for every N (the paper's "
+                "reference curve, not a claim)"), None
+    if c_max >= 1.0:
+        rates = ", ".join(f"N={n}: {growth[n]:.3g}" for n in ns)
+        return (f"unstable: the speed exceeds the wave speed for part of each cycle (c_max = {c_max:.2f}); "
+                f"the linear string diverges there with a rate that grows with N ({rates})"), True
+    if cg > CONTINUUM_GROWTH_TOL:
+        return (f"unstable in the continuum: the round-trip map locks (round trip = {rot:.4f} periods) and "
+                f"compresses waves, amplitude growth {cg:.3g}/tau (energy norm); the N-mode multipliers do not "
+                f"converge (N = {', '.join(map(str, ns))}: {flags})"), True
+    return (f"stable (linear): round trip {rot:.4f} periods, not locked; N-mode Floquet "
+            f"N = {', '.join(map(str, ns))}: {flags}"), False
+
+
+def write_paper_verdicts(rows: list[dict], path) -> Path:
+    """CSV of :func:`paper_verdicts` (one row per case, one growth/flag column per N)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ns = sorted(rows[0]["growth"])
+    cols = ["figure", "b0", "b1", "Omega0", "c_max", *[f"growth_N{n}" for n in ns],
+            *[f"unstable_N{n}" for n in ns], *[f"mode_N{n}" for n in ns],
+            "continuum_rotation", "continuum_growth", "agrees_with_paper", "verdict"]
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(cols)
+        for r in rows:
+            w.writerow([r["figure"], r["b0"], r["b1"], repr(r["Omega0"]), r["c_max"],
+                        *[repr(r["growth"][n]) for n in ns], *[int(r["unstable"][n]) for n in ns],
+                        *[r["modes"][n] for n in ns], repr(r["continuum_rotation"]),
+                        repr(r["continuum_growth"]), r["agrees_with_paper"], r["verdict"]])
+    return path
+
+
+# --------------------------------------------------------------------------------------------
+# Command line
+# --------------------------------------------------------------------------------------------
+
+def _parse_fixed(items):
+    out = {}
+    for item in items or []:
+        name, _, value = item.partition("=")
+        if name not in st.PARAMETERS or not value:
+            raise SystemExit(f"--fixed expects NAME=VALUE with NAME in {st.PARAMETERS}, got {item!r}")
+        out[name] = float(value)
+    return out
+
+
+def _spec_from_args(a) -> st.ChartSpec:
+    return st.ChartSpec(x=a.x, x_values=np.linspace(a.x_range[0], a.x_range[1], a.grid[0]), y=a.y,
+                        y_values=np.linspace(a.y_range[0], a.y_range[1], a.grid[1]),
+                        fixed=_parse_fixed(a.fixed), n_modes=a.modes)
+
+
+def main(argv=None) -> int:
+    """``python -m viscostring.stability_study {chart,saturation,paper}``; exit 0 ok, 1 failed, 2 usage."""
+    p = argparse.ArgumentParser(prog="python -m viscostring.stability_study",
+                                description="Floquet stability charts, nonlinear saturation maps and the "
+                                            "paper's Figs. 9-10 verdicts (CSV + PNG).")
+    sub = p.add_subparsers(dest="cmd", required=True)
+    for name in ("chart", "saturation"):
+        q = sub.add_parser(name, help=f"{name} over a plane of Harmonic parameters")
+        q.add_argument("--x", default="Omega0", choices=st.PARAMETERS)
+        q.add_argument("--x-range", type=float, nargs=2, default=(2.0, 12.0))
+        q.add_argument("--y", default="b1", choices=st.PARAMETERS)
+        q.add_argument("--y-range", type=float, nargs=2, default=(0.0, 0.2))
+        q.add_argument("--fixed", nargs="*", default=["b0=0.3"], help="NAME=VALUE, e.g. b0=0.3")
+        q.add_argument("--modes", type=int, default=8)
+        q.add_argument("--grid", type=int, nargs=2, default=(100, 100) if name == "chart" else (8, 6),
+                       metavar=("NX", "NY"))
+        q.add_argument("--scheduler", default=None, help="'serial', a tcp:// address, or omit for a local cluster")
+        q.add_argument("--workers", type=int, default=2)
+        q.add_argument("--out", default="out/stability")
+    q = sub.add_parser("paper", help="Figs. 9 and 10: multipliers for N = 2..32 and the continuum verdict")
+    q.add_argument("--out", default="out/stability")
+    a = p.parse_args(argv)
+    out = Path(a.out)
+    try:
+        if a.cmd == "chart":
+            run = run_chart(_spec_from_args(a), scheduler=a.scheduler, n_workers=a.workers, progress=True)
+            csv_path = save_chart_csv(run.chart, out / "chart.csv")
+            png = plot_chart(run.chart, out / "chart.png")
+            print(f"{csv_path}\n{png}\n{run.n_tasks} tasks on {run.n_workers} worker(s), "
+                  f"{run.compute_time:.2f} s compute, {run.wall_time:.2f} s wall")
+        elif a.cmd == "saturation":
+            spec = _spec_from_args(a)
+            report, arrays = saturation_map(spec, out / "saturation.csv", scheduler=a.scheduler,
+                                            n_workers=a.workers, progress=True)
+            chart = run_chart(spec, scheduler="serial").chart
+            png = plot_saturation(spec, arrays, out / "saturation.png", chart)
+            print(f"{report.path}\n{png}\n{len(report.failed)} failed point(s)")
+            return 1 if report.failed else 0
+        else:
+            rows = paper_verdicts()
+            path = write_paper_verdicts(rows, out / "paper_figs_9_10.csv")
+            for r in rows:
+                print(f"{r['figure']} b1 = {r['b1']}: {r['verdict']}")
+            print(path)
+    except (ValueError, RuntimeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
