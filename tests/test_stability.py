@@ -276,3 +276,16 @@ def test_validation_names_the_argument():
         st.floquet(Constant(c=0.2), 4)
     with pytest.raises(ValueError, match="not inside"):
         st.measure_tongue(4, "Omega_f", 4.0, 0.01, fixed=dict(b0=0.3, nu=0.01))
+
+
+def test_generic_excitation_matches_harmonic():
+    from viscostring.excitation import Function
+    w = 5.7
+    fn = Function(lambda t: 0.3 + 0.1 * math.sin(w * t), lambda t: 0.1 * w * math.cos(w * t))
+    a = st.floquet(fn, 4, period=2 * math.pi / w)
+    b = st.floquet(Harmonic(b0=0.3, b1=0.1, Omega0=w), 4)
+    assert abs(a.growth_rate / b.growth_rate - 1) < 1e-8, \
+        f"Function path growth {a.growth_rate!r} vs Harmonic path {b.growth_rate!r}"
+    bad = Function(lambda t: 0.3 + 0.1 * math.sin(w * t), lambda t: 0.0)
+    with pytest.raises(ValueError, match="derivative"):
+        st.floquet(bad, 4, period=2 * math.pi / w)

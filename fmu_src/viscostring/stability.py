@@ -118,23 +118,29 @@ class LinearizedString:
         ce, te = c[..., None, None], T[..., None, None]
         return self.A0 + ce * self.A1 + (ce * ce) * self.A2 + te * self.A3
 
-    def assemble(self, w: np.ndarray) -> np.ndarray:
+    def assemble(self, w: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """sum_m w[..., m] A_m for coefficient arrays w of shape (..., 4), by blocks.
 
         A0 and A3 are diagonal blocks, A1 block-diagonal, A2 one block: this is four times cheaper
         than four full products, and elementwise, so each matrix is rounded the same way
-        whatever stack it sits in.
+        whatever stack it sits in. ``out`` must come from :meth:`assemble_buffer` (its
+        off-diagonal upper-right entries are zero and stay so).
         """
         n = self.n_modes
-        out = np.zeros(w.shape[:-1] + (2 * n, 2 * n))
+        if out is None:
+            out = np.zeros(w.shape[:-1] + (2 * n, 2 * n))
         w0, w1, w2, w3 = (w[..., m, None, None] for m in range(4))
-        out[..., :n, :n] = w1 * self._g_hat_neg
-        out[..., n:, n:] = w1 * self._g_hat_t
-        out[..., n:, :n] = w2 * self._w_plus
+        np.multiply(w1, self._g_hat_neg, out=out[..., :n, :n])
+        np.multiply(w1, self._g_hat_t, out=out[..., n:, n:])
+        np.multiply(w2, self._w_plus, out=out[..., n:, :n])
         d = np.arange(n)
         out[..., d, n + d] = w0[..., 0] * self.wavenumbers
         out[..., n + d, d] -= w3[..., 0] * self.wavenumbers
         return out
+
+    def assemble_buffer(self, p: int) -> np.ndarray:
+        """Zeroed (3, p, 2N, 2N) buffer for :meth:`assemble`."""
+        return np.zeros((3, p, 2 * self.n_modes, 2 * self.n_modes))
 
     def norm_bound(self, c_max, T_max) -> np.ndarray:
         """Upper bound of ||A(c, T)||_1 over |c| <= c_max, T <= T_max (arrays broadcast)."""
@@ -166,64 +172,111 @@ def _norm1(a: np.ndarray) -> np.ndarray:
     return np.abs(a).sum(axis=-2).max(axis=-1)
 
 
-def expm_batch(x: np.ndarray) -> np.ndarray:
-    """Matrix exponential of a stack (..., n, n) by scaling, Taylor degree 19 and squaring.
+class _Workspace:
+    """Preallocated (P, d, d) buffers of the step loop.
 
-    The scaling power is chosen per matrix from its own 1-norm, so the result of one matrix does
-    not depend on the others in the stack.
+    The loop makes ~20 stack-sized temporaries per step; allocating them anew costs little with
+    glibc's default malloc, but Dask workers set MALLOC_TRIM_THRESHOLD_, which turns every
+    allocation above 128 kB into mmap/munmap with page zeroing (measured: 1.7x slower serially,
+    several times slower in workers). All products therefore go into these buffers.
+    """
+
+    def __init__(self, p: int, d: int, count: int = 8):
+        self.buf = [np.empty((p, d, d)) for _ in range(count)]
+        self.diag = np.arange(d)
+        self.shape = (p, d, d)
+
+
+def expm_batch(x: np.ndarray) -> np.ndarray:
+    """Matrix exponential of a stack (P, n, n) (or one (n, n)) by scaling, Taylor degree 19 and squaring.
+
+    The scaling power is chosen per matrix from its own 1-norm, and every operation acts on each
+    matrix separately, so the result of one matrix does not depend on the others in the stack.
     """
     x = np.asarray(x, float)
-    norms = _norm1(x)
-    with np.errstate(divide="ignore"):
-        s = np.where(norms > _EXPM_NORM, np.ceil(np.log2(norms / _EXPM_NORM)), 0.0).astype(int)
-    x = x / np.ldexp(1.0, s)[..., None, None]
-    e = _taylor(x)
-    for k in range(int(s.max(initial=0))):
-        e = np.where((s > k)[..., None, None], e @ e, e)
-    return e
+    single = x.ndim == 2
+    x = np.array(x[None] if single else x, dtype=float, order="C")
+    ws = _Workspace(x.shape[0], x.shape[-1])
+    out = _expm_inplace(x, ws)
+    return (out[0] if single else out).copy()
 
 
 _TAYLOR_BLOCKS = np.array([[1.0 / math.factorial(4 * i + r) for r in range(4)]
                            for i in range(_TAYLOR_DEGREE // 4 + 1)])
 
 
-def _taylor(x: np.ndarray) -> np.ndarray:
-    """sum_{j<=19} x^j / j! by Paterson-Stockmeyer in x^4 (7 matrix products)."""
-    diag = np.arange(x.shape[-1])
-    x2 = x @ x
-    x3 = x2 @ x
-    x4 = x2 @ x2
-    def block(i):
-        # elementwise, not one BLAS call over the stack: a GEMM's rounding may depend on where a
-        # matrix sits in the stack, and charts must not depend on how points are batched
-        c = _TAYLOR_BLOCKS[i]
-        out = x3 * c[3]
-        out += x2 * c[2]
-        out += x * c[1]
-        out[..., diag, diag] += c[0]
-        return out
+def _expm_inplace(x: np.ndarray, ws: _Workspace) -> np.ndarray:
+    """exp of the stack ``x`` (overwritten: scaled in place); result in one of ws.buf[4:7].
 
-    acc = block(_TAYLOR_BLOCKS.shape[0] - 1)
+    Paterson-Stockmeyer in x^4 for sum_{j<=19} x^j / j! (7 matrix products). Elementwise
+    combinations, not one BLAS call over the stack: a GEMM's rounding may depend on where a
+    matrix sits in the stack, and charts must not depend on how points are batched.
+    """
+    b = ws.buf
+    x2, x3, x4, acc, blk, tmp, sq = b[1], b[2], b[3], b[4], b[5], b[6], b[7]
+    np.abs(x, out=tmp)
+    norms = tmp.sum(axis=-2).max(axis=-1)
+    with np.errstate(divide="ignore"):
+        s = np.where(norms > _EXPM_NORM, np.ceil(np.log2(norms / _EXPM_NORM)), 0.0).astype(int)
+    if s.any():
+        x *= np.ldexp(1.0, -s)[:, None, None]
+    np.matmul(x, x, out=x2)
+    np.matmul(x2, x, out=x3)
+    np.matmul(x2, x2, out=x4)
+    diag = ws.diag
+
+    def block(i, out):
+        c = _TAYLOR_BLOCKS[i]
+        np.multiply(x3, c[3], out=out)
+        np.multiply(x2, c[2], out=tmp)
+        out += tmp
+        np.multiply(x, c[1], out=tmp)
+        out += tmp
+        out[:, diag, diag] += c[0]
+
+    block(_TAYLOR_BLOCKS.shape[0] - 1, acc)
     for i in range(_TAYLOR_BLOCKS.shape[0] - 2, -1, -1):
-        acc = block(i) + x4 @ acc
+        np.matmul(x4, acc, out=sq)
+        block(i, blk)
+        blk += sq
+        acc, blk = blk, acc
+    for k in range(int(s.max(initial=0))):
+        np.matmul(acc, acc, out=sq)
+        np.copyto(acc, sq, where=(s > k)[:, None, None])
     return acc
 
 
-def _commutator(a, b):
-    return a @ b - b @ a
-
-
 # Magnus exponent from the Gauss-node generators A_j (Blanes, Casas & Ros 2000, sixth order):
-# alpha1 = h A_2, alpha2 = sqrt(15)/3 h (A_3 - A_1), alpha3 = 10/3 h (A_3 - 2 A_2 + A_1).
+# alpha1 = h A_2, alpha2 = sqrt(15)/3 h (A_3 - A_1), alpha3 = 10/3 h (A_3 - 2 A_2 + A_1);
+# C1 = [a1, a2], C2 = -[a1, 2 a3 + C1] / 60, Omega = a1 + a3/12 + [-20 a1 - a3 + C1, a2 + C2] / 240.
 _R15 = math.sqrt(15.0)
 _ALPHA = np.array([[0.0, 1.0, 0.0], [-_R15 / 3.0, 0.0, _R15 / 3.0], [10.0 / 3.0, -20.0 / 3.0, 10.0 / 3.0]])
 
 
-def _magnus6(alpha1, alpha2, alpha3):
-    """Sixth-order Magnus exponent from the alpha combinations (each (P, 2N, 2N))."""
-    c1 = _commutator(alpha1, alpha2)
-    c2 = _commutator(alpha1, 2.0 * alpha3 + c1) * (-1.0 / 60.0)
-    return alpha1 + alpha3 / 12.0 + _commutator(-20.0 * alpha1 - alpha3 + c1, alpha2 + c2) / 240.0
+def _magnus6_inplace(a1, a2, a3, ws: _Workspace) -> np.ndarray:
+    """Sixth-order Magnus exponent from the alpha combinations (each (P, d, d)); result is ws.buf[0]."""
+    t0, t1, t2, t3 = ws.buf[0], ws.buf[1], ws.buf[2], ws.buf[3]
+    np.matmul(a1, a2, out=t0)
+    np.matmul(a2, a1, out=t1)
+    t0 -= t1                                   # C1
+    np.multiply(a3, 2.0, out=t1)
+    t1 += t0                                   # 2 a3 + C1
+    np.matmul(a1, t1, out=t2)
+    np.matmul(t1, a1, out=t3)
+    t2 -= t3
+    t2 *= -1.0 / 60.0                          # C2
+    np.multiply(a1, -20.0, out=t1)
+    t1 -= a3
+    t1 += t0                                   # -20 a1 - a3 + C1
+    np.add(a2, t2, out=t3)                     # a2 + C2
+    np.matmul(t1, t3, out=t0)
+    np.matmul(t3, t1, out=t2)
+    t0 -= t2
+    t0 *= 1.0 / 240.0
+    np.multiply(a3, 1.0 / 12.0, out=t1)
+    t0 += t1
+    t0 += a1
+    return t0
 
 
 def _propagate(system: LinearizedString, coefficients, periods: np.ndarray, n_steps: int) -> np.ndarray:
@@ -235,19 +288,26 @@ def _propagate(system: LinearizedString, coefficients, periods: np.ndarray, n_st
     p = periods.shape[0]
     dim = 2 * system.n_modes
     h = periods / n_steps
+    ws = _Workspace(p, dim)
+    alpha = system.assemble_buffer(p)
     y = np.broadcast_to(np.eye(dim), (p, dim, dim)).copy()
+    y_next = np.empty_like(y)
+    coef = np.empty((3, p, 4))
+    coef[..., 0] = 1.0
     for k in range(n_steps):
         t0 = k * h
         # generator coefficients [1, c, c^2, T] at the three nodes: shape (3, P, 4)
-        coef = np.empty((3, p, 4))
         for j, node in enumerate(_GAUSS3):
             c, T = coefficients(t0 + node * h)
-            coef[j] = np.stack([np.ones(p), c, c * c, T], axis=-1)
+            coef[j, :, 1], coef[j, :, 2], coef[j, :, 3] = c, c * c, T
         # alpha_i = h sum_j ALPHA_ij A(node j), elementwise (batch-independent rounding)
         w = (_ALPHA[:, 0, None, None] * coef[0] + _ALPHA[:, 1, None, None] * coef[1]
              + _ALPHA[:, 2, None, None] * coef[2]) * h[None, :, None]
-        alpha = system.assemble(w)
-        y = expm_batch(_magnus6(alpha[0], alpha[1], alpha[2])) @ y
+        system.assemble(w, out=alpha)
+        omega = _magnus6_inplace(alpha[0], alpha[1], alpha[2], ws)
+        e = _expm_inplace(omega, ws)
+        np.matmul(e, y, out=y_next)
+        y, y_next = y_next, y
     return y
 
 
@@ -513,9 +573,10 @@ def travelling_mode_shares(system: LinearizedString, c_mean, z: np.ndarray) -> n
 # Single excitation (any periodic Excitation)
 # --------------------------------------------------------------------------------------------
 
-#: Relative mismatch allowed between an Excitation's acceleration and the derivative of its speed
-#: (central difference, step 1e-5 period): the canonical form takes c' from c(tau).
-_ACCELERATION_CONSISTENCY = 1e-5
+#: Relative mismatch allowed between an Excitation's acceleration and the central difference of
+#: its speed (step 1e-5 period: truncation ~1e-10, rounding ~1e-11 relative), since the
+#: canonical form takes c' from c(tau).
+_ACCELERATION_CONSISTENCY = 1e-6
 
 
 @dataclass
@@ -575,13 +636,12 @@ def _excitation_coefficients(excitation: Excitation):
 
 def _check_acceleration(excitation: Excitation, period: float) -> None:
     d = 1e-5 * period
-    for t in np.linspace(0.0, period, 7)[:-1] + 0.1 * period:
-        c_plus = excitation.at(t + d)[0]
-        c_minus = excitation.at(t - d)[0]
+    for t in (np.arange(6) + 0.1) * period / 6.0:
+        t = float(t)
         c, dc, _ = excitation.at(t)
-        fd = (c_plus - c_minus) / (2 * d)
+        fd = (excitation.at(t + d)[0] - excitation.at(t - d)[0]) / (2.0 * d)
         scale = max(abs(fd), abs(dc), abs(c) / period, 1e-12)
-        if abs(fd - dc) > _ACCELERATION_CONSISTENCY * scale * 1e3 and abs(fd - dc) > 1e-8:
+        if abs(fd - dc) > _ACCELERATION_CONSISTENCY * scale:
             raise ValueError(f"excitation acceleration {dc!r} at tau = {t!r} is not the derivative "
                              f"of its speed ({fd!r}); the Floquet analysis takes c' = dc/dtau")
 
@@ -629,7 +689,8 @@ def floquet(excitation: Excitation, n_modes: int, period: float | None = None,
         ts = np.array([excitation.at(t)[2] for t in taus])
         if steps is None:
             rho = system.norm_bound(np.abs(cs).max(), ts.max())
-            n_steps = int(_ladder(np.ceil(period * rho / MAGNUS_STEP_NORM)))
+            # unknown spectral content: at least MIN_STEPS_PER_CYCLE per period
+            n_steps = int(_ladder(np.ceil(max(period * rho / MAGNUS_STEP_NORM, MIN_STEPS_PER_CYCLE))))
         else:
             n_steps = int(steps)
         y = _propagate(system, _excitation_coefficients(excitation), np.array([period]), n_steps)[0]
@@ -948,6 +1009,32 @@ def round_trip_map(b0, b1, Omega0, trips: int = 2000, transient: int = 500):
     rotation = span / trips / (2 * np.pi / w)
     growth = -total / (2.0 * span)
     return rotation.reshape(shape), growth.reshape(shape)
+
+
+#: A continuum round-trip growth rate above this (1/tau) counts as locked/unstable; unlocked maps
+#: give |rate| < 1e-3 after 1000 round trips (measured max 9.4e-4 over a 100 x 100 speed chart,
+#: an O(1/trips) average of a bounded sum).
+CONTINUUM_GROWTH_TOL = 1e-3
+
+
+def continuum_chart(spec: ChartSpec, trips: int = 1000, transient: int = 300) -> dict[str, np.ndarray]:
+    """:func:`round_trip_map` on every point of a speed-fluctuation chart (the N -> infinity answer).
+
+    Valid where nu = 0 (tension constant), b1 != 0, Omega0 > 0 and |b0| + |b1| < 1; elsewhere NaN.
+    Returns arrays of shape spec.shape: ``rotation`` (round trip in excitation periods),
+    ``growth_rate`` (continuum amplitude growth, energy norm) and ``unstable``
+    (growth_rate > CONTINUUM_GROWTH_TOL).
+    """
+    pts = spec.point_arrays(np.arange(spec.shape[0]))
+    ok = ((pts["nu"] == 0.0) & (pts["b1"] != 0.0) & (pts["Omega0"] > 0.0)
+          & (np.abs(pts["b0"]) + np.abs(pts["b1"]) < 1.0))
+    rot = np.full(ok.shape, np.nan)
+    g = np.full(ok.shape, np.nan)
+    if ok.any():
+        rot[ok], g[ok] = round_trip_map(pts["b0"][ok], pts["b1"][ok], pts["Omega0"][ok], trips, transient)
+    shape = spec.shape
+    return {"rotation": rot.reshape(shape), "growth_rate": g.reshape(shape),
+            "unstable": (np.nan_to_num(g, nan=0.0) > CONTINUUM_GROWTH_TOL).reshape(shape)}
 
 
 def tongue_edges(n_modes: int, vary: str, inside: float, scan_width: float, *, fixed: dict,

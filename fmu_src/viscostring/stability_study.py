@@ -293,11 +293,14 @@ def _pyplot():
     return plt
 
 
-def plot_chart(chart: st.Chart, path, title: str | None = None, resonances: int = 3) -> Path:
+def plot_chart(chart: st.Chart, path, title: str | None = None, resonances: int = 3,
+               continuum: dict | None = None) -> Path:
     """Growth-rate map with the stability boundary and the resonance lines 2 omega_n, omega_m + omega_n.
 
     The resonance lines use the Galerkin natural frequencies at the mean speed b0 (a row value if
-    b0 is the y axis) and are drawn when x is an excitation frequency.
+    b0 is the y axis) and are drawn when x is an excitation frequency. ``continuum`` (from
+    stability.continuum_chart) adds the boundary of the continuum's locked, unstable zones
+    (speed fluctuation only) as a dashed cyan line.
     """
     plt = _pyplot()
     spec = chart.spec
@@ -310,6 +313,10 @@ def plot_chart(chart: st.Chart, path, title: str | None = None, resonances: int 
     fig.colorbar(mesh, ax=ax, label=r"growth rate $\ln\max|\mu| / T$  [1/$\tau$]")
     if chart["unstable"].any() and not chart["unstable"].all() and min(x.size, y.size) > 1:
         ax.contour(x, y, chart["unstable"].astype(float), levels=[0.5], colors="k", linewidths=0.6)
+    if continuum is not None and continuum["unstable"].any() and min(x.size, y.size) > 1:
+        ax.contour(x, y, continuum["unstable"].astype(float), levels=[0.5], colors="c",
+                   linewidths=1.0, linestyles="--")
+        ax.plot([], [], "c--", lw=1.0, label="continuum (round-trip map) unstable")
     if spec.x in _FREQUENCY_AXES and resonances > 0:
         fixed = dict(spec.fixed)
         system = st.LinearizedString(spec.n_modes)
@@ -689,15 +696,20 @@ def main(argv=None) -> int:
         q.add_argument("--scheduler", default=None, help="'serial', a tcp:// address, or omit for a local cluster")
         q.add_argument("--workers", type=int, default=2)
         q.add_argument("--out", default="out/stability")
+        if name == "chart":
+            q.add_argument("--continuum", action="store_true",
+                           help="overlay the continuum round-trip-map verdict (speed fluctuation only)")
     q = sub.add_parser("paper", help="Figs. 9 and 10: multipliers for N = 2..32 and the continuum verdict")
     q.add_argument("--out", default="out/stability")
     a = p.parse_args(argv)
     out = Path(a.out)
     try:
         if a.cmd == "chart":
-            run = run_chart(_spec_from_args(a), scheduler=a.scheduler, n_workers=a.workers, progress=True)
+            spec = _spec_from_args(a)
+            run = run_chart(spec, scheduler=a.scheduler, n_workers=a.workers, progress=True)
             csv_path = save_chart_csv(run.chart, out / "chart.csv")
-            png = plot_chart(run.chart, out / "chart.png")
+            cont = st.continuum_chart(spec) if a.continuum else None
+            png = plot_chart(run.chart, out / "chart.png", continuum=cont)
             print(f"{csv_path}\n{png}\n{run.n_tasks} tasks on {run.n_workers} worker(s), "
                   f"{run.compute_time:.2f} s compute, {run.wall_time:.2f} s wall")
         elif a.cmd == "saturation":
