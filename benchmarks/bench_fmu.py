@@ -41,6 +41,9 @@ CALIBRATION_STEPS = 200       # 0.02 s = 2 tau: the initial layer and a fifth of
 REFERENCE_DIVISOR = 16        # reference step = automatic step / this, differential law
 MAX_HALVINGS = 8              # give up looking for the target step below automatic / 2^8
 MODES = (4, 8, 16)
+#: Timer of the measurements: wall time (the issue's figure) or this process's CPU time (less
+#: disturbed on a shared machine; --clock cpu).
+CLOCK = time.perf_counter
 
 _EMPTY_SLAVE = textwrap.dedent('''
     """The platform floor: a pythonfmu slave with no variables whose doStep does nothing."""
@@ -85,12 +88,12 @@ def core_run(n: int, material: str, max_step_tau: float | None, steps: int):
     f0 = next(v for v in STRING_FMU.variables if v.name == "f0").start
     st = Stepper(model, [f0(i) for i in range(1, n + 1)], tau0=0.0, max_step=max_step_tau)
     rows = np.empty((steps, n))
-    t0 = time.perf_counter()
+    t0 = CLOCK()
     for k in range(steps):
         held.set(0.0, 0.0, 1.0, st.tau)
         st.advance_to(phys.tau((k + 1) * H))
         rows[k] = st.f
-    return rows, st, time.perf_counter() - t0
+    return rows, st, CLOCK() - t0
 
 
 def _fig4():
@@ -159,7 +162,7 @@ class FmuRunner:
     def round(self, steps: int) -> float:
         do_step, set_real, get_real = self.fmu.doStep, self.fmu.setReal, self.fmu.getReal
         inputs, values, outputs, k = self.inputs, self.values, self.outputs, self.k
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         if self.master:
             for k in range(k, k + steps):
                 set_real(inputs, values)
@@ -168,7 +171,7 @@ class FmuRunner:
         else:
             for k in range(k, k + steps):
                 do_step(k * H, H)
-        wall = time.perf_counter() - t0
+        wall = CLOCK() - t0
         self.k = k + 1
         return wall / steps
 
@@ -187,12 +190,12 @@ class CoreRunner:
 
     def round(self, steps: int) -> float:
         st, held, tau = self.st, self.held, self.phys.tau
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         for k in range(self.k, self.k + steps):
             held.set(0.0, 0.0, 1.0, st.tau)
             st.advance_to(tau((k + 1) * H))
         self.k += steps
-        return (time.perf_counter() - t0) / steps
+        return (CLOCK() - t0) / steps
 
     def close(self):
         pass
@@ -216,12 +219,17 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--steps", type=int, default=2000, help="doSteps per timed round (default 2000)")
     p.add_argument("--repeats", type=int, default=5, help="timed rounds, best kept (default 5)")
+    p.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                   help="wall time (default) or the process's CPU time (for a loaded machine)")
     args = p.parse_args(argv)
+    global CLOCK
+    CLOCK = time.perf_counter if args.clock == "wall" else time.process_time
     sys.path.insert(0, str(ROOT / "fmu_src"))
     with tempfile.TemporaryDirectory(prefix="bench_fmu_") as tmp:
         floor_fmu, string_fmus = build(Path(tmp))
         print(f"communication step {H:g} s, default parameters, {args.steps} doSteps x "
-              f"{args.repeats} rounds (best, interleaved), target internal error {TARGET_ERROR:g}")
+              f"{args.repeats} rounds (best, interleaved, {args.clock} clock), target internal "
+              f"error {TARGET_ERROR:g}")
         print(f"{'N':>3} {'max_step [s]':>13} {'sub/step':>8} {'error':>9} {'floor [us]':>10} "
               f"{'doStep [us]':>11} {'x floor':>8} {'master [us]':>11} {'core [us]':>9} "
               f"{'adapter [us]':>12}")

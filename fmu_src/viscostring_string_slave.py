@@ -50,6 +50,10 @@ _model = importlib.import_module(f"{_PKG}.model")
 _excitation = importlib.import_module(f"{_PKG}.excitation")
 _integrate = importlib.import_module(f"{_PKG}.integrate")
 
+#: The convergence indicator is checked (and warned about) at least every this many doSteps,
+#: and whenever the host reads it; computing it costs about as much as a tenth of a step.
+CONVERGENCE_CHECK_STEPS = 50
+
 TableSlave = _fmi.TableSlave
 StepRejected = _fmi.StepRejected
 Fmi2Status = _fmi.Fmi2Status
@@ -82,6 +86,7 @@ class ViscoelasticString(TableSlave):
         self._midspan_row = model.basis.displacement(np.eye(n), (0.5,))[0]
         self._stepper = _integrate.Stepper(model, self.array("f0"), self.array("df0"),
                                            tau0=phys.tau(start_time), max_step=max_step)
+        self._steps_unchecked = 0
 
     def step(self, current_time: float, step_size: float) -> None:
         phys, st = self._phys, self._stepper
@@ -105,6 +110,10 @@ class ViscoelasticString(TableSlave):
             raise StepRejected(f"the solver state became non-finite ({exc}); restore an earlier "
                                f"FMU state, or reduce max_step or the amplitudes",
                                persistent=True) from None
+        self._steps_unchecked += 1
+        if self._steps_unchecked >= CONVERGENCE_CHECK_STEPS:   # warn even if nobody reads it
+            self._steps_unchecked = 0
+            self._convergence_indicator()
 
     def _check_supercritical(self, v_start: float, v_end: float, tension: float) -> None:
         critical = math.sqrt(tension / self._phys.mass_per_length)
@@ -119,21 +128,25 @@ class ViscoelasticString(TableSlave):
             self.clear_warning("supercritical")
 
     def outputs(self) -> dict:
-        st = self._stepper
+        st, phys = self._stepper, self._phys
         f = st.f
-        fraction = st.top_energy_fraction()
+        return {
+            "f": f,
+            "w_mid": lambda: phys.L * float(self._midspan_row @ f),
+            "dynamic_tension": lambda: phys.T0 * st.mean_stress(),
+            "top_energy_fraction": self._convergence_indicator,
+        }
+
+    def _convergence_indicator(self) -> float:
+        """top_energy_fraction; warns once when the modal series is not converged."""
+        fraction = self._stepper.top_energy_fraction()
         if fraction > _integrate.CONVERGENCE_THRESHOLD:
             self.warn_once("convergence",
                            f"top_energy_fraction = {fraction:.3g} exceeds "
                            f"{_integrate.CONVERGENCE_THRESHOLD:g} at t = {self.time:.6g} s: the "
-                           f"modal series is not converged with {f.size} modes (build with more "
-                           f"modes or use strain = 1)")
-        return {
-            "f": f,
-            "w_mid": self._phys.L * float(self._midspan_row @ f),
-            "dynamic_tension": self._phys.T0 * st.mean_stress(),
-            "top_energy_fraction": fraction,
-        }
+                           f"modal series is not converged with {self.config['n_modes']} modes "
+                           f"(build with more modes or use strain = 1)")
+        return fraction
 
     def save_solver(self) -> bytes:
         return self._stepper.get_state().to_bytes()

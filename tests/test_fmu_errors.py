@@ -183,3 +183,16 @@ def test_calls_against_the_rules_are_refused_without_fatal(string_fmu):
         no_fatal(s)
     finally:
         s.close()
+
+
+def test_non_converged_modal_series_warns_even_if_the_indicator_is_not_read(string_fmu):
+    """f1(0) = 0.05 with the local strain steepens (MODEL.md 6): 4 modes do not converge."""
+    s = Session(string_fmu, parameters={"f0[1]": 0.05})
+    try:
+        for _ in range(120):
+            s.step(H)
+        warnings = [m for m in s.texts(1) if "top_energy_fraction" in m]
+        assert len(warnings) == 1 and "not converged with 4 modes" in warnings[0], s.messages
+        assert s.get("top_energy_fraction")[0] > 3e-3
+    finally:
+        s.close()

@@ -137,3 +137,21 @@ def test_fig4_case_against_finite_difference_reference(build_string_fmu):
         assert np.all(err <= bound), (f"material={material}: |FMU - reference| = {err} exceeds "
                                       f"twice the reference error estimate {ref.error_estimate}")
         assert err[0] < 1e-4 * np.abs(ref.f[:, 0]).max(), f"material={material}: f1 error {err[0]:.2e}"
+
+
+def test_outputs_read_one_at_a_time_equal_outputs_read_together(string_fmu):
+    """Outputs are computed lazily, per requested variable; the order of reads must not matter."""
+    together, apart = Session(string_fmu), Session(string_fmu)
+    try:
+        for k in range(5):
+            for s in (together, apart):
+                s.set(speed=10.0 * k)
+                s.step(H)
+            all_at_once = together.outputs()
+            names = ["dynamic_tension", "f[3]", "top_energy_fraction", "w_mid", "f[1]", "f[2]", "f[4]"]
+            one_by_one = dict(zip(names, [apart.get(n)[0] for n in names]))
+            order = [f"f[{i}]" for i in range(1, 5)] + ["w_mid", "dynamic_tension", "top_energy_fraction"]
+            assert np.array([one_by_one[n] for n in order]).tobytes() == all_at_once.tobytes()
+    finally:
+        apart.close()
+        together.close()

@@ -94,6 +94,10 @@ class TableSlave(Fmi2Slave):
         is_array = {v.name: v.is_array for v in info.variables}
         self._output_spans = [(base, refs[0], refs[-1] + 1, is_array[base])
                               for base, refs in spans.items()]
+        self._span_of = {vr: i for i, (_, lo, hi, _) in enumerate(self._output_spans)
+                         for vr in range(lo, hi)}
+        self._fresh: set[int] = set()  # output spans computed since the outputs became stale
+        self._computed = None          # the outputs() mapping of the current state
         self.time = 0.0
         self.phase = INSTANTIATED
         self._built_with = None        # parameter values the solver was built from
@@ -131,7 +135,8 @@ class TableSlave(Fmi2Slave):
         raise NotImplementedError
 
     def outputs(self) -> dict:
-        """Current outputs by table name (arrays as sequences)."""
+        """Current outputs by table name (arrays as sequences). A value may be a zero-argument
+        callable: it is evaluated only when the host reads that output."""
         raise NotImplementedError
 
     def save_solver(self) -> bytes:
@@ -273,27 +278,43 @@ class TableSlave(Fmi2Slave):
         return self._failure is None
 
     # -- variable access ------------------------------------------------------------------------
-    def _refresh_outputs(self) -> None:
-        self._outputs_stale = False
-        if self.phase in (INSTANTIATED, INITIALIZATION):
-            ok = self._ensure_built()   # initial unknowns from the current parameters
-        else:
-            ok = self._failure is None and self._built_with is not None
-        computed = self.outputs() if ok else {}
+    def _ensure_outputs(self, vrs) -> None:
+        """Compute the outputs among ``vrs`` that are stale (only those: outputs are lazy)."""
+        if self._outputs_stale:
+            self._outputs_stale = False
+            self._fresh = set()
+            self._computed = None
+        if len(self._fresh) < len(self._output_spans):
+            span_of = self._span_of
+            needed = {span_of[vr] for vr in vrs if vr in span_of} - self._fresh
+            if needed:
+                self._refresh_outputs(needed)
+
+    def _refresh_outputs(self, needed) -> None:
+        if self._computed is None:
+            if self.phase in (INSTANTIATED, INITIALIZATION):
+                ok = self._ensure_built()   # initial unknowns from the current parameters
+                self._outputs_stale = False
+            else:
+                ok = self._failure is None and self._built_with is not None
+            self._computed = self.outputs() if ok else {}
         values = self.values
-        for base, lo, hi, is_array in self._output_spans:
-            v = computed.get(base, _NAN)
+        for index in needed:
+            base, lo, hi, is_array = self._output_spans[index]
+            v = self._computed.get(base, _NAN)
+            if callable(v):
+                v = v()
             if not is_array:
                 values[lo] = float(v)
             elif np.ndim(v) == 0:
                 values[lo:hi] = [float(v)] * (hi - lo)
             else:
                 values[lo:hi] = np.asarray(v, float).tolist()
+            self._fresh.add(index)
 
     def _get(self, vrs, allowed: frozenset, kind: str, cast, fallback):
         try:
-            if self._outputs_stale:
-                self._refresh_outputs()
+            self._ensure_outputs(vrs)
             if allowed.issuperset(vrs):
                 values = self.values
                 return [cast(values[vr]) for vr in vrs]
