@@ -2,21 +2,26 @@
 
 Setup (issue "FMI 2.0 co-simulation FMU", benchmark): communication step 1e-4 s, default
 parameters (Fig. 4 material k1 = 20, k2 = 0.5, k3 = 1000, f1(0) = 0.01, at rest, T = T0), N = 4,
-8, 16, internal error about 1e-6. The internal error is the relative max-norm error of f over a
-calibration run (CALIBRATION_STEPS communication steps from t = 0, which includes the initial
-relaxation layer) against a converged reference (the differential form of the same law at a
-much smaller step, MODEL.md 4: both forms converge to the same solution). The automatic step
-(max_step = 0) is used when its error is within half a decade of the target; otherwise max_step
-is halved until the error is below the target.
+8, 16, internal error about 1e-6.
+
+Internal error: the max-norm error of f over a calibration run (CALIBRATION_STEPS communication
+steps from t = 0, which includes the initial relaxation layer) against a converged reference
+(the differential form of the same law at a much smaller step; MODEL.md 4: both forms converge
+to the same solution), relative to max |f| (``--error relative``, the default and the stricter
+reading: 1e-6 of the amplitude) or absolute (``--error absolute``: 1e-6 in f, i.e. 1e-4 of
+f1 = 0.01). Two settings per N: the automatic step (max_step = 0), and the cheapest
+max_step = h / k (k internal steps per communication step h) whose error meets the target.
 
 Both FMUs are built into a temporary folder in subprocesses and driven in this process through
 fmpy's FMU2Slave (loggingOn off, as in a production run), so the floor contains the same ctypes,
 wrapper and Python-call overhead. Reported: the floor, the FMU's doStep, their ratio, a full
 master step (set 3 inputs, doStep, get all outputs), the core solver's own time for the same
-advance, and the adapter's overhead (doStep - floor - core).
+advance, and the adapter's overhead (doStep - floor - core). Rounds of all four are interleaved
+and the best round is kept, so load changes on a shared machine hit them alike.
 
-Run:  python benchmarks/bench_fmu.py                 (about a minute)
-      python benchmarks/bench_fmu.py --steps 500 --repeats 3   (quicker, noisier)
+Run:  python benchmarks/bench_fmu.py                       (about three minutes)
+      python benchmarks/bench_fmu.py --error absolute
+      python benchmarks/bench_fmu.py --clock cpu            (CPU time: for a loaded machine)
 """
 
 from __future__ import annotations
@@ -35,11 +40,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 H = 1e-4                      # communication step [s]
 TARGET_ERROR = 1e-6           # the issue's "internal error about 1e-6"
-#: "About": the automatic step is kept if its error is within half a decade of the target.
-TARGET_BAND = 10 ** 0.5
+#: Internal steps per communication step tried for the target (cheapest first).
+SUBSTEPS = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128)
 CALIBRATION_STEPS = 200       # 0.02 s = 2 tau: the initial layer and a fifth of a period
 REFERENCE_DIVISOR = 16        # reference step = automatic step / this, differential law
-MAX_HALVINGS = 8              # give up looking for the target step below automatic / 2^8
 MODES = (4, 8, 16)
 #: Timer of the measurements: wall time (the issue's figure) or this process's CPU time (less
 #: disturbed on a shared machine; --clock cpu).
@@ -107,27 +111,26 @@ def automatic_step(n: int, material: str) -> float:
     return default_max_step(st.model)
 
 
-def calibrate(n: int) -> dict:
-    """max_step [s] for the default (integral) law meeting TARGET_ERROR, and its error."""
-    from viscostring.parameters import fig4_physical
-    ts = fig4_physical().time_scale
+def calibrate(n: int, kind: str) -> dict:
+    """Errors of the automatic step and the cheapest max_step = H / k meeting TARGET_ERROR."""
+    h_tau = _fig4().tau(H)
     d_auto = automatic_step(n, "three-parameter")
     d_ref = min(d_auto, automatic_step(n, "three-parameter-differential")) / REFERENCE_DIVISOR
     ref, _, _ = core_run(n, "three-parameter-differential", d_ref, CALIBRATION_STEPS)
     ref2, _, _ = core_run(n, "three-parameter-differential", d_ref / 2, CALIBRATION_STEPS)
-    scale = np.abs(ref2).max()
-    ref_error = np.abs(ref - ref2).max() / scale
-    auto_error = None
-    for j in range(MAX_HALVINGS + 1):
-        d = None if j == 0 else d_auto / 2 ** j * (1 - 1e-12)
-        f, st, _ = core_run(n, "three-parameter", d, CALIBRATION_STEPS)
-        err = np.abs(f - ref2).max() / scale
-        auto_error = err if j == 0 else auto_error
-        if err <= TARGET_ERROR * (TARGET_BAND if j == 0 else 1.0):
+    scale = np.abs(ref2).max() if kind == "relative" else 1.0
+
+    def error(max_step_tau):
+        f, st, _ = core_run(n, "three-parameter", max_step_tau, CALIBRATION_STEPS)
+        return np.abs(f - ref2).max() / scale, st.n_steps / CALIBRATION_STEPS
+
+    auto = error(None)
+    for k in SUBSTEPS:
+        target = error(h_tau / k)
+        if target[0] <= TARGET_ERROR:
             break
-    return {"max_step_s": 0.0 if j == 0 else d * ts, "halvings": j, "error": err,
-            "auto_error": auto_error, "reference_error": ref_error,
-            "substeps": st.n_steps / CALIBRATION_STEPS}
+    return {"auto": (0.0,) + auto, "target": (H / k,) + target,
+            "reference_error": np.abs(ref - ref2).max() / scale}
 
 
 # -- timing through fmpy ------------------------------------------------------------------------------
@@ -217,8 +220,10 @@ def best_interleaved(runners, steps: int, repeats: int) -> list[float]:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--steps", type=int, default=2000, help="doSteps per timed round (default 2000)")
+    p.add_argument("--steps", type=int, default=1000, help="doSteps per timed round (default 1000)")
     p.add_argument("--repeats", type=int, default=5, help="timed rounds, best kept (default 5)")
+    p.add_argument("--error", choices=("relative", "absolute"), default="relative",
+                   help="internal error relative to max |f| (default) or absolute in f")
     p.add_argument("--clock", choices=("wall", "cpu"), default="wall",
                    help="wall time (default) or the process's CPU time (for a loaded machine)")
     args = p.parse_args(argv)
@@ -228,26 +233,27 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="bench_fmu_") as tmp:
         floor_fmu, string_fmus = build(Path(tmp))
         print(f"communication step {H:g} s, default parameters, {args.steps} doSteps x "
-              f"{args.repeats} rounds (best, interleaved, {args.clock} clock), target internal "
-              f"error {TARGET_ERROR:g}")
-        print(f"{'N':>3} {'max_step [s]':>13} {'sub/step':>8} {'error':>9} {'floor [us]':>10} "
-              f"{'doStep [us]':>11} {'x floor':>8} {'master [us]':>11} {'core [us]':>9} "
-              f"{'adapter [us]':>12}")
+              f"{args.repeats} rounds (best, interleaved, {args.clock} clock), internal error "
+              f"{args.error}, target {TARGET_ERROR:g}")
+        print(f"{'N':>3} {'setting':>8} {'max_step [s]':>12} {'sub/step':>8} {'error':>9} "
+              f"{'floor [us]':>10} {'doStep [us]':>11} {'x floor':>8} {'master [us]':>11} "
+              f"{'core [us]':>9} {'adapter [us]':>12}")
         for n in MODES:
-            cal = calibrate(n)
-            start = {"max_step": cal["max_step_s"]} if cal["max_step_s"] else {}
-            d = None if not cal["max_step_s"] else _fig4().tau(cal["max_step_s"])
-            floor, fmu_t, master_t, core_t = best_interleaved(
-                [FmuRunner(floor_fmu), FmuRunner(string_fmus[n], start),
-                 FmuRunner(string_fmus[n], start, master=True), CoreRunner(n, d)],
-                args.steps, args.repeats)
-            print(f"{n:3d} {cal['max_step_s']:13.4g} {cal['substeps']:8.2f} {cal['error']:9.2e} "
-                  f"{1e6 * floor:10.2f} {1e6 * fmu_t:11.1f} {fmu_t / floor:8.1f} "
-                  f"{1e6 * master_t:11.1f} {1e6 * core_t:9.1f} {1e6 * (fmu_t - floor - core_t):12.1f}",
-                  flush=True)
-        print("max_step 0 = automatic; error: relative max-norm error of f over "
-              f"{CALIBRATION_STEPS} steps (reference self-error "
-              f"{cal['reference_error']:.1e} at N = {MODES[-1]})")
+            cal = calibrate(n, args.error)
+            for setting in ("auto", "target"):
+                max_step, err, substeps = cal[setting]
+                start = {"max_step": max_step} if max_step else {}
+                d = _fig4().tau(max_step) if max_step else None
+                floor, fmu_t, master_t, core_t = best_interleaved(
+                    [FmuRunner(floor_fmu), FmuRunner(string_fmus[n], start),
+                     FmuRunner(string_fmus[n], start, master=True), CoreRunner(n, d)],
+                    args.steps, args.repeats)
+                print(f"{n:3d} {setting:>8} {max_step:12.4g} {substeps:8.2f} {err:9.2e} "
+                      f"{1e6 * floor:10.2f} {1e6 * fmu_t:11.1f} {fmu_t / floor:8.1f} "
+                      f"{1e6 * master_t:11.1f} {1e6 * core_t:9.1f} "
+                      f"{1e6 * (fmu_t - floor - core_t):12.1f}", flush=True)
+        print(f"max_step 0 = automatic; error over the first {CALIBRATION_STEPS} steps against "
+              f"a reference with self-error {cal['reference_error']:.1e} (N = {MODES[-1]})")
     return 0
 
 
