@@ -289,3 +289,31 @@ def test_generic_excitation_matches_harmonic():
     bad = Function(lambda t: 0.3 + 0.1 * math.sin(w * t), lambda t: 0.0)
     with pytest.raises(ValueError, match="derivative"):
         st.floquet(bad, 4, period=2 * math.pi / w)
+
+
+def test_continuum_chart_marks_lock_and_invalid_points():
+    spec = st.ChartSpec(x="Omega0", x_values=[2 * math.pi * 0.91, 1.5 * math.pi * 0.91], y="b1",
+                        y_values=[0.0, 0.05, 0.8], fixed={"b0": 0.3}, n_modes=4)
+    cont = st.continuum_chart(spec, trips=400, transient=100)
+    assert np.isnan(cont["growth_rate"][0]).all(), "b1 = 0 has no excitation: NaN expected"
+    assert np.isnan(cont["growth_rate"][2]).all(), "b0 + b1 > 1 is supercritical: NaN expected"
+    assert cont["unstable"][1].tolist() == [True, False], \
+        f"2:1 lock at 2 omega_1 unstable, 1.5 omega_1 not: {cont['growth_rate'][1]}"
+
+
+def test_floquet_projection_removes_beating():
+    """A complex dominant pair beats in any norm; the left-eigenvector projection does not."""
+    ex = Harmonic(b0=0.3, b1=0.1, Omega0=5.85)
+    fl = st.floquet(ex, 4)
+    assert abs(fl.multipliers[0].imag) > 0.05, "test premise: complex dominant multiplier"
+    n, M = 4, fl.monodromy
+    ys = [np.real(fl.eigenvector)]
+    for _ in range(120):
+        ys.append(M @ ys[-1])
+    ys = np.array(ys)
+    tau = np.arange(ys.shape[0]) * fl.period
+    g, _, _ = st.fit_floquet_growth(fl, tau, ys[:, :n], ys[:, n:])
+    assert abs(g / fl.growth_rate - 1) < 1e-9, f"projected growth {g!r} vs Floquet {fl.growth_rate!r}"
+    envelope = np.polyfit(tau, np.log(st.modal_amplitude(ys[:, :n], ys[:, n:])), 1)[0]
+    assert abs(envelope / fl.growth_rate - 1) > 0.05, \
+        f"test premise: the norm beats (envelope fit {envelope!r} vs {fl.growth_rate!r})"

@@ -602,6 +602,10 @@ class FloquetResult:
         supercritical). Meaningful for the dominant multiplier when ``unstable``.
     steps : int
         Magnus steps per period.
+    mean_speed : float
+    left_eigenvector : ndarray, shape (2N,)
+        Row w with w @ eigenvector = 1 and w @ (other eigenvectors) = 0: w @ [f, f'](k T) is the
+        amplitude of the dominant Floquet solution in any trajectory (see :func:`fit_floquet_growth`).
     """
 
     monodromy: np.ndarray
@@ -614,6 +618,7 @@ class FloquetResult:
     travelling_mode_share: np.ndarray
     steps: int
     mean_speed: float = field(default=0.0)
+    left_eigenvector: np.ndarray | None = None
 
     @property
     def exponents(self) -> np.ndarray:
@@ -703,11 +708,13 @@ def floquet(excitation: Excitation, n_modes: int, period: float | None = None,
     mu, vec = mu[order], vec[:, order]
     z = vec[:, 0]
     top = abs(mu[0])
-    ev = s @ z
-    ev = ev / ev[np.argmax(np.abs(ev))]
+    right = s @ vec
+    right[:, 0] /= right[np.argmax(np.abs(right[:, 0])), 0]
+    ev = right[:, 0]
+    left = np.linalg.inv(right)[0]                   # left @ ev = 1, left @ (other eigvecs) = 0
     return FloquetResult(
         monodromy=mono, multipliers=mu, period=period, growth_rate=math.log(top) / period,
-        unstable=bool(math.log(top) > UNSTABLE_LOG_MULTIPLIER), eigenvector=ev,
+        unstable=bool(math.log(top) > UNSTABLE_LOG_MULTIPLIER), eigenvector=ev, left_eigenvector=left,
         sine_mode_energy=sine_mode_energy(system, c0, z[None])[0],
         travelling_mode_share=travelling_mode_shares(system, c_mean, z[None])[0],
         steps=n_steps, mean_speed=c_mean)
@@ -1142,6 +1149,36 @@ def modal_amplitude(f: np.ndarray, df: np.ndarray) -> np.ndarray:
     n = f.shape[-1]
     k = (np.arange(1, n + 1) * np.pi) ** 2
     return np.sqrt(np.sum(df ** 2 + k * f ** 2, axis=-1))
+
+
+def fit_floquet_growth(result: FloquetResult, tau: np.ndarray, f: np.ndarray, df: np.ndarray,
+                       window=None) -> tuple[float, np.ndarray, np.ndarray]:
+    """Growth rate of the dominant Floquet component of a trajectory (e.g. a nonlinear run).
+
+    At the stroboscopic times k T the amplitude a_k = w @ [f, f'] (w the left eigenvector) obeys
+    a_{k+1} = mu a_k exactly while the dynamics is linear, whatever else the state contains; a
+    complex pair (mu, conj mu) would otherwise beat in any norm. Returns (rate [1/tau], k T,
+    |a_k|), the rate from a least-squares line through ln |a_k| for k T in ``window``.
+    ``tau`` must contain the multiples of the period (to 1e-9 relative).
+    """
+    if result.left_eigenvector is None:
+        raise ValueError("result has no left eigenvector (use stability.floquet)")
+    tau = np.asarray(tau, float)
+    T = result.period
+    k = np.round(tau / T)
+    strobe = np.flatnonzero(np.abs(tau - k * T) <= 1e-9 * max(T, abs(tau[-1])))
+    n = f.shape[-1]
+    w = result.left_eigenvector
+    m = min(n, w.size // 2)
+    y = np.concatenate([f[strobe, :m], df[strobe, :m]], axis=-1)
+    wv = np.concatenate([w[:m], w[w.size // 2:w.size // 2 + m]])
+    amp = np.abs(y @ wv)
+    t = tau[strobe]
+    lo, hi = (t[0], t[-1]) if window is None else window
+    sel = (t >= lo) & (t <= hi) & (amp > 0)
+    if sel.sum() < 3:
+        raise ValueError(f"window {window!r} must hold at least 3 multiples of the period {T!r}")
+    return float(np.polyfit(t[sel], np.log(amp[sel]), 1)[0]), t, amp
 
 
 def fit_growth_rate(tau: np.ndarray, amplitude: np.ndarray, period: float, window=None) -> float:

@@ -356,7 +356,10 @@ PAPER_MATERIAL = {"kind": "three-parameter", "k1": 20.0, "k2": 0.5, "k3": 1000.0
 
 #: Linear-phase window for the growth fit: from LINEAR_FROM e-folds after the start until the
 #: amplitude first reaches LINEAR_UNTIL times its peak (the cubic terms are then < 1e-4 of the
-#: linear ones, since they scale with the amplitude squared relative to saturation).
+#: linear ones, since they scale with the amplitude squared relative to saturation). The rate is
+#: that of the dominant Floquet component (stability.fit_floquet_growth): a real initial state
+#: excites a complex pair mu, conj(mu) whose beating biased an envelope fit by up to 14 % near
+#: tongue edges.
 LINEAR_FROM = 1.0
 LINEAR_UNTIL = 0.01
 
@@ -372,7 +375,8 @@ class SaturationResult:
     floquet_growth : float
         Linear growth rate from the multipliers [1/tau].
     measured_growth : float
-        Growth rate fitted to the nonlinear run in its small-amplitude phase [1/tau].
+        Growth rate of the dominant Floquet component of the nonlinear run in its small-amplitude
+        phase [1/tau] (LINEAR_FROM, LINEAR_UNTIL).
     peak_displacement : float
         Largest |V| = |w| / L over the span and the run.
     saturated_displacement : float
@@ -468,7 +472,7 @@ def saturation_run(excitation: Harmonic, n_modes: int = 8, material: dict | None
     reach = np.flatnonzero(amp >= LINEAR_UNTIL * peak)
     stop = tau[reach[0]] if reach.size else tau[-1]
     try:
-        g = st.fit_growth_rate(tau, amp, T, window=(start, stop))
+        g = st.fit_floquet_growth(fl, tau, res.f, res.df, window=(start, stop))[0]
     except ValueError:
         g = float("nan")
     last = tau >= tau[-1] * 2.0 / 3.0
@@ -586,9 +590,8 @@ PAPER_CASES = (
 )
 PAPER_STATEMENT = "unstable: the transient amplitudes increase with time"
 
-#: A continuum round-trip growth rate above this (1/tau) counts as unstable; unlocked maps give
-#: |rate| ~ 1e-4 after the default 2000 round trips (an O(1/trips) average of a bounded sum).
-CONTINUUM_GROWTH_TOL = 1e-3
+#: Continuum round-trip growth above this counts as unstable (see stability.CONTINUUM_GROWTH_TOL).
+CONTINUUM_GROWTH_TOL = st.CONTINUUM_GROWTH_TOL
 
 
 def paper_verdicts(mode_counts=(2, 4, 8, 16, 32)) -> list[dict]:
