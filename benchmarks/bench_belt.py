@@ -42,6 +42,20 @@ def per_simulated_second(ssp: Path, t_end: float, span_max_step: float | None) -
     return (wall - setup) / t_end, setup
 
 
+def _timed_dask_sweep(args, cfg, rpms, path):
+    """The sweep on a fresh LocalCluster, with the workers' CPU time over the sweep."""
+    from distributed import Client, LocalCluster
+    t0 = time.perf_counter()
+    with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
+                      dashboard_address=None, silence_logs=50) as cluster, Client(cluster) as client:
+        before = client.run(time.process_time)
+        report = resonance_sweep(args.ssp, cfg, rpms, path, scheduler=client, progress=False)
+        after = client.run(time.process_time)
+    report.wall_time = time.perf_counter() - t0
+    report.worker_cpu = sum(after[w] - before.get(w, 0.0) for w in after)
+    return report
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--points", type=int, default=12, help="sweep points (default 12)")
@@ -65,12 +79,11 @@ def main(argv=None) -> int:
     cfg = BeltStudyConfig(t_end=args.t_end)
     rpms = [3000.0 + 2000.0 * k / (args.points - 1) for k in range(args.points)]
     with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         serial = resonance_sweep(args.ssp, cfg, rpms, Path(tmp) / "serial.csv", scheduler="serial",
                                  progress=False)
-        t_serial = time.perf_counter() - t0
-        par = resonance_sweep(args.ssp, cfg, rpms, Path(tmp) / "dask.csv", n_workers=args.workers,
-                              progress=False)
+        t_serial, cpu_serial = time.perf_counter() - t0, time.process_time() - c0
+        par = _timed_dask_sweep(args, cfg, rpms, Path(tmp) / "dask.csv")
     same = [{k: v for k, v in r.items() if k not in ("wall_s", "worker")} for r in serial.rows] == \
            [{k: v for k, v in r.items() if k not in ("wall_s", "worker")} for r in par.rows]
     print(f"sweep of {args.points} points x {args.t_end:g} s simulated:")
@@ -80,6 +93,12 @@ def main(argv=None) -> int:
     print(f"                         {par.compute_time:7.1f} s  from first submission "
           f"-> speed-up {t_serial / par.compute_time:.2f}x (target >= 1.6x)")
     print(f"  tables identical: {same}")
+    cpu_par = par.worker_cpu
+    print(f"  CPU seconds: serial {cpu_serial:.1f} in {t_serial:.1f} s wall "
+          f"({cpu_serial / t_serial:.0%} of a core); workers {cpu_par:.1f} in {par.compute_time:.1f} s "
+          f"({cpu_par / par.compute_time / par.n_workers:.0%} of {par.n_workers} cores)")
+    print(f"  speed-up if every process had a core to itself (workers x serial CPU / worker CPU): "
+          f"{par.n_workers * cpu_serial / cpu_par:.2f}x")
     print(f"load average after {os.getloadavg()}")
     return 0 if same else 1
 

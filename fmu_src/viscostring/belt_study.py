@@ -400,11 +400,13 @@ def resonance_sweep(ssp, config: BeltStudyConfig, rpms: Sequence[float], results
     ``scheduler``, ``n_workers``, ``retries``, ``resume``, ``overwrite``, ``on_result``.
     """
     from .sweep import run_sweep
+    from . import belt_study   # the importable module, also when this file runs as __main__,
+    func = belt_study.sweep_point   # so workers import the function instead of unpickling a copy
     blob = Path(ssp).read_bytes()
     n = sum(1 for k in read_ssp(ssp).component(SPANS[0]).parameters if k.startswith("f0["))
     meta = {"study": "belt_drive_resonance", "config": config.to_dict(), "n_modes": n,
             "ssp_sha1": hashlib.sha1(blob).hexdigest()}
-    return run_sweep(sweep_point, [{"rpm": float(r)} for r in rpms], results,
+    return run_sweep(func, [{"rpm": float(r)} for r in rpms], results,
                      columns=metric_columns(n), meta=meta,
                      shared={"ssp": blob, "config": config.to_dict()}, scheduler=scheduler,
                      n_workers=n_workers, retries=retries, resume=resume, overwrite=overwrite,

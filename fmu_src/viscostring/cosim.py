@@ -201,6 +201,9 @@ class CosimResult:
         return self.values[name]
 
 
+#: Log labels of messages that report a failure (quoted first in a CosimError).
+_FAILURE_LABELS = ("[DISCARD]", "[ERROR]", "[FATAL]")
+
 #: Log buffers of the live instances by instance name (see _Instance.logger).
 _LOGS: dict[str, list] = {}
 
@@ -398,13 +401,16 @@ class Master:
         except FMICallException as exc:
             status = ("ok", "warning", "discard", "error", "fatal", "pending")[exc.status] \
                 if 0 <= exc.status <= 5 else str(exc.status)
-            messages = inst.messages[-ERROR_LOG_LINES:]
-            # A failure often propagates: an FMU with bad parameters outputs NaN and its partner
-            # fails first on the NaN input. Quote the others' errors so the cause is visible.
+            # The failing FMU's own failure messages first, then (a failure often propagates: an
+            # FMU with bad parameters outputs NaN and its partner fails first on the NaN input)
+            # the other FMUs' errors, so the cause is visible; warnings last.
+            own = inst.messages[-ERROR_LOG_LINES:]
+            messages = [m for m in own if m.startswith(_FAILURE_LABELS)]
             for other in self.instances:
                 if other is not inst:
                     errors = [m for m in other.messages if m.startswith(("[ERROR]", "[FATAL]"))]
                     messages += [f"(also {other.name}: {m})" for m in errors[-2:]]
+            messages += [m for m in own if m.startswith("[WARNING]")]
             raise CosimError(inst.name, exc.function or fname, self.time, status, messages) from exc
 
     def _read_outputs(self, inst: _Instance) -> None:

@@ -29,7 +29,7 @@ import math
 import os
 import time
 import traceback
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable, Mapping, Sequence
 
@@ -353,7 +353,7 @@ def _run_dask(func, todo, shared, retries, record, bar, scheduler, n_workers):
         if not (isinstance(n, int) and n >= 1):
             raise ValueError(f"n_workers must be an integer >= 1, got {n_workers!r}")
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=40)
+                               dashboard_address=None, silence_logs=50)
         client = Client(cluster)
         own_client = True
     elif isinstance(scheduler, str):
