@@ -99,9 +99,9 @@ def main(argv=None) -> int:
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; chart {a.grid} x {a.grid}, "
           f"N = {a.modes}, {n} points")
 
-    t0, c0 = time.perf_counter(), time.process_time()
-    serial = ss.run_chart(spec, scheduler="serial").chart
-    t_serial, cpu_serial = time.perf_counter() - t0, time.process_time() - c0
+    t0 = time.perf_counter()
+    srun = ss.run_chart(spec, scheduler="serial")
+    serial, t_serial, cpu_serial = srun.chart, time.perf_counter() - t0, srun.task_cpu_time
     steps = serial["steps"]
     print(f"1. serial vectorized:          {t_serial:8.2f} s  (CPU {cpu_serial:.2f} s; {1e3 * t_serial / n:.3f} ms/point, "
           f"Magnus steps per period {steps.min()}-{steps.max()}, mean {steps.mean():.0f}; "
@@ -118,6 +118,9 @@ def main(argv=None) -> int:
           f"({run.compute_time:.2f} s without start-up; {run.n_tasks} tasks)   speed-up vs serial "
           f"{t_serial / run.wall_time:.2f}x wall, {t_serial / run.compute_time:.2f}x compute; "
           f"bitwise equal to serial: {same}")
+    print(f"   task CPU {run.task_cpu_time:.2f} s (serial {cpu_serial:.2f} s): parallelism obtained "
+          f"{run.task_cpu_time / run.compute_time:.2f} of {run.n_workers} workers; "
+          f"CPU-bound speed-up on idle cores {cpu_serial / (run.task_cpu_time / run.n_workers):.2f}x")
 
     t_brute, rows = brute_force(spec, serial, a.brute, a.tau)
     t_brute_full = t_brute / len(rows) * n

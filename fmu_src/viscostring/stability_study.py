@@ -54,6 +54,9 @@ class ChartRun:
     compute_time : float
         Seconds from the first submission to the last result.
     n_tasks, n_workers : int
+    task_cpu_time : float or None
+        CPU seconds summed over the tasks (None for custom tasks): against compute_time it gives
+        the parallelism actually obtained, which other load on the machine limits.
     attempts : dict
         Row chunk (first row) -> attempts the scheduler made (> 1 means retried), where known.
     failures : list of dict
@@ -65,6 +68,7 @@ class ChartRun:
     compute_time: float
     n_tasks: int
     n_workers: int
+    task_cpu_time: float | None = None
     attempts: dict = field(default_factory=dict)
     failures: list = field(default_factory=list)
 
@@ -85,9 +89,18 @@ def chart_chunks(spec: st.ChartSpec, rows_per_task: int | None = None, n_workers
     return [np.arange(i, min(i + rows_per_task, ny)) for i in range(0, ny, rows_per_task)]
 
 
-def _chart_task(spec: st.ChartSpec, rows: np.ndarray) -> dict:
-    """The unit of work on a worker: one chunk of grid rows."""
-    return st.chart_rows(spec, rows)
+def _chart_task(spec: st.ChartSpec, rows: np.ndarray):
+    """The unit of work on a worker: one chunk of grid rows; returns (fields, CPU seconds)."""
+    c0 = time.process_time()
+    fields = st.chart_rows(spec, rows)
+    return fields, time.process_time() - c0
+
+
+def _unpack(out):
+    """(fields, cpu seconds or None) from a task result (custom tasks may return fields only)."""
+    if isinstance(out, tuple):
+        return out
+    return out, None
 
 
 def run_chart(spec: st.ChartSpec, *, scheduler=None, n_workers: int = 2, threads_per_worker: int = 1,
@@ -122,18 +135,21 @@ def run_chart(spec: st.ChartSpec, *, scheduler=None, n_workers: int = 2, threads
     if scheduler == "serial":
         chunks = chart_chunks(spec, rows_per_task, 1)
         t0 = time.perf_counter()
-        pieces, failures = [], []
+        pieces, failures, cpu = [], [], []
         for rows in _bar(chunks, progress, "chart"):
             for attempt in range(retries + 1):
                 try:
-                    pieces.append((rows, task(spec, rows)))
+                    fields, seconds = _unpack(task(spec, rows))
+                    pieces.append((rows, fields))
+                    cpu.append(seconds)
                     break
                 except Exception as exc:        # noqa: BLE001 - reported, never dropped
                     if attempt == retries:
                         failures.append({"rows": rows.tolist(), "error": _error_text(exc)})
         compute = time.perf_counter() - t0
         chart = _finish(spec, pieces, failures, allow_partial)
-        return ChartRun(chart, time.perf_counter() - t_start, compute, len(chunks), 1, {}, failures)
+        return ChartRun(chart, time.perf_counter() - t_start, compute, len(chunks), 1, _total(cpu), {},
+                        failures)
 
     from distributed import Client, LocalCluster, as_completed
 
@@ -159,11 +175,13 @@ def run_chart(spec: st.ChartSpec, *, scheduler=None, n_workers: int = 2, threads
             fut = client.submit(task, spec_future, rows, retries=retries, pure=False,
                                 key=f"stability-chart-rows-{rows[0]}-{rows[-1]}-{id(spec):x}-{time.time_ns()}")
             futures[fut] = rows
-        pieces, failures = [], []
+        pieces, failures, cpu = [], [], []
         for fut in _bar(as_completed(futures), progress, "chart", total=len(futures)):
             rows = futures[fut]
             if fut.status == "finished":
-                pieces.append((rows, fut.result()))
+                fields, seconds = _unpack(fut.result())
+                pieces.append((rows, fields))
+                cpu.append(seconds)
             else:
                 failures.append({"rows": rows.tolist(), "error": _error_text(fut.exception())})
         compute = time.perf_counter() - t0
@@ -174,7 +192,12 @@ def run_chart(spec: st.ChartSpec, *, scheduler=None, n_workers: int = 2, threads
         if own_cluster is not None:
             own_cluster.close()
     chart = _finish(spec, pieces, failures, allow_partial)
-    return ChartRun(chart, time.perf_counter() - t_start, compute, len(chunks), workers, attempts, failures)
+    return ChartRun(chart, time.perf_counter() - t_start, compute, len(chunks), workers, _total(cpu),
+                    attempts, failures)
+
+
+def _total(values):
+    return None if not values or any(v is None for v in values) else float(sum(values))
 
 
 def _finish(spec, pieces, failures, allow_partial):
