@@ -55,6 +55,10 @@ PAPER_E1_MPA, PAPER_E2_MPA, PAPER_ETA2_MPA_DAY = 30000.0, 30000.0, 300.0
 PAPER_STEP = 0.005
 
 LINE_STYLES = ("-", "--", ":", "-.")
+#: Output formats: 8 significant digits resolve the N-differences reported (>= 1e-6 of f1); 80 dpi
+#: keeps the converged figures (up to 14 x 13 in) readable at ~1100 px width.
+CSV_FORMAT = "%.8g"
+PNG_DPI = 80
 
 
 @dataclass(frozen=True)
@@ -82,7 +86,7 @@ class Settings:
     """
 
     tau_end: float = 10.0
-    output_step: float = 0.01
+    output_step: float = 0.02
     paper_modes: int = 4
     harmonic_modes: int = 2
     fig4_modes: tuple = (2, 3, 4)
@@ -684,7 +688,22 @@ def select_figures(which=None) -> list:
 
 
 def compute_figure(name: str, quick: bool = False, settings: Settings | None = None) -> FigureData:
-    """Data of one figure by name (see FIGURES); ``settings`` overrides ``quick``."""
+    """Data of one figure.
+
+    Parameters
+    ----------
+    name : str
+        A key of FIGURES.
+    quick : bool
+        QUICK instead of FULL settings.
+    settings : Settings, optional
+        Overrides ``quick``.
+
+    Returns
+    -------
+    FigureData
+        ``metrics["wall_time"]`` and ``metrics["cpu_time"]`` [s] are added (memoized runs cost ~0).
+    """
     if name not in FIGURES:
         raise ValueError(f"name must be one of {list(FIGURES)}, got {name!r}")
     settings = settings_for(quick) if settings is None else settings
@@ -700,12 +719,24 @@ def compute_figure(name: str, quick: bool = False, settings: Settings | None = N
 # ---------------------------------------------------------------------------------------------
 
 def write_csv(data: FigureData, path) -> Path:
-    """Write the figure's columns (header row, then one row per abscissa value)."""
+    """Write the figure's columns as CSV.
+
+    Parameters
+    ----------
+    data : FigureData
+    path : str or Path
+
+    Returns
+    -------
+    Path
+        ``path``. One header row (``FigureData.columns()`` names: the abscissa, then
+        ``<series key>_<value>``), then one row per abscissa value; missing modes are ``nan``.
+    """
     path = Path(path)
     cols = data.columns()
     names = list(cols)
     table = np.column_stack([np.asarray(cols[n], float) for n in names])
-    np.savetxt(path, table, delimiter=",", header=",".join(names), comments="", fmt="%.10g")
+    np.savetxt(path, table, delimiter=",", header=",".join(names), comments="", fmt=CSV_FORMAT)
     return path
 
 
@@ -739,7 +770,23 @@ def _add_notes(fig, data, axis_space=0.6):
 
 
 def plot_figure(data: FigureData, path) -> Path:
-    """Draw ``data`` to a PNG at ``path`` (matplotlib, Agg canvas; no pyplot state is touched)."""
+    """Draw ``data`` to a PNG.
+
+    Paper figures: one panel per value in ``data.panels`` with the paper's line styles; converged
+    variants: one row per case (f1, f2, top-mode energy with the threshold), dashed where the
+    indicator exceeds it; supercritical intervals shaded. matplotlib is imported here, on an Agg
+    canvas, so no pyplot state or backend is touched.
+
+    Parameters
+    ----------
+    data : FigureData
+    path : str or Path
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     path = Path(path)
     if data.converged_variant:
         fig = _plot_converged(data)
@@ -747,7 +794,7 @@ def plot_figure(data: FigureData, path) -> Path:
         fig = _plot_fig3(data)
     else:
         fig = _plot_paper(data)
-    fig.savefig(path, dpi=100)
+    fig.savefig(path, dpi=PNG_DPI)
     return path
 
 
@@ -838,16 +885,33 @@ def _plot_converged(data):
 
 
 def save_figure(data: FigureData, out_dir) -> list:
-    """Write ``<name>.png`` and ``<name>.csv`` of ``data`` into ``out_dir``; return both paths."""
+    """Write ``<name>.png`` and ``<name>.csv`` of ``data`` into ``out_dir`` (created if missing).
+
+    Returns
+    -------
+    list of Path
+        [png, csv].
+    """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     return [plot_figure(data, out_dir / f"{data.name}.png"), write_csv(data, out_dir / f"{data.name}.csv")]
 
 
 def compute_figures(which=None, quick: bool = False, progress=None) -> dict:
-    """Data of the selected figures, name -> FigureData (see :func:`select_figures`).
+    """Data of the selected figures without writing anything.
 
-    ``progress(name, done, total)`` is called after each figure."""
+    Parameters
+    ----------
+    which : see :func:`reproduce_figures`
+    quick : bool
+    progress : callable, optional
+        ``progress(name, done, total)`` after each figure.
+
+    Returns
+    -------
+    dict of str to FigureData
+        In the paper's order.
+    """
     names = select_figures(which)
     out = {}
     for k, name in enumerate(names):
