@@ -42,16 +42,30 @@ def per_simulated_second(ssp: Path, t_end: float, span_max_step: float | None) -
     return (wall - setup) / t_end, setup
 
 
+def _warm_up(ssp_bytes: bytes, config: dict) -> float:
+    """Import everything and load the FMUs once in a worker (a long sweep amortizes this)."""
+    from viscostring.belt_study import sweep_point
+    t0 = time.perf_counter()
+    sweep_point({"rpm": RPM}, ssp_bytes, config)
+    return time.perf_counter() - t0
+
+
 def _timed_dask_sweep(args, cfg, rpms, path):
-    """The sweep on a fresh LocalCluster, with the workers' CPU time over the sweep."""
+    """The sweep on a fresh LocalCluster: start-up and worker warm-up timed separately, and the
+    workers' CPU time over the sweep."""
     from distributed import Client, LocalCluster
     t0 = time.perf_counter()
     with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
                       dashboard_address=None, silence_logs=50) as cluster, Client(cluster) as client:
+        t_up = time.perf_counter() - t0
+        tiny = BeltStudyConfig(t_end=10 * DEFAULT_STEP).to_dict()
+        client.run(_warm_up, args.ssp.read_bytes(), tiny)
+        t_warm = time.perf_counter() - t0 - t_up
         before = client.run(time.process_time)
         report = resonance_sweep(args.ssp, cfg, rpms, path, scheduler=client, progress=False)
         after = client.run(time.process_time)
     report.wall_time = time.perf_counter() - t0
+    report.startup_time, report.warmup_time = t_up, t_warm
     report.worker_cpu = sum(after[w] - before.get(w, 0.0) for w in after)
     return report
 
@@ -89,8 +103,9 @@ def main(argv=None) -> int:
     print(f"sweep of {args.points} points x {args.t_end:g} s simulated:")
     print(f"  serial                 {t_serial:7.1f} s  ({args.points / t_serial:.3f} points/s)")
     print(f"  LocalCluster x{par.n_workers}        {par.wall_time:7.1f} s  incl. cluster start-up "
+          f"({par.startup_time:.1f} s) and worker warm-up ({par.warmup_time:.1f} s) "
           f"-> speed-up {t_serial / par.wall_time:.2f}x")
-    print(f"                         {par.compute_time:7.1f} s  from first submission "
+    print(f"                         {par.compute_time:7.1f} s  warm workers, from first submission "
           f"-> speed-up {t_serial / par.compute_time:.2f}x (target >= 1.6x)")
     print(f"  tables identical: {same}")
     cpu_par = par.worker_cpu
