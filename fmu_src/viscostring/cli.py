@@ -154,6 +154,46 @@ def cmd_simulate(args) -> None:
               "raise --modes or use --strain averaged", file=sys.stderr)
 
 
+# -- subcommands: figures, validate -----------------------------------------------------------------
+def _figure_selection(text: str):
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    return [int(t) if t.isdigit() else t for t in items]
+
+
+def cmd_figures(args) -> None:
+    from .figures import reproduce_figures
+    bar = Progress("figures", enabled=not args.quiet)
+    files = reproduce_figures(args.out, which=args.only, quick=args.quick,
+                              progress=lambda name, done, total: bar(done, total))
+    bar.close()
+    print(f"wrote {len(files)} files under {args.out}")
+
+
+def cmd_validate(args) -> None:
+    from .report import write_validation_report
+    path = write_validation_report(args.output, figures_dir=args.figures, quick=args.quick)
+    print(f"wrote {path}")
+
+
+# -- delegated subcommands: the studies keep their own parsers ----------------------------------------
+#: subcommand -> (module, help); ``viscostring NAME ARGS`` runs module.main(ARGS).
+DELEGATED = {
+    "stability": ("viscostring.stability_study",
+                  "Floquet stability charts (chart), nonlinear saturation maps (saturation), the paper's "
+                  "Figs. 9-10 verdicts (paper)"),
+}
+
+
+def _delegate(name: str, argv: list) -> int:
+    import importlib
+    module = importlib.import_module(DELEGATED[name][0])
+    try:
+        return module.main(argv, prog=f"viscostring {name}", parser_class=_Parser)
+    except (ValueError, FloatingPointError, MemoryError, RuntimeError, OSError) as err:
+        print(f"viscostring {name}: error: {err}", file=sys.stderr)
+        return 1
+
+
 # -- parser -----------------------------------------------------------------------------------------
 class _Parser(argparse.ArgumentParser):
     """argparse with a one-line error and exit code 2."""
@@ -193,11 +233,31 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--name", default="simulate", help="file name stem (default simulate)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_simulate)
+
+    f = sub.add_parser("figures", help="reproduce the paper's Figs. 3-10 (PNG + CSV), also converged in N")
+    f.add_argument("--out", default="out/figures", help="output folder (default out/figures)")
+    f.add_argument("--only", type=_figure_selection,
+                   help="comma-separated figure numbers 3-10 or names (e.g. 5,fig6_converged); default all")
+    f.add_argument("--quick", action="store_true", help="short runs (tau <= 4, N = 8): seconds, for a look")
+    f.add_argument("--quiet", action="store_true", help="no progress bar")
+    f.set_defaults(func=cmd_figures)
+
+    v = sub.add_parser("validate", help="regenerate the validation report (VALIDATION.md)")
+    v.add_argument("--output", default=str(REPO / "VALIDATION.md"), help="report path (default VALIDATION.md)")
+    v.add_argument("--figures", default="out/figures", help="folder for the figures it refers to")
+    v.add_argument("--quick", action="store_true", help="short runs (for a smoke test)")
+    v.set_defaults(func=cmd_validate)
+
+    for name, (_, text) in DELEGATED.items():
+        sub.add_parser(name, help=text + f" (see viscostring {name} --help)", add_help=False)
     return p
 
 
 def main(argv=None) -> int:
     """Entry point of the console script; returns the exit code."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] in DELEGATED:
+        return _delegate(argv[0], argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

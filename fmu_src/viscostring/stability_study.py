@@ -692,7 +692,7 @@ def _parse_fixed(items):
     for item in items or []:
         name, _, value = item.partition("=")
         if name not in st.PARAMETERS or not value:
-            raise SystemExit(f"--fixed expects NAME=VALUE with NAME in {st.PARAMETERS}, got {item!r}")
+            raise ValueError(f"--fixed expects NAME=VALUE with NAME in {st.PARAMETERS}, got {item!r}")
         out[name] = float(value)
     return out
 
@@ -703,30 +703,46 @@ def _spec_from_args(a) -> st.ChartSpec:
                         fixed=_parse_fixed(a.fixed), n_modes=a.modes)
 
 
-def main(argv=None) -> int:
-    """``python -m viscostring.stability_study {chart,saturation,paper}``; exit 0 ok, 1 failed, 2 usage."""
-    p = argparse.ArgumentParser(prog="python -m viscostring.stability_study",
-                                description="Floquet stability charts, nonlinear saturation maps and the "
-                                            "paper's Figs. 9-10 verdicts (CSV + PNG).")
-    sub = p.add_subparsers(dest="cmd", required=True)
+_PARAMETER_UNITS = ("nondimensional: b0, b1 speeds in units of the wave speed c2; Omega0, Omega_f "
+                    "frequencies in rad per unit tau = c2 t / L; nu tension amplitude as a fraction of T0")
+
+
+def build_parser(prog: str = "python -m viscostring.stability_study",
+                 parser_class=argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The command-line parser (also mounted as ``viscostring stability``)."""
+    p = parser_class(prog=prog, description="Floquet stability charts, nonlinear saturation maps and the "
+                                            "paper's Figs. 9-10 verdicts (CSV + PNG). Parameters are "
+                                            + _PARAMETER_UNITS + ".")
+    sub = p.add_subparsers(dest="cmd", required=True, parser_class=parser_class)
     for name in ("chart", "saturation"):
         q = sub.add_parser(name, help=f"{name} over a plane of Harmonic parameters")
-        q.add_argument("--x", default="Omega0", choices=st.PARAMETERS)
-        q.add_argument("--x-range", type=float, nargs=2, default=(2.0, 12.0))
-        q.add_argument("--y", default="b1", choices=st.PARAMETERS)
-        q.add_argument("--y-range", type=float, nargs=2, default=(0.0, 0.2))
-        q.add_argument("--fixed", nargs="*", default=["b0=0.3"], help="NAME=VALUE, e.g. b0=0.3")
-        q.add_argument("--modes", type=int, default=8)
+        q.add_argument("--x", default="Omega0", choices=st.PARAMETERS, help="parameter on the x axis (default Omega0)")
+        q.add_argument("--x-range", type=float, nargs=2, default=(2.0, 12.0), metavar=("LO", "HI"),
+                       help="x range (default 2 12; " + _PARAMETER_UNITS + ")")
+        q.add_argument("--y", default="b1", choices=st.PARAMETERS, help="parameter on the y axis (default b1)")
+        q.add_argument("--y-range", type=float, nargs=2, default=(0.0, 0.2), metavar=("LO", "HI"),
+                       help="y range (default 0 0.2)")
+        q.add_argument("--fixed", nargs="*", default=["b0=0.3"],
+                       help="the other parameters, NAME=VALUE (default b0=0.3; unset ones are 0)")
+        q.add_argument("--modes", type=int, default=8, help="number of sine modes N (default 8)")
         q.add_argument("--grid", type=int, nargs=2, default=(100, 100) if name == "chart" else (8, 6),
-                       metavar=("NX", "NY"))
-        q.add_argument("--scheduler", default=None, help="'serial', a tcp:// address, or omit for a local cluster")
-        q.add_argument("--workers", type=int, default=2)
-        q.add_argument("--out", default="out/stability")
+                       metavar=("NX", "NY"), help="grid points per axis")
+        q.add_argument("--scheduler", default=None,
+                       help="'serial', a Dask scheduler address tcp://host:port, or omit for a local cluster")
+        q.add_argument("--workers", type=int, default=2, help="local cluster workers (default 2)")
+        q.add_argument("--out", default="out/stability", help="output folder (default out/stability)")
         if name == "chart":
             q.add_argument("--continuum", action="store_true",
                            help="overlay the continuum round-trip-map verdict (speed fluctuation only)")
     q = sub.add_parser("paper", help="Figs. 9 and 10: multipliers for N = 2..32 and the continuum verdict")
-    q.add_argument("--out", default="out/stability")
+    q.add_argument("--out", default="out/stability", help="output folder (default out/stability)")
+    return p
+
+
+def main(argv=None, prog: str = "python -m viscostring.stability_study",
+         parser_class=argparse.ArgumentParser) -> int:
+    """``python -m viscostring.stability_study {chart,saturation,paper}``; exit 0 ok, 1 failed, 2 usage."""
+    p = build_parser(prog, parser_class)
     a = p.parse_args(argv)
     out = Path(a.out)
     try:
