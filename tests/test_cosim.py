@@ -182,3 +182,16 @@ def test_belt_ssp_is_standard_and_complete(belt_ssp):
     assert spec.component("tight").parameters["T0"] == pytest.approx(527.2, abs=0.1), \
         "span reference tension = the drive's mean tight-span tension"
     assert spec.step == 2e-4 and spec.scheme == "gauss-seidel"
+
+
+def test_readme_belt_example_runs(belt_ssp):
+    import re
+    from pathlib import Path
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    blocks = [b for b in re.findall(r"```python\n(.*?)```", text, re.S) if "belt_drive.ssp" in b]
+    assert len(blocks) == 1, "the README should hold one Python example of the belt system"
+    namespace = {}
+    exec(compile(blocks[0].replace("models/belt_drive.ssp", str(belt_ssp)), "README.md", "exec"), namespace)
+    res = namespace["res"]
+    assert res["tight.f[1]"].shape == (501,), f"0.1 s / 2e-4 s + 1 samples, got {res['tight.f[1]'].shape}"
+    assert 500.0 < res["drive.tight_tension"].mean() < 550.0, "tight span tension ~527 N"
