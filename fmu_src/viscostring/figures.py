@@ -55,10 +55,13 @@ PAPER_E1_MPA, PAPER_E2_MPA, PAPER_ETA2_MPA_DAY = 30000.0, 30000.0, 300.0
 PAPER_STEP = 0.005
 
 LINE_STYLES = ("-", "--", ":", "-.")
-#: Output formats: 8 significant digits resolve the N-differences reported (>= 1e-6 of f1); 80 dpi
-#: keeps the converged figures (up to 14 x 13 in) readable at ~1100 px width.
+LINE_COLORS = ("k", "tab:blue", "tab:orange", "tab:green")
+#: Output formats: 8 significant digits resolve the N-differences reported (>= 1e-6 of f1). PNGs
+#: are drawn at PNG_DPI and stored with a PNG_COLORS palette (a third of the RGBA size, same look:
+#: the figures use a handful of line colours plus their anti-aliasing shades).
 CSV_FORMAT = "%.8g"
-PNG_DPI = 80
+PNG_DPI = 100
+PNG_COLORS = 128
 
 
 @dataclass(frozen=True)
@@ -492,7 +495,7 @@ def fig5_time_step(settings: Settings = FULL) -> FigureData:
     e1, e2 = metrics["lee_rogers_0.01"]["max_error_f1"], metrics["lee_rogers_0.001"]["max_error_f1"]
     notes = [f"max |f1 - f1_differential|: Lee-Rogers {e1:.2g} at step 0.01, {e2:.2g} at 0.001 (ratio {e1 / e2:.0f}); "
              f"linear rule {metrics['linear_0.01']['max_error_f1']:.2g} at 0.01; reference error "
-             f"{metrics['reference_error_f1']:.1g}."]
+             + (f"{metrics['reference_error_f1']:.1g}." if settings.check_reference else "not measured (quick).")]
     return FigureData("fig5", "Fig. 5: integral method (Lee-Rogers) at steps 0.01, 0.001 vs differential method",
                       "tau", settings.tau, series, panels=("f1", "f2", "err1", "err2"), notes=notes, metrics=metrics)
 
@@ -794,7 +797,13 @@ def plot_figure(data: FigureData, path) -> Path:
         fig = _plot_fig3(data)
     else:
         fig = _plot_paper(data)
-    fig.savefig(path, dpi=PNG_DPI)
+    import io
+    from PIL import Image                      # a matplotlib dependency
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=PNG_DPI)
+    buf.seek(0)
+    with Image.open(buf) as im:
+        im.convert("RGB").quantize(colors=PNG_COLORS, method=Image.Quantize.FASTOCTREE).save(path)
     return path
 
 
@@ -831,9 +840,10 @@ def _plot_paper(data):
             if p in ("err1", "err2"):
                 if s.key == "differential":
                     continue
-                ax.semilogy(data.x, np.maximum(y, 1e-16), LINE_STYLES[j % 4], label=s.label, lw=1)
+                ax.semilogy(data.x, np.maximum(y, 1e-16), LINE_STYLES[j % 4], color=LINE_COLORS[j % 4],
+                            label=s.label, lw=1)
             else:
-                ax.plot(data.x, y, LINE_STYLES[j % 4], color="k" if j < 4 else None, lw=1, label=s.label)
+                ax.plot(data.x, y, LINE_STYLES[j % 4], color=LINE_COLORS[j % 4], lw=1, label=s.label)
         if "supercritical" in data.metrics:
             for s in data.series:
                 _shade_supercritical(ax, data, s.key)

@@ -605,7 +605,7 @@ def trend_step(figs) -> Item:
             + _table(["integral rule", "step", "error f1", "error f2"], rows)
             + f"\n\nThe Lee-Rogers error falls by {e1 / e2:.0f}x from step 0.01 to 0.001 (second order: 100x once "
             f"k3 d << 1; at k3 d = 10 the rule is outside its asymptotic range, MODEL.md 4). The reference's own "
-            f"error: {_fmt(m.get('reference_error_f1'), 1)}. The linear product-integration rule (our default) at "
+            f"error: {_fmt(m.get('reference_error_f1'), 1) if math.isfinite(m.get('reference_error_f1', float('nan'))) else 'not measured (quick)'}. The linear product-integration rule (our default) at "
             f"step 0.01 is {e1 / lin:.0f}x more accurate than Lee-Rogers at the same step.")
     return Item("trend-fig5", "Fig. 5: integral method against the differential method",
                 "“The result clearly indicates that the error increases with increasing time step size.”",
