@@ -66,11 +66,11 @@ def bands(belt_ssp):
         lo, c, hi, sigma = formula(cfg.drive, cfg.span.rho_A)
         hw = 0.5 * (hi - lo)
         rpms = {k: c + k * hw for k in POINTS}
-        sim = {k: point_metrics(run_belt(belt_ssp, cfg, r))["tight_growth_1"] for k, r in rpms.items()}
+        sim = {k: point_metrics(run_belt(belt_ssp, cfg, r))["tight_growth_1_per_s"] for k, r in rpms.items()}
         flo = {k: floquet_growth(cfg, r) for k, r in rpms.items()}
         at_base = None
         if label != BASE:
-            at_base = point_metrics(run_belt(belt_ssp, cfg, base_centre))["tight_growth_1"]
+            at_base = point_metrics(run_belt(belt_ssp, cfg, base_centre))["tight_growth_1_per_s"]
         out[label] = {"centre": c, "hw": hw, "sigma": sigma, "sim": sim, "floquet": flo,
                       "at_base_centre": at_base}
     return out
@@ -125,8 +125,8 @@ def test_band_at_the_default_fluctuation(belt_ssp):
     cfg = BeltStudyConfig(t_end=1.0, block=0.02)
     lo, c, hi, sigma = formula(cfg.drive, cfg.span.rho_A)
     assert 20.0 < hi - lo < 40.0 and 4550.0 < c < 4700.0, f"default band [{lo:.0f}, {hi:.0f}] rpm"
-    g_c = point_metrics(run_belt(belt_ssp, cfg, c))["tight_growth_1"]
-    g_out = point_metrics(run_belt(belt_ssp, cfg, c + 3.0 * (hi - lo)))["tight_growth_1"]
+    g_c = point_metrics(run_belt(belt_ssp, cfg, c))["tight_growth_1_per_s"]
+    g_out = point_metrics(run_belt(belt_ssp, cfg, c + 3.0 * (hi - lo)))["tight_growth_1_per_s"]
     f_c = floquet_growth(cfg, c)
     assert abs(g_c - f_c) < 0.1 * sigma, f"growth {g_c:.2f} 1/s at {c:.0f} rpm, Floquet {f_c:.2f}, formula {sigma:.2f}"
     assert abs(g_out) < 0.1 * sigma, f"growth {g_out:.2f} 1/s three band widths above the band"

@@ -42,7 +42,7 @@ def test_serial_sweep_reports_every_point_and_retries_the_failure(serial):
     for rpm, r in rows.items():
         if rpm != SLACK_RPM:
             assert r["status"] == STATUS_OK and r["attempts"] == 1, f"{rpm} rpm: {r['status']} {r['error']}"
-            assert r["tight_peak_1"] > 0.0, f"{rpm} rpm: no amplitude"
+            assert r["tight_peak_1_m"] > 0.0, f"{rpm} rpm: no amplitude"
     with open(serial.path, newline="") as fh:
         file_rows = list(csv.DictReader(fh))
     assert [float(r["rpm"]) for r in file_rows] == RPMS, "the CSV holds one row per point, in order"

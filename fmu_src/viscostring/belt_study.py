@@ -323,22 +323,25 @@ def point_metrics(run: BeltRun) -> dict:
         s = run.signals[span]
         amp = s["amplitude"]
         for i in range(amp.shape[1]):
-            out[f"{span}_peak_{i + 1}"] = float(np.max(np.abs(amp[k0:, i])))
-            out[f"{span}_growth_{i + 1}"] = growth_rate(t, amp[:, i], cfg.block)
-        out[f"{span}_w_mid_peak"] = float(np.max(np.abs(s["w_mid"][k0:])))
-        out[f"{span}_tension_min"] = float(np.min(s["tension"]))
-        out[f"{span}_tension_max"] = float(np.max(s["tension"]))
+            out[f"{span}_peak_{i + 1}_m"] = float(np.max(np.abs(amp[k0:, i])))
+            out[f"{span}_growth_{i + 1}_per_s"] = growth_rate(t, amp[:, i], cfg.block)
+        out[f"{span}_w_mid_peak_m"] = float(np.max(np.abs(s["w_mid"][k0:])))
+        out[f"{span}_tension_min_N"] = float(np.min(s["tension"]))
+        out[f"{span}_tension_max_N"] = float(np.max(s["tension"]))
         crit = np.sqrt(np.maximum(s["tension"], 0.0) / cfg.span.rho_A)
         out[f"{span}_speed_ratio_max"] = float(np.max(s["speed"] / crit))
     return out
 
 
 def metric_columns(n_modes: int) -> list[str]:
+    """Result columns of a sweep point, SI units in the names: per span and mode the steady-state
+    peak of L f_n [m] and its envelope growth rate [1/s]; per span the midspan peak [m], the
+    tension range [N] and the largest v / sqrt(T / (rho A))."""
     cols = []
     for span in SPANS:
-        cols += [f"{span}_peak_{i}" for i in range(1, n_modes + 1)]
-        cols += [f"{span}_growth_{i}" for i in range(1, n_modes + 1)]
-        cols += [f"{span}_w_mid_peak", f"{span}_tension_min", f"{span}_tension_max",
+        cols += [f"{span}_peak_{i}_m" for i in range(1, n_modes + 1)]
+        cols += [f"{span}_growth_{i}_per_s" for i in range(1, n_modes + 1)]
+        cols += [f"{span}_w_mid_peak_m", f"{span}_tension_min_N", f"{span}_tension_max_N",
                  f"{span}_speed_ratio_max"]
     return cols
 
@@ -564,9 +567,9 @@ def plot_resonance_map(rows: Sequence[dict], config: BeltStudyConfig, path, mode
         ax_a, ax_g = axes[0, col], axes[1, col]
         n = sum(1 for k in (ok[0] if ok else {}) if k.startswith(f"{span}_peak_"))
         for i in range(1, n + 1):
-            ax_a.semilogy(rpm, [1e3 * r[f"{span}_peak_{i}"] for r in ok], ".-", lw=0.7, ms=3,
+            ax_a.semilogy(rpm, [1e3 * r[f"{span}_peak_{i}_m"] for r in ok], ".-", lw=0.7, ms=3,
                           label=f"mode {i}")
-            ax_g.plot(rpm, [r[f"{span}_growth_{i}"] for r in ok], ".-", lw=0.7, ms=3, label=f"mode {i}")
+            ax_g.plot(rpm, [r[f"{span}_growth_{i}_per_s"] for r in ok], ".-", lw=0.7, ms=3, label=f"mode {i}")
         for (s, m), (lo, c, hi) in bands.items():
             if s != span:
                 continue
