@@ -135,3 +135,41 @@ def test_readme_python_example_runs():
         exec(compile(block, "README.md", "exec"), namespace)
     res = namespace["res"]
     assert res.f.shape == (1001, 16) and abs(res.f[0, 0] - 0.01) < 1e-15
+
+
+def test_figures_subcommand_writes_readable_png_and_csv(tmp_path):
+    proc = run_cli("figures", "--quick", "--only", "3,5", "--out", tmp_path, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    import matplotlib.image
+    for name in ("fig3", "fig5"):
+        assert matplotlib.image.imread(tmp_path / f"{name}.png").shape[0] > 100
+        header, data = read_csv(tmp_path / f"{name}.csv")
+        assert len(header) >= 2 and data.shape[0] > 10, name
+    bad = run_cli("figures", "--only", "12", "--out", tmp_path)
+    assert bad.returncode == 1 and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
+
+
+def test_validate_subcommand_writes_the_report_and_its_figures(tmp_path):
+    page = tmp_path / "VALIDATION.md"
+    proc = run_cli("validate", "--quick", "--output", page)
+    assert proc.returncode == 0, proc.stderr
+    text = page.read_text()
+    for needle in ("Conclusion", "MODEL.md", "misprint"):
+        assert needle.lower() in text.lower(), needle
+    links = re.findall(r"\]\(([^)]+\.png)\)", text)
+    assert links and all((tmp_path / link).is_file() for link in links), links[:3]
+
+
+def test_stability_subcommand_chart_and_errors(tmp_path):
+    proc = run_cli("stability", "chart", "--grid", "4", "3", "--scheduler", "serial", "--out", tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    lines = (tmp_path / "chart.csv").read_text().splitlines()
+    assert lines[0].startswith("#") and lines[1].startswith("b1,Omega0,growth_rate"), lines[:2]
+    rows = [ln.split(",") for ln in lines[2:]]
+    assert len(rows) == 12 and all(abs(float(r[2])) < 1e-12 for r in rows if float(r[0]) == 0.0)
+    assert (tmp_path / "chart.png").stat().st_size > 1000
+    usage = run_cli("stability", "chart", "--grid", "4")
+    assert usage.returncode == 2 and len(usage.stderr.strip().splitlines()) == 1, usage.stderr
+    bad = run_cli("stability", "chart", "--fixed", "b9=1", "--scheduler", "serial", "--out", tmp_path)
+    assert bad.returncode == 1 and "--fixed expects NAME=VALUE" in bad.stderr and "Traceback" not in bad.stderr
+    assert "units of the wave speed" in run_cli("stability", "chart", "--help").stdout

@@ -244,7 +244,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     v = sub.add_parser("validate", help="regenerate the validation report (VALIDATION.md)")
     v.add_argument("--output", default=str(REPO / "VALIDATION.md"), help="report path (default VALIDATION.md)")
-    v.add_argument("--figures", default="out/figures", help="folder for the figures it refers to")
+    v.add_argument("--figures", default=None,
+                   help="folder for the figures the page links to (default validation/figures beside the page)")
     v.add_argument("--quick", action="store_true", help="short runs (for a smoke test)")
     v.set_defaults(func=cmd_validate)
 
