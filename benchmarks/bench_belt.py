@@ -51,12 +51,14 @@ def _warm_up(ssp_bytes: bytes, config: dict) -> float:
 
 
 def _timed_dask_sweep(args, cfg, rpms, path):
-    """The sweep on a fresh LocalCluster: start-up and worker warm-up timed separately, and the
-    workers' CPU time over the sweep."""
+    """The sweep on a fresh LocalCluster configured as run_sweep configures its own (no Dask
+    profiler): start-up and worker warm-up timed separately, and the workers' CPU time."""
+    import dask
     from distributed import Client, LocalCluster
     t0 = time.perf_counter()
-    with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                      dashboard_address=None, silence_logs=50) as cluster, Client(cluster) as client:
+    with dask.config.set({"distributed.worker.profile.enabled": False}), \
+            LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
+                         dashboard_address=None, silence_logs=50) as cluster, Client(cluster) as client:
         t_up = time.perf_counter() - t0
         tiny = BeltStudyConfig(t_end=10 * DEFAULT_STEP).to_dict()
         client.run(_warm_up, args.ssp.read_bytes(), tiny)

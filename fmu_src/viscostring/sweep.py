@@ -13,7 +13,9 @@ Where the work runs (``scheduler``):
 - ``None`` or ``"local"``: a fresh ``distributed.LocalCluster`` with ``n_workers`` single-threaded
   worker processes (default: one per core), closed afterwards;
 - ``"tcp://host:port"`` (any scheduler address): an existing cluster, so a study grows from a
-  laptop to a cluster without code changes (workers need ``viscostring`` installed);
+  laptop to a cluster without code changes (workers need ``viscostring`` installed; start them
+  with ``distributed.worker.profile.enabled: false``, Dask's profiler costs these pure-Python
+  tasks ~30 % CPU);
 - a ``distributed.Client``: used as is;
 - ``"serial"``: a plain loop in this process (the reference for the parallel runs).
 
@@ -352,8 +354,13 @@ def _run_dask(func, todo, shared, retries, record, bar, scheduler, n_workers):
         n = n_workers or os.cpu_count() or 1
         if not (isinstance(n, int) and n >= 1):
             raise ValueError(f"n_workers must be an integer >= 1, got {n_workers!r}")
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=50)
+        import dask
+        # Dask's statistical profiler samples every worker thread each 10 ms; for these pure-Python
+        # tasks it cost 30 % CPU (measured: 7.3 s against 5.6 s for the same points), so the
+        # cluster this function starts runs without it. Clusters passed in keep their settings.
+        with dask.config.set({"distributed.worker.profile.enabled": False}):
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=50)
         client = Client(cluster)
         own_client = True
     elif isinstance(scheduler, str):
