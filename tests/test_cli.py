@@ -173,3 +173,15 @@ def test_stability_subcommand_chart_and_errors(tmp_path):
     bad = run_cli("stability", "chart", "--fixed", "b9=1", "--scheduler", "serial", "--out", tmp_path)
     assert bad.returncode == 1 and "--fixed expects NAME=VALUE" in bad.stderr and "Traceback" not in bad.stderr
     assert "units of the wave speed" in run_cli("stability", "chart", "--help").stdout
+
+
+def test_belt_subcommand_run_writes_plot_and_table(tmp_path, belt_ssp):
+    proc = run_cli("belt", "run", "--ssp", belt_ssp, "--rpm", "3000", "--t-end", "0.02", "--out", tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    header, data = read_csv(tmp_path / "belt_run_3000rpm.csv")
+    assert data.shape[0] >= 100 and any("tension" in h for h in header), header
+    assert (tmp_path / "belt_run_3000rpm.png").stat().st_size > 1000
+    missing = run_cli("belt", "run", "--ssp", tmp_path / "none.ssp")
+    assert missing.returncode == 2 and "viscostring build" in missing.stderr
+    assert len(missing.stderr.strip().splitlines()) == 1 and "Traceback" not in missing.stderr
+    assert "[rpm]" in run_cli("belt", "sweep", "--help").stdout

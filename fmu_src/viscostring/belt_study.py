@@ -612,18 +612,21 @@ def _config_from_args(args) -> BeltStudyConfig:
                            scheme=args.scheme, two_way=args.two_way)
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m viscostring.belt_study",
+def _parser(prog: str = "python -m viscostring.belt_study",
+            parser_class=argparse.ArgumentParser) -> argparse.ArgumentParser:
+    p = parser_class(prog=prog,
                                 description="Belt-drive co-simulation: drive FMU + tight and slack "
                                             "span FMUs (models/belt_drive.ssp, built by build_fmu.py).")
-    sub = p.add_subparsers(dest="command", required=True)
-    common = argparse.ArgumentParser(add_help=False)
+    sub = p.add_subparsers(dest="command", required=True, parser_class=parser_class)
+    common = parser_class(add_help=False)
     common.add_argument("--ssp", type=Path, default=_default_ssp(), help="system file (default: %(default)s)")
     common.add_argument("--out", type=Path, default=Path("out"), help="output folder (default: out/)")
     common.add_argument("--t-end", type=float, default=DEFAULT_T_END, help="simulated time per run [s]")
     common.add_argument("--step", type=float, default=DEFAULT_STEP, help="communication step [s]")
-    common.add_argument("--scheme", choices=("gauss-seidel", "jacobi"), default="gauss-seidel")
-    common.add_argument("--seed", type=float, default=1e-4, help="initial f1(0) of both spans")
+    common.add_argument("--scheme", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",
+                        help="co-simulation coupling order (default gauss-seidel)")
+    common.add_argument("--seed", type=float, default=1e-4,
+                        help="initial nondimensional amplitude f1(0) of both spans (default 1e-4)")
     common.add_argument("--two-way", action="store_true", help="feed span dynamic tension back to the drive")
     for name, unit in (("T_pre", "N"), ("L_t", "m"), ("L_s", "m"), ("M2", "N m"), ("eps_idle", "-")):
         common.add_argument(f"--{name.replace('_', '-')}", dest=name, type=float, default=None,
@@ -631,8 +634,8 @@ def _parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", parents=[common], help="one co-simulation: time plots and CSV")
     run.add_argument("--rpm", type=float, default=4630.0, help="engine speed [rpm]")
     sw = sub.add_parser("sweep", parents=[common], help="engine-speed sweep on Dask: resonance map")
-    sw.add_argument("--rpm-start", type=float, default=DEFAULT_RPM[0])
-    sw.add_argument("--rpm-stop", type=float, default=DEFAULT_RPM[1])
+    sw.add_argument("--rpm-start", type=float, default=DEFAULT_RPM[0], help="lowest engine speed [rpm]")
+    sw.add_argument("--rpm-stop", type=float, default=DEFAULT_RPM[1], help="highest engine speed [rpm]")
     sw.add_argument("--rpm-step", type=float, default=DEFAULT_RPM_STEP, help="uniform grid spacing [rpm]")
     sw.add_argument("--refine-step", type=float, default=DEFAULT_REFINE_STEP,
                     help="spacing [rpm] near the bands linear theory predicts (0: no refinement)")
@@ -644,15 +647,18 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv=None) -> int:
-    args = _parser().parse_args(argv)
+def main(argv=None, prog: str = "python -m viscostring.belt_study",
+         parser_class=argparse.ArgumentParser) -> int:
+    """Command line (also mounted as ``viscostring belt``): 0 ok, 1 a point or run failed, 2 usage."""
+    args = _parser(prog, parser_class).parse_args(argv)
     try:
         config = _config_from_args(args)
     except ValueError as exc:
-        print(f"belt_study: {exc}", file=sys.stderr)
+        print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
     if not args.ssp.is_file():
-        print(f"belt_study: {args.ssp} not found; build it with `python build_fmu.py`", file=sys.stderr)
+        print(f"{prog}: error: {args.ssp} not found; build it with `viscostring build` (or python build_fmu.py)",
+              file=sys.stderr)
         return 2
     out = args.out
     if args.command == "run":

@@ -5,7 +5,7 @@
     viscostring build --modes 8
     viscostring figures --out out/figures
     viscostring validate
-    viscostring belt run --rpm 4000 | viscostring belt sweep
+    viscostring belt run --rpm 4630 | viscostring belt sweep
     viscostring stability chart ...
 
 Exit codes: 0 success, 1 the run failed (one-line message), 2 bad options.
@@ -178,6 +178,9 @@ def cmd_validate(args) -> None:
 # -- delegated subcommands: the studies keep their own parsers ----------------------------------------
 #: subcommand -> (module, help); ``viscostring NAME ARGS`` runs module.main(ARGS).
 DELEGATED = {
+    "belt": ("viscostring.belt_study",
+             "belt-drive co-simulation: one run with time plots (run), the engine-speed resonance map on "
+             "Dask (sweep)"),
     "stability": ("viscostring.stability_study",
                   "Floquet stability charts (chart), nonlinear saturation maps (saturation), the paper's "
                   "Figs. 9-10 verdicts (paper)"),
