@@ -163,7 +163,10 @@ class Stepper:
         Fixed-step classical Runge-Kutta; step-doubling RK4 with error control; or the fixed-step
         exponential Runge-Kutta ETDRK4 (Cox & Matthews 2002), which treats the stiff relaxation
         -lam z of internal-variable (differential / Prony) laws exactly and reduces to classical
-        RK4 for the other components: fourth order at any lam * d (no k3 step limit).
+        RK4 for the other components: stable at any lam * d (no k3 step limit), fourth order
+        while lam * d is moderate (measured x16 per halving at k3 = 10), with the usual stiff
+        order reduction when lam * d >> 1 (x1.9-x7 per halving at k3 = 1000, d = 0.04-0.0025;
+        there the integral law with the linear rule is the faster route to a given error).
     rtol, atol : float
         Tolerances of the adaptive method (per component of [f, f', z]).
     """

@@ -1182,7 +1182,7 @@ def render(results: dict, fig_rel: Path = DEFAULT_FIGURES_DIR) -> str:
         f"({'QUICK settings: short span and few modes, numbers NOT representative' if quick else 'full settings'}) "
         f"on {datetime.now(timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}, Python {platform.python_version()}, "
         f"numpy {np.__version__}. Every number on this page is measured when the page is written. "
-        "The model, its scaling and the paper's misprints: `/work/shared/physics/MODEL.md` (sections cited as "
+        "The model, its scaling and the paper's misprints: `../shared/physics/MODEL.md` (beside the repository) (sections cited as "
         "MODEL.md n).",
         "",
         f"Runs: tau in [0, {fs.tau_end:g}] (the paper states no span), outputs every {fs.output_step:g}; the paper's "
