@@ -39,7 +39,7 @@ class Progress:
         if self._bar is None:
             try:
                 from tqdm import tqdm
-                self._bar = tqdm(total=total, desc=self.label, unit="pt", leave=True, file=sys.stderr)
+                self._bar = tqdm(total=total, desc=self.label, unit="step", leave=True, file=sys.stderr)
             except ImportError:
                 self._bar = False
         if self._bar:
@@ -171,7 +171,10 @@ def cmd_figures(args) -> None:
 
 def cmd_validate(args) -> None:
     from .report import write_validation_report
-    path = write_validation_report(args.output, figures_dir=args.figures, quick=args.quick)
+    bar = Progress("validate", enabled=not args.quiet)
+    path = write_validation_report(args.output, figures_dir=args.figures, quick=args.quick,
+                                   progress=lambda name, done, total: bar(done, total))
+    bar.close()
     print(f"wrote {path}")
 
 
@@ -250,6 +253,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--figures", default=None,
                    help="folder for the figures the page links to (default validation/figures beside the page)")
     v.add_argument("--quick", action="store_true", help="short runs (for a smoke test)")
+    v.add_argument("--quiet", action="store_true", help="no progress bar")
     v.set_defaults(func=cmd_validate)
 
     for name, (_, text) in DELEGATED.items():
