@@ -25,9 +25,24 @@ STEP = 0.01
 SPANS = (10.0, 100.0)
 
 
-def run(material_factory, tau_end):
+def stepper(material_factory):
     model = StringModel(4, material_factory(), excitation=Constant(0.2))
-    st = Stepper(model, [0.01], max_step=STEP)
+    return Stepper(model, [0.01], max_step=STEP)
+
+
+def integrate_time(material_factory, tau_end, repeats):
+    """Best wall time of the integration alone (model and stepper built outside the clock, so a
+    fixed set-up cost does not distort the ratio of a 0.05 s run to a 0.5 s run)."""
+    best = float("inf")
+    for _ in range(repeats):
+        st = stepper(material_factory)
+        wall, _ = best_time(lambda: st.advance_to(tau_end), 1)
+        best = min(best, wall)
+    return best
+
+
+def run(material_factory, tau_end):
+    st = stepper(material_factory)
     st.advance_to(tau_end)
     return st
 
@@ -43,8 +58,8 @@ def main():
     results = {}
     for name, factory in LAWS.items():
         for tau_end in SPANS:
-            repeats = 5 if "recursion" in name else 1
-            wall, _ = best_time(lambda: run(factory, tau_end), repeats)
+            repeats = 7 if "recursion" in name else 1
+            wall = integrate_time(factory, tau_end, repeats)
             mem = peak_memory(lambda: run(factory, tau_end))
             results[name, tau_end] = (wall, mem)
             print(f"{name:28s} {tau_end:8.0f} {wall:10.3f} {mem / 1024:14.1f}", flush=True)
