@@ -185,3 +185,16 @@ def test_belt_subcommand_run_writes_plot_and_table(tmp_path, belt_ssp):
     assert missing.returncode == 2 and "viscostring build" in missing.stderr
     assert len(missing.stderr.strip().splitlines()) == 1 and "Traceback" not in missing.stderr
     assert "[rpm]" in run_cli("belt", "sweep", "--help").stdout
+
+
+def test_build_subcommand_builds_a_valid_fmu(tmp_path):
+    out = tmp_path / "String2.fmu"
+    proc = run_cli("build", "--model", "ViscoelasticString", "--modes", "2", "--output", out)
+    assert proc.returncode == 0, proc.stderr
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu
+    assert validate_fmu(str(out)) == []
+    names = [v.name for v in read_model_description(str(out)).modelVariables]
+    assert "f[2]" in names and "f[3]" not in names
+    bad = run_cli("build", "--model", "ViscoelasticString", "--modes", "0", "--output", out)
+    assert bad.returncode == 1 and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
