@@ -5,7 +5,7 @@
     python build_fmu.py --model BeltDrive --output /tmp/BeltDrive.fmu
 
 Building all models (the default) also writes models/belt_drive.ssp, the belt-drive system
-(BeltDrive + two ViscoelasticString spans) as an SSP archive (viscostring.belt_study).
+(BeltDrive + two ViscoelasticString spans) as an SSP archive (viscostring.studies.belt).
 
 Each FMU is a pythonfmu slave script in fmu_src/ plus its variable table; the generic machinery
 (vendoring the package, configuration, documentation, checks) is viscostring.fmi.build.
@@ -95,7 +95,7 @@ def main(argv=None) -> int:
             continue
         print(f"wrote {path}")
     if status == 0 and args.output is None and {"ViscoelasticString", "BeltDrive"} <= set(names):
-        from viscostring.belt_study import write_belt_ssp
+        from viscostring.studies.belt import write_belt_ssp
         ssp = write_belt_ssp(MODELS / "belt_drive.ssp", MODELS / "ViscoelasticString.fmu",
                              MODELS / "BeltDrive.fmu")
         print(f"wrote {ssp}")

@@ -24,7 +24,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "fmu_src"))
 
-from viscostring.belt_study import (DEFAULT_STEP, BeltStudyConfig, resonance_sweep,  # noqa: E402
+from viscostring.studies.belt import (DEFAULT_STEP, BeltStudyConfig, resonance_sweep,  # noqa: E402
                                     run_belt)
 
 RPM = 4632.0   # the default band centre: the span grows, the solver is not idle
@@ -44,7 +44,7 @@ def per_simulated_second(ssp: Path, t_end: float, span_max_step: float | None) -
 
 def _warm_up(ssp_bytes: bytes, config: dict) -> float:
     """Import everything and load the FMUs once in a worker (a long sweep amortizes this)."""
-    from viscostring.belt_study import sweep_point
+    from viscostring.studies.belt import sweep_point
     t0 = time.perf_counter()
     sweep_point({"rpm": RPM}, ssp_bytes, config)
     return time.perf_counter() - t0

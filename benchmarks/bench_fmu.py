@@ -79,12 +79,12 @@ def build(folder: Path) -> tuple[Path, dict[int, Path]]:
 # -- internal error of the core at a given max_step ------------------------------------------------
 def core_run(n: int, material: str, max_step_tau: float | None, steps: int):
     """f at each communication point, the stepper (for its step count) and the wall time."""
-    from viscostring.excitation import Held
+    from viscostring.core.excitation import Held
     from viscostring.fmi.string_table import STRING_FMU
-    from viscostring.integrate import Stepper
-    from viscostring.materials import make_material
-    from viscostring.model import StringModel
-    from viscostring.parameters import fig4_physical
+    from viscostring.core.integrate import Stepper
+    from viscostring.core.materials import make_material
+    from viscostring.core.model import StringModel
+    from viscostring.core.parameters import fig4_physical
 
     phys = fig4_physical()
     held = Held()
@@ -101,12 +101,12 @@ def core_run(n: int, material: str, max_step_tau: float | None, steps: int):
 
 
 def _fig4():
-    from viscostring.parameters import fig4_physical
+    from viscostring.core.parameters import fig4_physical
     return fig4_physical()
 
 
 def automatic_step(n: int, material: str) -> float:
-    from viscostring.integrate import default_max_step
+    from viscostring.core.integrate import default_max_step
     _, st, _ = core_run(n, material, None, 1)
     return default_max_step(st.model)
 

@@ -16,10 +16,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _common import best_time, peak_memory  # noqa: E402
 
-from viscostring.excitation import Constant  # noqa: E402
-from viscostring.integrate import Stepper  # noqa: E402
-from viscostring.materials import HereditaryKernel, ThreeParameter, three_parameter_relaxation  # noqa: E402
-from viscostring.model import StringModel  # noqa: E402
+from viscostring.core.excitation import Constant  # noqa: E402
+from viscostring.core.integrate import Stepper  # noqa: E402
+from viscostring.core.materials import HereditaryKernel, ThreeParameter, three_parameter_relaxation  # noqa: E402
+from viscostring.core.model import StringModel  # noqa: E402
 
 STEP = 0.01
 SPANS = (10.0, 100.0)

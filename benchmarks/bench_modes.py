@@ -16,11 +16,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _common import best_time  # noqa: E402
 
-from viscostring.excitation import Constant  # noqa: E402
-from viscostring.integrate import Stepper  # noqa: E402
-from viscostring.materials import make_material  # noqa: E402
-from viscostring.model import StringModel  # noqa: E402
-from viscostring.parameters import NondimensionalParameters  # noqa: E402
+from viscostring.core.excitation import Constant  # noqa: E402
+from viscostring.core.integrate import Stepper  # noqa: E402
+from viscostring.core.materials import make_material  # noqa: E402
+from viscostring.core.model import StringModel  # noqa: E402
+from viscostring.core.parameters import NondimensionalParameters  # noqa: E402
 
 MODES = (1, 2, 4, 8, 16, 32, 64)
 STEPS = 2000

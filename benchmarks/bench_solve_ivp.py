@@ -24,12 +24,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _common import best_time  # noqa: E402
 
-from viscostring.basis import SineBasis  # noqa: E402
-from viscostring.excitation import Constant  # noqa: E402
-from viscostring.integrate import simulate  # noqa: E402
-from viscostring.materials import make_material  # noqa: E402
-from viscostring.model import StringModel  # noqa: E402
-from viscostring.parameters import NondimensionalParameters  # noqa: E402
+from viscostring.core.basis import SineBasis  # noqa: E402
+from viscostring.core.excitation import Constant  # noqa: E402
+from viscostring.core.integrate import simulate  # noqa: E402
+from viscostring.core.materials import make_material  # noqa: E402
+from viscostring.core.model import StringModel  # noqa: E402
+from viscostring.core.parameters import NondimensionalParameters  # noqa: E402
 
 N, K1, K2, K3, C = 4, 20.0, 0.5, 1000.0, 0.2
 TAU = np.linspace(0.0, 10.0, 201)

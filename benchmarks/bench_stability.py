@@ -32,8 +32,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "fmu_src"))
 
 from viscostring import stability as st  # noqa: E402
-from viscostring import stability_study as ss  # noqa: E402
-from viscostring.excitation import Harmonic  # noqa: E402
+from viscostring.studies import stability_maps as ss  # noqa: E402
+from viscostring.core.excitation import Harmonic  # noqa: E402
 
 
 def chart_spec(grid: int, modes: int) -> st.ChartSpec:
@@ -54,10 +54,10 @@ def one_at_a_time(spec: st.ChartSpec, n_points: int) -> tuple[float, int]:
 
 def brute_force(spec: st.ChartSpec, chart: st.Chart, n_points: int, tau_end: float):
     """Transient runs with the solver core at points spread over the chart (half inside tongues)."""
-    from viscostring.integrate import simulate
-    from viscostring.materials import make_material
-    from viscostring.model import StringModel
-    from viscostring.parameters import NondimensionalParameters
+    from viscostring.core.integrate import simulate
+    from viscostring.core.materials import make_material
+    from viscostring.core.model import StringModel
+    from viscostring.core.parameters import NondimensionalParameters
 
     unstable = np.flatnonzero(chart["unstable"].ravel())
     stable = np.flatnonzero(~chart["unstable"].ravel())

@@ -1,4 +1,4 @@
-"""pythonfmu slave of the BeltDrive FMU: maps its FMI variables onto ``viscostring.belt_drive``.
+"""pythonfmu slave of the BeltDrive FMU: maps its FMI variables onto ``viscostring.core.belt_drive``.
 
 Build with ``python build_fmu.py --model BeltDrive``. The variables are declared once in
 ``viscostring.fmi.drive_table``; the FMI machinery (checks, statuses, state) is
@@ -41,7 +41,7 @@ def _load_package_beside(script: str, package: str = "viscostring") -> str:
 _PKG = _load_package_beside(__file__)
 _fmi = importlib.import_module(f"{_PKG}.fmi.slave")
 _table = importlib.import_module(f"{_PKG}.fmi.drive_table")
-_drive = importlib.import_module(f"{_PKG}.belt_drive")
+_drive = importlib.import_module(f"{_PKG}.core.belt_drive")
 
 TableSlave = _fmi.TableSlave
 StepRejected = _fmi.StepRejected

@@ -44,11 +44,11 @@ def _load_package_beside(script: str, package: str = "viscostring") -> str:
 _PKG = _load_package_beside(__file__)
 _fmi = importlib.import_module(f"{_PKG}.fmi.slave")
 _table = importlib.import_module(f"{_PKG}.fmi.string_table")
-_parameters = importlib.import_module(f"{_PKG}.parameters")
-_materials = importlib.import_module(f"{_PKG}.materials")
-_model = importlib.import_module(f"{_PKG}.model")
-_excitation = importlib.import_module(f"{_PKG}.excitation")
-_integrate = importlib.import_module(f"{_PKG}.integrate")
+_parameters = importlib.import_module(f"{_PKG}.core.parameters")
+_materials = importlib.import_module(f"{_PKG}.core.materials")
+_model = importlib.import_module(f"{_PKG}.core.model")
+_excitation = importlib.import_module(f"{_PKG}.core.excitation")
+_integrate = importlib.import_module(f"{_PKG}.core.integrate")
 
 #: The convergence indicator is checked (and warned about) at least every this many doSteps,
 #: and whenever the host reads it; computing it costs about as much as a tenth of a step.

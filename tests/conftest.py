@@ -50,5 +50,5 @@ def drive_fmu(tmp_path_factory) -> Path:
 def belt_ssp(tmp_path_factory, string_fmu, drive_fmu) -> Path:
     """The belt-drive system (drive + tight and slack span) as an SSP archive, written by the same
     function build_fmu.py uses for models/belt_drive.ssp."""
-    from viscostring.belt_study import write_belt_ssp
+    from viscostring.studies.belt import write_belt_ssp
     return write_belt_ssp(tmp_path_factory.mktemp("ssp") / "belt_drive.ssp", string_fmu, drive_fmu)

@@ -16,12 +16,12 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
 
-from viscostring.excitation import Held
+from viscostring.core.excitation import Held
 from viscostring.fmi.string_table import MATERIAL_KINDS, STRAIN_KINDS, STRING_FMU
-from viscostring.integrate import Stepper
-from viscostring.materials import make_material
-from viscostring.model import StringModel
-from viscostring.parameters import PhysicalParameters
+from viscostring.core.integrate import Stepper
+from viscostring.core.materials import make_material
+from viscostring.core.model import StringModel
+from viscostring.core.parameters import PhysicalParameters
 
 DISCARD, ERROR, FATAL = 2, 3, 4
 OUTPUT_SCALARS = ("w_mid", "dynamic_tension", "top_energy_fraction")

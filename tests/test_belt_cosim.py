@@ -14,8 +14,8 @@ import math
 import numpy as np
 import pytest
 
-from viscostring.belt_drive import BeltDrive
-from viscostring.belt_study import (BeltStudyConfig, configured_system, monolithic_run, run_belt,
+from viscostring.core.belt_drive import BeltDrive
+from viscostring.studies.belt import (BeltStudyConfig, configured_system, monolithic_run, run_belt,
                                     span_length)
 from viscostring.cosim import simulate
 

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from viscostring.belt_drive import (BeltDrive, BeltSlackError, DriveParameters, PeriodicSteadyState,
+from viscostring.core.belt_drive import (BeltDrive, BeltSlackError, DriveParameters, PeriodicSteadyState,
                                     parametric_band, parametric_resonance_rpm, tension_fluctuation_ratio)
 
 RHO_A = 0.12

@@ -13,7 +13,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
 from fmu_support import DISCARD, Session
-from viscostring.belt_drive import BeltDrive, DriveParameters
+from viscostring.core.belt_drive import BeltDrive, DriveParameters
 
 OUTPUTS = ("tight_speed", "tight_acceleration", "tight_tension", "slack_speed", "slack_acceleration",
            "slack_tension", "stretch", "crank_speed", "alternator_speed")

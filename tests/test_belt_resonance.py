@@ -32,8 +32,8 @@ import math
 import numpy as np
 import pytest
 
-from viscostring.belt_drive import DriveParameters, PeriodicSteadyState, parametric_band, tension_fluctuation_ratio
-from viscostring.belt_study import BeltStudyConfig, floquet_growth, point_metrics, run_belt
+from viscostring.core.belt_drive import DriveParameters, PeriodicSteadyState, parametric_band, tension_fluctuation_ratio
+from viscostring.studies.belt import BeltStudyConfig, floquet_growth, point_metrics, run_belt
 
 EPS_IDLE = 0.15
 T_RUN, BLOCK = 0.3, 0.01

@@ -9,15 +9,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from viscostring.case import Case, case_to_toml, load_case
-from viscostring.readme import render
+from viscostring.app.case import Case, case_to_toml, load_case
+from viscostring.app.readme import render
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ["--duration", "0.005", "--output-interval", "0.0005", "--quiet"]
 
 
 def run_cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "viscostring.cli", *map(str, args)], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "viscostring.app.cli", *map(str, args)], capture_output=True,
                           text=True, cwd=cwd, timeout=600)
 
 
@@ -86,7 +86,7 @@ def test_readme_case_file_example_is_valid(tmp_path):
 
 def test_readme_fmu_table_is_generated_from_the_fmu_table():
     text = (ROOT / "README.md").read_text()
-    assert render(text) == text, "README FMU table is stale: run python -m viscostring.readme README.md"
+    assert render(text) == text, "README FMU table is stale: run python -m viscostring.app.readme README.md"
 
 
 @pytest.mark.parametrize("args, message", [

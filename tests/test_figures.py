@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from viscostring import figures as F
-from viscostring.model import linear_frequencies
+from viscostring.studies import figures as F
+from viscostring.core.model import linear_frequencies
 
 
 @pytest.fixture(scope="module")

@@ -17,7 +17,7 @@ from fmpy.validation import validate_fmu
 from viscostring.fmi.docs import markdown_table
 from viscostring.fmi.string_table import STRING_FMU
 from viscostring.fmi.table import Variable, check_value
-from viscostring.parameters import PhysicalParameters
+from viscostring.core.parameters import PhysicalParameters
 
 ROOT = Path(__file__).resolve().parents[1]
 FMUTOOL = Path(sys.executable).with_name("fmutool")
@@ -108,7 +108,7 @@ def test_model_structure_outputs_and_initial_unknowns(string_fmu):
 def test_archive_carries_package_config_and_documentation(string_fmu):
     with zipfile.ZipFile(string_fmu) as zf:
         names = set(zf.namelist())
-        assert "resources/viscostring/integrate.py" in names
+        assert "resources/viscostring/core/integrate.py" in names
         assert "resources/viscostring/fmi/slave.py" in names
         assert "resources/viscostring_string_slave.py" in names
         assert "resources/pythonfmu/fmi2slave.py" in names

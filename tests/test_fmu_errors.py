@@ -15,7 +15,7 @@ import pytest
 from fmpy.fmi1 import FMICallException
 
 from fmu_support import DISCARD, ERROR, FATAL, Session
-from viscostring.parameters import fig4_physical
+from viscostring.core.parameters import fig4_physical
 
 H = 1e-4
 CRITICAL = fig4_physical().wave_speed   # sqrt(T/(rho A)) at the default tension 100 N

@@ -8,9 +8,9 @@ import pytest
 from fmpy import simulate_fmu
 
 from fmu_support import CoreDriver, Session, array_parameters
-from viscostring.excitation import Constant
-from viscostring.parameters import fig4_physical
-from viscostring.reference import solve_reference_extrapolated
+from viscostring.core.excitation import Constant
+from viscostring.core.parameters import fig4_physical
+from viscostring.reference.solver import solve_reference_extrapolated
 
 FIG4 = fig4_physical()
 C2 = FIG4.wave_speed

@@ -1,7 +1,7 @@
 """Galerkin solver against the independent finite-difference reference (MODEL.md sections 2-4).
 
 Tolerance. The reference is Richardson-extrapolated on J = 256 and 512 (grid error ~1e-10, see
-viscostring.reference). For c != 0 the PDE forces V_xx != 0 at the ends, so the sine series
+viscostring.reference.solver). For c != 0 the PDE forces V_xx != 0 at the ends, so the sine series
 converges algebraically, like N^-3: the Galerkin truncation error at N = 32 is estimated from the
 N = 16 and N = 32 solutions as |f16 - f32| / (2^3 - 1), and the measured error must lie within
 twice that estimate plus the reference error; it must also fall with N at close to third order.
@@ -10,12 +10,12 @@ twice that estimate plus the reference error; it must also fall with N at close 
 import numpy as np
 import pytest
 
-from viscostring.excitation import Constant, Harmonic
-from viscostring.integrate import simulate
-from viscostring.materials import make_material
-from viscostring.model import StringModel
-from viscostring.parameters import NondimensionalParameters
-from viscostring.reference import solve_reference_extrapolated
+from viscostring.core.excitation import Constant, Harmonic
+from viscostring.core.integrate import simulate
+from viscostring.core.materials import make_material
+from viscostring.core.model import StringModel
+from viscostring.core.parameters import NondimensionalParameters
+from viscostring.reference.solver import solve_reference_extrapolated
 
 FIG4 = NondimensionalParameters(k1=20.0, k2=0.5, k3=1000.0)
 TAU = np.linspace(0.0, 3.0, 31)

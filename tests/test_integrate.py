@@ -8,12 +8,12 @@ import sys
 import numpy as np
 import pytest
 
-from viscostring.excitation import Constant, Function, Harmonic, Held, harmonic_speed, harmonic_tension
-from viscostring.integrate import NonFiniteStateError, Stepper, StepperState, default_max_step, simulate
-from viscostring.materials import (MATERIALS, Elastic, HereditaryKernel, ThreeParameter, make_material,
+from viscostring.core.excitation import Constant, Function, Harmonic, Held, harmonic_speed, harmonic_tension
+from viscostring.core.integrate import NonFiniteStateError, Stepper, StepperState, default_max_step, simulate
+from viscostring.core.materials import (MATERIALS, Elastic, HereditaryKernel, ThreeParameter, make_material,
                                    three_parameter_relaxation)
-from viscostring.model import StringModel
-from viscostring.parameters import NondimensionalParameters
+from viscostring.core.model import StringModel
+from viscostring.core.parameters import NondimensionalParameters
 
 FIG4 = NondimensionalParameters(k1=20.0, k2=0.5, k3=1000.0)
 
@@ -92,11 +92,11 @@ def test_state_bytes_restore_in_another_process(tmp_path):
     st.advance_to(0.4)
     code = f"""
 import numpy as np, sys
-from viscostring.excitation import Constant
-from viscostring.integrate import Stepper, StepperState
-from viscostring.materials import make_material
-from viscostring.model import StringModel
-from viscostring.parameters import NondimensionalParameters
+from viscostring.core.excitation import Constant
+from viscostring.core.integrate import Stepper, StepperState
+from viscostring.core.materials import make_material
+from viscostring.core.model import StringModel
+from viscostring.core.parameters import NondimensionalParameters
 m = StringModel(4, make_material("three-parameter", NondimensionalParameters(20.0, 0.5, 1000.0)), excitation=Constant(0.2))
 st = Stepper(m, [0.0], max_step=0.005)
 st.set_state(StepperState.from_bytes(open(sys.argv[1], "rb").read()))

@@ -5,11 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from viscostring.basis import SineBasis
-from viscostring.excitation import Constant, Harmonic, Held
-from viscostring.materials import HereditaryKernel, Prony, ThreeParameter, make_material
-from viscostring.model import StringModel
-from viscostring.parameters import (NondimensionalParameters, PhysicalParameters, fig4_physical)
+from viscostring.core.basis import SineBasis
+from viscostring.core.excitation import Constant, Harmonic, Held
+from viscostring.core.materials import HereditaryKernel, Prony, ThreeParameter, make_material
+from viscostring.core.model import StringModel
+from viscostring.core.parameters import (NondimensionalParameters, PhysicalParameters, fig4_physical)
 
 GOOD = dict(L=1.0, rho=7860.0, A=1.3333333333333333e-06, E1=3e10, E2=3e10, eta2=614231.226819347, T0=100.0)
 

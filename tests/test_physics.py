@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 from scipy.special import ellipk
 
-from viscostring.excitation import Constant
-from viscostring.integrate import ConvergenceWarning, NonFiniteStateError, Stepper, simulate
-from viscostring.materials import (Elastic, HereditaryKernel, Prony, PronyDifferential, ThreeParameter,
+from viscostring.core.excitation import Constant
+from viscostring.core.integrate import ConvergenceWarning, NonFiniteStateError, Stepper, simulate
+from viscostring.core.materials import (Elastic, HereditaryKernel, Prony, PronyDifferential, ThreeParameter,
                                    ThreeParameterDifferential, make_material, three_parameter_relaxation)
-from viscostring.model import StringModel, linear_frequencies, linear_system_matrix
-from viscostring.parameters import NondimensionalParameters
+from viscostring.core.model import StringModel, linear_frequencies, linear_system_matrix
+from viscostring.core.parameters import NondimensionalParameters
 
 FIG4 = NondimensionalParameters(k1=20.0, k2=0.5, k3=1000.0)
 

@@ -12,9 +12,9 @@ import pytest
 from scipy.integrate import quad, simpson
 from scipy.special import ellipk
 
-from viscostring import reference
-from viscostring.excitation import Constant, Harmonic
-from viscostring.reference import (
+from viscostring.reference import solver as reference
+from viscostring.core.excitation import Constant, Harmonic
+from viscostring.reference.solver import (
     grid_dissipation,
     grid_energy,
     grid_to_modes,
@@ -327,8 +327,8 @@ def test_supercritical_speed_warns():
 
 
 def test_reference_is_independent_of_the_galerkin_code():
-    """reference.py may import only parameters and excitation from the package."""
+    """The reference solver may import only parameters and excitation from the package."""
     source = pathlib.Path(reference.__file__).read_text()
     imported = {node.module for node in ast.walk(ast.parse(source))
                 if isinstance(node, ast.ImportFrom) and node.level > 0}
-    assert imported <= {"parameters", "excitation"}, f"reference.py imports {imported}"
+    assert imported <= {"core.parameters", "core.excitation"}, f"reference/solver.py imports {imported}"

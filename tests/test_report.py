@@ -6,8 +6,8 @@ import re
 
 import pytest
 
-from viscostring import figures as F
-from viscostring import report as R
+from viscostring.studies import figures as F
+from viscostring.studies import report as R
 
 SECTIONS = ["conclusion-1", "conclusion-2", "conclusion-3", "conclusion-4", "trend-fig4", "trend-fig5",
             "trend-speed", "check-7.1", "check-7.2-7.3", "check-7.4", "check-7.5", "check-7.6", "check-7.7",

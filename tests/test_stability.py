@@ -17,7 +17,7 @@ from scipy.optimize import brentq
 from scipy.special import mathieu_a, mathieu_b
 
 from viscostring import stability as st
-from viscostring.excitation import Constant, Harmonic
+from viscostring.core.excitation import Constant, Harmonic
 
 
 def reference_monodromy(ex, n_modes, period):
@@ -279,7 +279,7 @@ def test_validation_names_the_argument():
 
 
 def test_generic_excitation_matches_harmonic():
-    from viscostring.excitation import Function
+    from viscostring.core.excitation import Function
     w = 5.7
     fn = Function(lambda t: 0.3 + 0.1 * math.sin(w * t), lambda t: 0.1 * w * math.cos(w * t))
     a = st.floquet(fn, 4, period=2 * math.pi / w)

@@ -1,4 +1,4 @@
-"""Stability studies (viscostring.stability_study): Dask charts equal to serial, failures reported,
+"""Stability studies (viscostring.studies.stability_maps): Dask charts equal to serial, failures reported,
 tables and plots, nonlinear saturation against the Floquet growth rate, the paper's Figs. 9-10."""
 
 import math
@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from viscostring import stability as st
-from viscostring import stability_study as ss
-from viscostring.excitation import Harmonic
+from viscostring.studies import stability_maps as ss
+from viscostring.core.excitation import Harmonic
 
 # worker processes cannot import this test module: ship its task functions by value
 cloudpickle.register_pickle_by_value(sys.modules[__name__])

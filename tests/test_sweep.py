@@ -11,8 +11,8 @@ import signal
 
 import pytest
 
-from viscostring.belt_study import BeltStudyConfig, resonance_sweep
-from viscostring.sweep import STATUS_FAILED, STATUS_OK
+from viscostring.studies.belt import BeltStudyConfig, resonance_sweep
+from viscostring.studies.sweep import STATUS_FAILED, STATUS_OK
 
 #: 1700 rpm sits on the drive's rotational resonance: the belt goes slack and the point fails.
 RPMS = [1000.0, 1700.0, 2500.0, 4632.0, 5200.0, 5800.0]

@@ -7,7 +7,7 @@ Engine speeds are in revolutions per minute (unit "rev/min", BaseUnit rad/s with
 from __future__ import annotations
 
 from .. import __version__
-from ..belt_drive import DEFAULT_MAX_STEP, DriveParameters
+from ..core.belt_drive import DEFAULT_MAX_STEP, DriveParameters
 from .table import ModelInfo, Variable
 
 _D = DriveParameters()

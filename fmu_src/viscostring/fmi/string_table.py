@@ -7,12 +7,12 @@ L = 1 m, rho = 7860 kg/m3, E1 = E2 = 3e10 Pa, T0 = 100 N (A and eta2 follow from
 from __future__ import annotations
 
 from .. import __version__
-from ..integrate import CONVERGENCE_THRESHOLD
-from ..model import MIN_MODES_FOR_INDICATOR, MIN_TOP_MODES, TOP_MODE_SHARE
-from ..parameters import MAX_MODES, fig4_physical
+from ..core.integrate import CONVERGENCE_THRESHOLD
+from ..core.model import MIN_MODES_FOR_INDICATOR, MIN_TOP_MODES, TOP_MODE_SHARE
+from ..core.parameters import MAX_MODES, fig4_physical
 from .table import ModelInfo, Variable
 
-#: FMU ``material`` integer -> viscostring.materials.make_material kind.
+#: FMU ``material`` integer -> viscostring.core.materials.make_material kind.
 MATERIAL_KINDS = ("elastic", "three-parameter", "three-parameter-differential")
 #: FMU ``strain`` integer -> StringModel strain.
 STRAIN_KINDS = ("local", "averaged")

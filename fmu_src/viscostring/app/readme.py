@@ -1,6 +1,6 @@
 """Keep the README's FMU variable table generated from the table the FMU is built from.
 
-    python -m viscostring.readme README.md      # rewrite the table between the markers
+    python -m viscostring.app.readme README.md      # rewrite the table between the markers
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ START, END = "<!-- fmu-table:start -->", "<!-- fmu-table:end -->"
 
 def fmu_table_markdown(n_modes: int = 4) -> str:
     """Markdown table of the ViscoelasticString variables for a build with ``n_modes`` modes."""
-    from .fmi.docs import markdown_table
-    from .fmi.string_table import STRING_FMU
+    from ..fmi.docs import markdown_table
+    from ..fmi.string_table import STRING_FMU
     return markdown_table(STRING_FMU, {"n_modes": n_modes}).strip()
 
 

@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 #: Repository root when running from a source checkout (build_fmu.py and the slave scripts).
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 
 
 class CliError(Exception):
@@ -161,7 +161,7 @@ def _figure_selection(text: str):
 
 
 def cmd_figures(args) -> None:
-    from .figures import reproduce_figures
+    from ..studies.figures import reproduce_figures
     bar = Progress("figures", enabled=not args.quiet)
     files = reproduce_figures(args.out, which=args.only, quick=args.quick,
                               progress=lambda name, done, total: bar(done, total))
@@ -170,7 +170,7 @@ def cmd_figures(args) -> None:
 
 
 def cmd_validate(args) -> None:
-    from .report import write_validation_report
+    from ..studies.report import write_validation_report
     bar = Progress("validate", enabled=not args.quiet)
     path = write_validation_report(args.output, figures_dir=args.figures, quick=args.quick,
                                    progress=lambda name, done, total: bar(done, total))
@@ -181,10 +181,10 @@ def cmd_validate(args) -> None:
 # -- delegated subcommands: the studies keep their own parsers ----------------------------------------
 #: subcommand -> (module, help); ``viscostring NAME ARGS`` runs module.main(ARGS).
 DELEGATED = {
-    "belt": ("viscostring.belt_study",
+    "belt": ("viscostring.studies.belt",
              "belt-drive co-simulation: one run with time plots (run), the engine-speed resonance map on "
              "Dask (sweep)"),
-    "stability": ("viscostring.stability_study",
+    "stability": ("viscostring.studies.stability_maps",
                   "Floquet stability charts (chart), nonlinear saturation maps (saturation), the paper's "
                   "Figs. 9-10 verdicts (paper)"),
 }

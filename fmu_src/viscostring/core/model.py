@@ -49,7 +49,7 @@ class StringModel:
                  excitation: Excitation | None = None, quadrature_intervals: int | None = None,
                  track_dissipation: bool = False):
         if not isinstance(material, Material):
-            raise ValueError(f"material must be a viscostring.materials.Material, got {material!r}")
+            raise ValueError(f"material must be a viscostring.core.materials.Material, got {material!r}")
         if strain not in STRAINS:
             raise ValueError(f"strain must be one of {STRAINS}, got {strain!r}")
         if excitation is None:

@@ -13,7 +13,7 @@ from typing import Callable
 import numpy as np
 
 from .case import Case
-from .integrate import CONVERGENCE_THRESHOLD, Stepper
+from ..core.integrate import CONVERGENCE_THRESHOLD, Stepper
 
 ENGINES = ("fmu", "core")
 

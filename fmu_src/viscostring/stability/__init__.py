@@ -36,9 +36,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .basis import SineBasis
-from .excitation import Excitation, Harmonic
-from .parameters import check_finite, check_mode_count, check_nonnegative, check_positive
+from ..core.basis import SineBasis
+from ..core.excitation import Excitation, Harmonic
+from ..core.parameters import check_finite, check_mode_count, check_nonnegative, check_positive
 
 #: Step-size rule of the Magnus integrator: h * ||A(tau)||_1 <= MAGNUS_STEP_NORM, with ||A||_1
 #: bounded over the period from the excitation amplitudes. Measured against solve_ivp (DOP853,

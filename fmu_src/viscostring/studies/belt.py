@@ -12,7 +12,7 @@ the study reports, per span and mode, the steady-state peak of the physical moda
 ln(block peak) over the growing part of the run). The linear prediction of the band (MODEL.md 7.5
 with the drive's mean tension and tension swing) comes from ``belt_drive.parametric_band``.
 
-Run ``python -m viscostring.belt_study --help``.
+Run ``python -m viscostring.studies.belt --help``.
 """
 
 from __future__ import annotations
@@ -31,9 +31,9 @@ from typing import Sequence
 
 import numpy as np
 
-from .belt_drive import (DriveParameters, PeriodicSteadyState, parametric_band, span_length)
-from .cosim import ComponentSpec, ConnectionSpec, CosimResult, SystemSpec, read_ssp, simulate, write_ssp
-from .parameters import PhysicalParameters, check_positive, check_range
+from ..core.belt_drive import (DriveParameters, PeriodicSteadyState, parametric_band, span_length)
+from ..cosim import ComponentSpec, ConnectionSpec, CosimResult, SystemSpec, read_ssp, simulate, write_ssp
+from ..core.parameters import PhysicalParameters, check_positive, check_range
 
 SPANS = ("tight", "slack")
 DRIVE = "drive"
@@ -399,11 +399,11 @@ def resonance_sweep(ssp, config: BeltStudyConfig, rpms: Sequence[float], results
                     on_result=None):
     """Run one co-simulation per engine speed on Dask and write the table to ``results`` (CSV).
 
-    Returns the :class:`viscostring.sweep.SweepReport`. See ``viscostring.sweep.run_sweep`` for
+    Returns the :class:`viscostring.studies.sweep.SweepReport`. See ``viscostring.studies.sweep.run_sweep`` for
     ``scheduler``, ``n_workers``, ``retries``, ``resume``, ``overwrite``, ``on_result``.
     """
     from .sweep import run_sweep
-    from . import belt_study   # the importable module, also when this file runs as __main__,
+    from . import belt as belt_study   # the importable module, also when this file runs as __main__,
     func = belt_study.sweep_point   # so workers import the function instead of unpickling a copy
     blob = Path(ssp).read_bytes()
     n = sum(1 for k in read_ssp(ssp).component(SPANS[0]).parameters if k.startswith("f0["))
@@ -439,11 +439,11 @@ def monolithic_run(config: BeltStudyConfig, rpm: float, span: str, t_eval: np.nd
 
     ``max_step`` [s] bounds the string solver's RK4 step (default: its automatic step).
     """
-    from .excitation import Function
-    from .integrate import Stepper
-    from .materials import make_material
-    from .model import StringModel
-    from .fmi.string_table import MATERIAL_KINDS, STRAIN_KINDS
+    from ..core.excitation import Function
+    from ..core.integrate import Stepper
+    from ..core.materials import make_material
+    from ..core.model import StringModel
+    from ..fmi.string_table import MATERIAL_KINDS, STRAIN_KINDS
 
     cfg = config.at_rpm(rpm)
     phys = cfg.span_parameters(span)
@@ -472,7 +472,7 @@ def floquet_growth(config: BeltStudyConfig, rpm: float, span: str = "tight", n_m
     fluctuation, all N modes); its band centre is what 2 f1 (1 - c^2) approximates.
     """
     from scipy.integrate import solve_ivp
-    from .basis import SineBasis
+    from ..core.basis import SineBasis
 
     cfg = config.at_rpm(rpm)
     phys = cfg.span_parameters(span)
@@ -601,7 +601,7 @@ def plot_resonance_map(rows: Sequence[dict], config: BeltStudyConfig, path, mode
 
 # -- command line ------------------------------------------------------------------------------------
 def _default_ssp() -> Path:
-    return Path(__file__).resolve().parents[2] / "models" / f"{SSP_NAME}.ssp"
+    return Path(__file__).resolve().parents[3] / "models" / f"{SSP_NAME}.ssp"
 
 
 def _config_from_args(args) -> BeltStudyConfig:
@@ -612,7 +612,7 @@ def _config_from_args(args) -> BeltStudyConfig:
                            scheme=args.scheme, two_way=args.two_way)
 
 
-def _parser(prog: str = "python -m viscostring.belt_study",
+def _parser(prog: str = "python -m viscostring.studies.belt",
             parser_class=argparse.ArgumentParser) -> argparse.ArgumentParser:
     p = parser_class(prog=prog,
                                 description="Belt-drive co-simulation: drive FMU + tight and slack "
@@ -647,7 +647,7 @@ def _parser(prog: str = "python -m viscostring.belt_study",
     return p
 
 
-def main(argv=None, prog: str = "python -m viscostring.belt_study",
+def main(argv=None, prog: str = "python -m viscostring.studies.belt",
          parser_class=argparse.ArgumentParser) -> int:
     """Command line (also mounted as ``viscostring belt``): 0 ok, 1 a point or run failed, 2 usage."""
     args = _parser(prog, parser_class).parse_args(argv)

@@ -1,13 +1,13 @@
 """Stability studies above the physics line: Dask charts, nonlinear saturation runs, the paper's Figs. 9-10, CSV and plots.
 
 The numbers come from :mod:`viscostring.stability` (linear Floquet theory) and from the
-nonlinear solver (:mod:`viscostring.model`, :mod:`viscostring.integrate`); this module only
+nonlinear solver (:mod:`viscostring.core.model`, :mod:`viscostring.core.integrate`); this module only
 distributes, measures, writes and draws.
 
-    python -m viscostring.stability_study chart --x Omega0 --x-range 2 12 --y b1 --y-range 0 0.2 \\
+    python -m viscostring.studies.stability_maps chart --x Omega0 --x-range 2 12 --y b1 --y-range 0 0.2 \\
         --fixed b0=0.3 --modes 8 --grid 100 100 --out out/stability
-    python -m viscostring.stability_study paper --out out/stability
-    python -m viscostring.stability_study saturation --out out/stability
+    python -m viscostring.studies.stability_maps paper --out out/stability
+    python -m viscostring.studies.stability_maps saturation --out out/stability
 """
 
 from __future__ import annotations
@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import stability as st
-from .excitation import Harmonic
+from .. import stability as st
+from ..core.excitation import Harmonic
 
 # --------------------------------------------------------------------------------------------
 # Charts on Dask
@@ -429,8 +429,8 @@ class SaturationResult:
 
 
 def _material(spec: dict):
-    from .materials import make_material
-    from .parameters import NondimensionalParameters
+    from ..core.materials import make_material
+    from ..core.parameters import NondimensionalParameters
     spec = dict(spec)
     kind = spec.pop("kind")
     return make_material(kind, NondimensionalParameters(spec["k1"], spec.get("k2", 0.5), spec.get("k3", 1000.0)))
@@ -461,8 +461,8 @@ def saturation_run(excitation: Harmonic, n_modes: int = 8, material: dict | None
     max_step, method
         Passed to ``integrate.simulate``.
     """
-    from .integrate import simulate
-    from .model import StringModel
+    from ..core.integrate import simulate
+    from ..core.model import StringModel
 
     material = dict(PAPER_MATERIAL if material is None else material)
     fl = st.floquet(excitation, n_modes if floquet_modes is None else floquet_modes)
@@ -707,7 +707,7 @@ _PARAMETER_UNITS = ("nondimensional: b0, b1 speeds in units of the wave speed c2
                     "frequencies in rad per unit tau = c2 t / L; nu tension amplitude as a fraction of T0")
 
 
-def build_parser(prog: str = "python -m viscostring.stability_study",
+def build_parser(prog: str = "python -m viscostring.studies.stability_maps",
                  parser_class=argparse.ArgumentParser) -> argparse.ArgumentParser:
     """The command-line parser (also mounted as ``viscostring stability``)."""
     p = parser_class(prog=prog, description="Floquet stability charts, nonlinear saturation maps and the "
@@ -739,9 +739,9 @@ def build_parser(prog: str = "python -m viscostring.stability_study",
     return p
 
 
-def main(argv=None, prog: str = "python -m viscostring.stability_study",
+def main(argv=None, prog: str = "python -m viscostring.studies.stability_maps",
          parser_class=argparse.ArgumentParser) -> int:
-    """``python -m viscostring.stability_study {chart,saturation,paper}``; exit 0 ok, 1 failed, 2 usage."""
+    """``python -m viscostring.studies.stability_maps {chart,saturation,paper}``; exit 0 ok, 1 failed, 2 usage."""
     p = build_parser(prog, parser_class)
     a = p.parse_args(argv)
     out = Path(a.out)

@@ -27,11 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .excitation import Constant, Harmonic
-from .integrate import CONVERGENCE_THRESHOLD, default_max_step, simulate
-from .materials import Elastic, make_material, three_parameter_relaxation
-from .model import StringModel
-from .parameters import NondimensionalParameters as ND
+from ..core.excitation import Constant, Harmonic
+from ..core.integrate import CONVERGENCE_THRESHOLD, default_max_step, simulate
+from ..core.materials import Elastic, make_material, three_parameter_relaxation
+from ..core.model import StringModel
+from ..core.parameters import NondimensionalParameters as ND
 
 # -- the paper's parameters (section 6) ------------------------------------------------------
 K1, K2, K3 = 20.0, 0.5, 1000.0

@@ -79,7 +79,7 @@ Fig. 4 case, max over f1..f4 and tau in [0, 3]): 1.8e-6, 2.7e-7, 3.5e-8, 4.7e-9 
 So compare against the extrapolated reference (error ~1e-10); the plain J = 256 grid (3.9e-7) is
 no more accurate than N = 16.
 
-Run ``python -m viscostring.reference`` to repeat the Fig. 4 table.
+Run ``python -m viscostring.reference.solver`` to repeat the Fig. 4 table.
 """
 
 from __future__ import annotations
@@ -94,8 +94,8 @@ import scipy.fft
 import scipy.sparse as sp
 from scipy.integrate import solve_ivp
 
-from .excitation import Constant
-from .parameters import check_finite, check_nonnegative, check_positive, check_range
+from ..core.excitation import Constant
+from ..core.parameters import check_finite, check_nonnegative, check_positive, check_range
 
 #: Grid sizes accepted. Below 8 intervals the grid cannot carry even a few modes; above 16384 the
 #: dense output arrays (K x J) and the O(J) right side make a run impractically slow.
@@ -736,7 +736,7 @@ def measure_grid_error(intervals=(128, 256, 512), tau_end=3.0, n_times=301, n_ou
 
 
 def _main():
-    """Print the Fig. 4 grid-error and timing table (``python -m viscostring.reference``)."""
+    """Print the Fig. 4 grid-error and timing table (``python -m viscostring.reference.solver``)."""
     np.set_printoptions(precision=3)
     for row in measure_grid_error():
         print(f"J={row['J']:5d}  {row['wall_time']:6.2f} s  nfev={row['nfev']:6d}  "

@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .excitation import Function
-from .materials import MATERIALS, make_material
-from .model import STRAINS, StringModel
-from .parameters import (PhysicalParameters, check_finite, check_mode_count, check_nonnegative, check_positive,
+from ..core.excitation import Function
+from ..core.materials import MATERIALS, make_material
+from ..core.model import STRAINS, StringModel
+from ..core.parameters import (PhysicalParameters, check_finite, check_mode_count, check_nonnegative, check_positive,
                          fig4_physical)
 
 _FIG4 = fig4_physical()
