@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from ..core.excitation import Function
-from ..core.materials import MATERIALS, make_material
-from ..core.model import STRAINS, StringModel
+from ..core.materials import MATERIALS, make_material, material_kind
+from ..core.model import STRAINS, StringModel, strain_kind
 from ..core.parameters import (PhysicalParameters, check_finite, check_mode_count, check_nonnegative, check_positive,
                          fig4_physical)
 
@@ -120,8 +120,8 @@ class Case:
     def fmu_start_values(self) -> dict:
         """Start values of the ViscoelasticString FMU parameters for this case."""
         values = {name: getattr(self, name) for name in ("L", "rho", "A", "E1", "E2", "eta2", "T0")}
-        values["material"] = MATERIALS.index(self.material)
-        values["strain"] = STRAINS.index(self.strain)
+        values["material"] = material_kind(self.material).code
+        values["strain"] = strain_kind(self.strain).code
         for i in range(self.modes):
             values[f"f0[{i + 1}]"] = self.f0[i] if i < len(self.f0) else 0.0
             values[f"df0[{i + 1}]"] = self.df0[i] if i < len(self.df0) else 0.0

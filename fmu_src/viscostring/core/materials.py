@@ -17,6 +17,8 @@ MODEL.md section 7.3, and its relaxation function phi(tau) = Ebar(tau) / Ebar(0)
 from __future__ import annotations
 
 import math
+import numbers
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -425,30 +427,85 @@ class HereditaryKernel(Material):
         return np.full_like(e, np.nan)
 
 
-#: Registry names accepted by make_material, for the FMU's ``material`` integer and the CLI.
-MATERIALS = ("elastic", "three-parameter", "three-parameter-differential")
+@dataclass(frozen=True)
+class MaterialKind:
+    """One entry of the material registry: the law's stable integer code, its name and builder.
+
+    Attributes
+    ----------
+    code : int
+        The FMU's ``material`` Integer and the code in case files; fixed once published and never
+        reused, so reordering the registry cannot swap a law.
+    name : str
+        Name accepted by ``make_material``, the case files and the CLI.
+    label : str
+        A few words for tables and enumerations (``"three-parameter integral law"``).
+    description : str
+        One sentence for documentation and ``--help``.
+    build : callable
+        ``build(nd, scheme) -> Material`` from the nondimensional set and the hereditary rule.
+    """
+
+    code: int
+    name: str
+    label: str
+    description: str
+    build: Callable[[NondimensionalParameters, str], Material]
 
 
-def make_material(kind: str, nd: NondimensionalParameters, scheme: str = "linear") -> Material:
-    """Build a named law from the nondimensional set.
+#: The material registry: every law the FMU, the case files and the CLI can name.
+REGISTRY: tuple[MaterialKind, ...] = (
+    MaterialKind(0, "elastic", "elastic",
+                 "elastic string (sigma = E1 e)",
+                 lambda nd, scheme: Elastic(nd.k1)),
+    MaterialKind(1, "three-parameter", "three-parameter integral law",
+                 "three-parameter (standard linear) solid as an integral (Boltzmann) law, its "
+                 "hereditary integral updated by an exact O(1) recursion per step",
+                 lambda nd, scheme: ThreeParameter(nd.k1, nd.k2, nd.k3, scheme=scheme)),
+    MaterialKind(2, "three-parameter-differential", "three-parameter differential law",
+                 "the same solid in differential (internal-variable) form",
+                 lambda nd, scheme: ThreeParameterDifferential(nd.k1, nd.k2, nd.k3)),
+)
+
+
+def _check_registry(entries) -> None:
+    codes = [k.code for k in entries]
+    names = [k.name for k in entries]
+    if len(set(codes)) != len(codes) or len(set(names)) != len(names):
+        raise RuntimeError(f"material registry codes and names must be unique: {codes}, {names}")
+
+
+_check_registry(REGISTRY)
+
+#: Registry names accepted by make_material (in registry order).
+MATERIALS = tuple(k.name for k in REGISTRY)
+
+
+def material_kind(key) -> MaterialKind:
+    """The registry entry for a name (str) or an integer code; ValueError naming the allowed ones."""
+    for kind in REGISTRY:
+        if (isinstance(key, str) and key == kind.name) or (
+                not isinstance(key, (str, bool)) and isinstance(key, numbers.Integral) and key == kind.code):
+            return kind
+    allowed = ", ".join(f"{k.code} ({k.name})" for k in REGISTRY)
+    raise ValueError(f"material kind must be one of {allowed}, got {key!r}")
+
+
+def make_material(kind, nd: NondimensionalParameters, scheme: str = "linear") -> Material:
+    """Build a registered law from the nondimensional set.
 
     Parameters
     ----------
-    kind : {"elastic", "three-parameter", "three-parameter-differential"}
-        Which law.
+    kind : str or int
+        Registry name (``"elastic"``, ``"three-parameter"``, ``"three-parameter-differential"``)
+        or its integer code (0, 1, 2; see ``REGISTRY``).
     nd : NondimensionalParameters
         k1, k2, k3.
     scheme : {"linear", "lee-rogers"}
         Hereditary step rule of the integral law (ignored by the others); "lee-rogers" is the
         paper's eq. 11, "linear" the more accurate product integration (default).
     """
-    if kind == "elastic":
-        return Elastic(nd.k1)
-    if kind == "three-parameter":
-        return ThreeParameter(nd.k1, nd.k2, nd.k3, scheme=scheme)
-    if kind == "three-parameter-differential":
-        return ThreeParameterDifferential(nd.k1, nd.k2, nd.k3)
-    raise ValueError(f"material kind must be one of {MATERIALS}, got {kind!r}")
+    return material_kind(kind).build(nd, scheme)
 
 
 def three_parameter_relaxation(k2: float, k3: float) -> Callable[[np.ndarray], np.ndarray]:

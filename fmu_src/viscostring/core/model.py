@@ -9,13 +9,42 @@ The hereditary memory of integral laws is not part of y: the stepper keeps it an
 
 from __future__ import annotations
 
+import numbers
+from dataclasses import dataclass
+
 import numpy as np
 
 from .basis import SineBasis
 from .excitation import Constant, Excitation
 from .materials import Material
 
-STRAINS = ("local", "averaged")
+@dataclass(frozen=True)
+class StrainKind:
+    """One strain measure: its stable integer code (the FMU's ``strain`` Integer), name and label."""
+
+    code: int
+    name: str
+    label: str
+    description: str
+
+
+#: The strain registry (codes fixed once published, as for the materials).
+STRAIN_REGISTRY: tuple[StrainKind, ...] = (
+    StrainKind(0, "local", "local", "local Lagrangian strain w_x^2/2 (the paper's)"),
+    StrainKind(1, "averaged", "span-averaged", "span-averaged (Kirchhoff-Carrier) strain"),
+)
+#: Strain names accepted by StringModel (in registry order).
+STRAINS = tuple(k.name for k in STRAIN_REGISTRY)
+
+
+def strain_kind(key) -> StrainKind:
+    """The strain entry for a name (str) or an integer code; ValueError naming the allowed ones."""
+    for kind in STRAIN_REGISTRY:
+        if (isinstance(key, str) and key == kind.name) or (
+                not isinstance(key, (str, bool)) and isinstance(key, numbers.Integral) and key == kind.code):
+            return kind
+    allowed = ", ".join(f"{k.code} ({k.name})" for k in STRAIN_REGISTRY)
+    raise ValueError(f"strain must be one of {allowed}, got {key!r}")
 
 #: Share of the modes counted as "top modes" in the convergence indicator; at least two modes, so
 #: that both parities count (at c = 0 a symmetric motion never excites the even modes).

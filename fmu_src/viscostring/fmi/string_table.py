@@ -8,14 +8,15 @@ from __future__ import annotations
 
 from .. import __version__
 from ..core.integrate import CONVERGENCE_THRESHOLD
-from ..core.model import MIN_MODES_FOR_INDICATOR, MIN_TOP_MODES, TOP_MODE_SHARE
+from ..core.materials import REGISTRY
+from ..core.model import MIN_MODES_FOR_INDICATOR, MIN_TOP_MODES, STRAIN_REGISTRY, TOP_MODE_SHARE
 from ..core.parameters import MAX_MODES, fig4_physical
 from .table import ModelInfo, Variable
 
-#: FMU ``material`` integer -> viscostring.core.materials.make_material kind.
-MATERIAL_KINDS = ("elastic", "three-parameter", "three-parameter-differential")
-#: FMU ``strain`` integer -> StringModel strain.
-STRAIN_KINDS = ("local", "averaged")
+#: FMU ``material`` integer -> material registry name (the codes are the registry's).
+MATERIAL_KINDS = {k.code: k.name for k in REGISTRY}
+#: FMU ``strain`` integer -> StringModel strain (the codes are the strain registry's).
+STRAIN_KINDS = {k.code: k.name for k in STRAIN_REGISTRY}
 #: Default mode count of a build (``build_fmu.py --modes``).
 DEFAULT_MODES = 4
 #: Initial amplitude of mode 1 in the Fig. 4 case.
@@ -71,15 +72,13 @@ VARIABLES = (
            "Reference tension: sets the wave speed c2 = sqrt(T0/(rho A)), the nondimensional "
            "time tau = c2 t / L and the nondimensional material.", minimum=0.0, min_open=True),
     Variable("material", "Integer", "parameter", "fixed",
-             "Constitutive law: 0 elastic (sigma = E1 e), 1 three-parameter solid as an "
-             "integral (Boltzmann) law, its hereditary integral updated by an exact O(1) "
-             "recursion per step, 2 the same solid in differential (internal-variable) form.", start=1, initial="exact", minimum=0, maximum=2,
-             choices=((0, "elastic"), (1, "three-parameter integral law"),
-                      (2, "three-parameter differential law"))),
+             "Constitutive law: " + "; ".join(f"{k.code} = {k.description}" for k in REGISTRY) + ".",
+             start=1, initial="exact", minimum=min(MATERIAL_KINDS), maximum=max(MATERIAL_KINDS),
+             choices=tuple((k.code, k.label) for k in REGISTRY)),
     Variable("strain", "Integer", "parameter", "fixed",
-             "Strain measure: 0 local Lagrangian strain w_x^2/2 (the paper's), 1 span-averaged "
-             "(Kirchhoff-Carrier) strain.", start=0, initial="exact", minimum=0, maximum=1,
-             choices=((0, "local"), (1, "span-averaged"))),
+             "Strain measure: " + "; ".join(f"{k.code} = {k.description}" for k in STRAIN_REGISTRY) + ".",
+             start=0, initial="exact", minimum=min(STRAIN_KINDS), maximum=max(STRAIN_KINDS),
+             choices=tuple((k.code, k.label) for k in STRAIN_REGISTRY)),
     _param("max_step", "s", 0.0,
            "Upper bound on the internal RK4 step; 0 = automatic (from the mode count and the "
            "material, so that the integration error stays small).", minimum=0.0),
