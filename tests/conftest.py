@@ -9,7 +9,15 @@ from pathlib import Path
 
 import pytest
 
+from backends import BACKENDS
+
 ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(params=BACKENDS)
+def backend(request) -> str:
+    """The stepping backend of a physics test: "numpy", then "c" (the compiled kernel)."""
+    return request.param
 
 
 @pytest.fixture(scope="session")

@@ -40,16 +40,16 @@ def case(request):
     return request.param, exc, ref.f
 
 
-def galerkin(n, exc, kind="three-parameter", scheme="linear", method="rk4", d=1e-3):
+def galerkin(n, exc, kind="three-parameter", scheme="linear", method="rk4", d=1e-3, backend="numpy"):
     model = StringModel(n, make_material(kind, FIG4, scheme=scheme), excitation=exc)
-    return simulate(model, [0.01], None, TAU, max_step=d, method=method, warn=False).f[:, :4]
+    return simulate(model, [0.01], None, TAU, max_step=d, method=method, warn=False, backend=backend).f[:, :4]
 
 
 @pytest.mark.parametrize("kind, scheme, method, d", LAWS)
-def test_galerkin_matches_reference(case, kind, scheme, method, d):
+def test_galerkin_matches_reference(case, kind, scheme, method, d, backend):
     name, exc, ref = case
-    f16 = galerkin(16, exc, kind, scheme, method, d)
-    f32 = galerkin(32, exc, kind, scheme, method, d)
+    f16 = galerkin(16, exc, kind, scheme, method, d, backend)
+    f32 = galerkin(32, exc, kind, scheme, method, d, backend)
     err16 = np.abs(f16 - ref).max()
     err32 = np.abs(f32 - ref).max()
     estimate = np.abs(f16 - f32).max() / 7.0

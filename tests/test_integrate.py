@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 import pytest
+from backends import needs_kernel
 
 from viscostring.core.excitation import Constant, Function, Harmonic, Held, harmonic_speed, harmonic_tension
 from viscostring.core.integrate import NonFiniteStateError, Stepper, StepperState, default_max_step, simulate
@@ -22,19 +23,19 @@ def fig4_model(kind="three-parameter", n=4, **kw):
     return StringModel(n, make_material(kind, FIG4, **kw), excitation=Constant(0.2))
 
 
-def test_steps_land_exactly_on_arbitrary_times():
-    st = Stepper(fig4_model(), [0.01], max_step=0.003)
+def test_steps_land_exactly_on_arbitrary_times(backend):
+    st = Stepper(fig4_model(), [0.01], max_step=0.003, backend=backend)
     for t in (0.0123, 0.05, 0.0500001, 0.31, 1.0):
         st.advance_to(t)
         assert st.tau == t, f"landed at {st.tau!r}, asked {t!r}"
 
 
-def test_many_small_calls_equal_one_call_at_the_same_step_grid():
+def test_many_small_calls_equal_one_call_at_the_same_step_grid(backend):
     """Communication points that fall on the internal grid reproduce the one-call run to round-off
     (elastic law: no initial-layer grading, so both runs use the same uniform grid)."""
-    a = Stepper(fig4_model("elastic"), [0.01], max_step=0.01)
+    a = Stepper(fig4_model("elastic"), [0.01], max_step=0.01, backend=backend)
     a.advance_to(1.0)
-    b = Stepper(fig4_model("elastic"), [0.01], max_step=0.01)
+    b = Stepper(fig4_model("elastic"), [0.01], max_step=0.01, backend=backend)
     for k in range(1, 101):
         b.advance_to(k * 0.01)
     assert np.abs(a.f - b.f).max() < 1e-15, np.abs(a.f - b.f).max()
@@ -46,7 +47,7 @@ def test_adaptive_error_follows_the_tolerance(kind):
     of it (measured below 3 rtol * max|f|)."""
     model = StringModel(4, make_material(kind, NondimensionalParameters(20.0, 0.5, 10.0)), excitation=Constant(0.2))
     tau = np.linspace(0, 2, 11)
-    ref = simulate(model, [0.01], None, tau, max_step=2e-4, warn=False).f
+    ref = simulate(model, [0.01], None, tau, max_step=2e-4, method="rk4", warn=False).f
     errors = []
     for rtol in (1e-5, 1e-7):
         res = simulate(model, [0.01], None, tau, method="adaptive", rtol=rtol, atol=1e-3 * rtol * 0.01,
@@ -63,13 +64,14 @@ def test_adaptive_takes_fewer_steps_than_a_fixed_step_of_equal_accuracy():
     assert res.n_steps < 1.0 / default_max_step(model), res.n_steps
 
 
-@pytest.mark.parametrize("kind", MATERIALS + ("kernel",))
-def test_restored_state_replays_identically(kind):
+@pytest.mark.parametrize("kind, backend", [(k, "numpy") for k in MATERIALS + ("kernel",)]
+                         + [pytest.param(k, "c", marks=needs_kernel) for k in MATERIALS])
+def test_restored_state_replays_identically(kind, backend):
     if kind == "kernel":
         model = StringModel(3, HereditaryKernel(20.0, three_parameter_relaxation(0.5, 10.0)), excitation=Held())
     else:
         model = StringModel(3, make_material(kind, FIG4), excitation=Held())
-    st = Stepper(model, [0.01, 0.002])
+    st = Stepper(model, [0.01, 0.002], backend=backend)
     model.excitation.set(0.2, 0.1, 1.05, 0.0)
     st.advance_to(0.1)
     saved = st.get_state()
@@ -115,8 +117,8 @@ def test_state_of_another_model_is_rejected():
         b.set_state(a.get_state())
 
 
-def test_get_state_is_a_deep_copy():
-    st = Stepper(fig4_model(), [0.01], max_step=0.005)
+def test_get_state_is_a_deep_copy(backend):
+    st = Stepper(fig4_model(), [0.01], max_step=0.005, backend=backend)
     st.advance_to(0.05)
     state = st.get_state()
     y, hist = state.y.copy(), state.history.copy()
@@ -124,19 +126,19 @@ def test_get_state_is_a_deep_copy():
     assert np.array_equal(state.y, y) and np.array_equal(state.history, hist)
 
 
-def test_non_finite_state_is_reported_not_returned():
+def test_non_finite_state_is_reported_not_returned(backend):
     """The differential law at k3 d = 100 is far outside RK4's stability region: it blows up."""
     model = StringModel(2, make_material("three-parameter-differential", NondimensionalParameters(20.0, 0.5, 1e5)))
-    st = Stepper(model, [0.01], max_step=1e-3)
+    st = Stepper(model, [0.01], max_step=1e-3, method="rk4", backend=backend)
     with pytest.raises(NonFiniteStateError, match="non-finite at tau="):
         st.advance_to(5.0)
     assert np.all(np.isfinite(st.y)) and st.tau < 5.0, "the last finite state must be kept"
 
 
-def test_supercritical_linear_string_diverges_to_a_reported_error():
+def test_supercritical_linear_string_diverges_to_a_reported_error(backend):
     model = StringModel(2, Elastic(0.0), excitation=Constant(1.5))
     with pytest.raises(NonFiniteStateError):
-        simulate(model, [1e-3], None, [400.0], max_step=0.01)
+        simulate(model, [1e-3], None, [400.0], max_step=0.01, backend=backend)
 
 
 def test_bad_stepper_arguments_are_named():
@@ -157,8 +159,8 @@ def test_bad_stepper_arguments_are_named():
         simulate(model, [0.01], None, [0.2, 0.1])
 
 
-def test_prony_history_does_not_grow_with_the_run():
-    st = Stepper(fig4_model(), [0.01], max_step=0.01)
+def test_prony_history_does_not_grow_with_the_run(backend):
+    st = Stepper(fig4_model(), [0.01], max_step=0.01, backend=backend)
     shape = st.history.shape
     st.advance_to(5.0)
     assert st.history.shape == shape and st.n_steps >= 500
@@ -200,14 +202,16 @@ def test_held_inputs_follow_model_section_8():
     assert held.at(3.5) == pytest.approx((0.45, 0.5, 1.1))
 
 
-def test_held_input_run_matches_the_continuous_excitation_for_linear_speed_ramp():
-    """A speed ramp c = 0.1 + 0.05 tau is represented exactly by the hold of section 8."""
+def test_held_input_run_matches_the_continuous_excitation_for_linear_speed_ramp(backend):
+    """A speed ramp c = 0.1 + 0.05 tau is represented exactly by the hold of section 8 (the
+    Function excitation is numpy-only; the held run uses the backend under test)."""
     mat = make_material("three-parameter", FIG4)
     tau = np.linspace(0, 1, 11)
     cont = simulate(StringModel(4, mat, excitation=Function(lambda t: 0.1 + 0.05 * t, lambda t: 0.05)),
                     [0.01], None, tau, max_step=0.005, warn=False).f
     held = Held()
-    st = Stepper(StringModel(4, make_material("three-parameter", FIG4), excitation=held), [0.01], max_step=0.005)
+    st = Stepper(StringModel(4, make_material("three-parameter", FIG4), excitation=held), [0.01], max_step=0.005,
+                 backend=backend)
     out = [st.f]
     for t in tau[1:]:
         held.set(0.1 + 0.05 * st.tau, 0.05, 1.0, st.tau)

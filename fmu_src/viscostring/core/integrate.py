@@ -1,26 +1,35 @@
 """Time integration of the Galerkin model: fixed-step classical RK4 (the paper's method) with the
-hereditary update evaluated consistently at every stage, and an error-controlled adaptive option.
+hereditary update evaluated consistently at every stage, ETDRK4 for differential laws, and an
+error-controlled adaptive option; on numpy or on the compiled kernel (``backend``).
 
 Inside a step from tau_R the hereditary memory is frozen at tau_R; each stage evaluates the
 material's one-step update from tau_R to the stage time with the stage strain (MODEL.md section 4);
 after the step the memory is committed with the final strain. Steps land exactly on requested
 times, so a co-simulation master can ask for any communication point.
+
+The numpy code here is the readable specification; ``core/kernel/vs_kernel.c`` does the same
+fixed-step work in C on the same state arrays (tests hold the two to 1e-13).
 """
 
 from __future__ import annotations
 
 import ast
 import io
+import logging
 import math
 import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import kernel
+from .kernel import KernelUnavailableError
 from .model import StringModel
 from .parameters import check_finite, check_positive
 
 METHODS = ("rk4", "adaptive", "etdrk4")
+#: ``backend`` values of Stepper and simulate.
+BACKENDS = ("auto", "numpy", "c")
 
 #: Points on the contour used to evaluate the ETDRK4 coefficients without cancellation
 #: (Kassam & Trefethen 2005): the mean over a circle of radius 1 around each h*L is exact to
@@ -35,6 +44,10 @@ STIFF_STEP_FACTOR = 0.5
 STIFFENING_MARGIN = 1.5
 #: Largest automatic step in tau.
 MAX_AUTO_STEP = 0.02
+#: ETDRK4 (the default for differential laws): its automatic step is this multiple of the
+#: accuracy step 1 / (STEPS_PER_RADIAN * omega), without the stiff limit. Chosen so that its error
+#: matches the integral law's at its automatic step (measured by benchmarks/bench_default_step.py).
+ETD_STEP_FACTOR = 1.0
 #: Initial layer: the strain jumps at tau0 while the hereditary memory starts empty, so the stress
 #: relaxes like exp(-lam tau) during the first 1/lam. Fixed-step runs grade their first steps
 #: geometrically from LAYER_FIRST_STEP / lam_max, doubling up to max_step. Measured (Fig. 4 case,
@@ -63,16 +76,77 @@ class ConvergenceWarning(UserWarning):
     """The modal series is not converged: too much energy in the top modes (MODEL.md 6)."""
 
 
-def default_max_step(model: StringModel) -> float:
-    """Automatic fixed step in tau: resolves the fastest mode (N pi, with a margin for nonlinear
-    stiffening) with STEPS_PER_RADIAN steps per radian, and for differential laws keeps the
-    stiff relaxation rate inside RK4's stability region with a margin."""
+def _is_differential(model: StringModel) -> bool:
+    """True for laws with internal relaxation variables z' = lam (e - z) (ETDRK4 applies)."""
+    return bool(model.material.n_internal) and getattr(model.material, "lam", None) is not None
+
+
+def default_method(model: StringModel) -> str:
+    """The documented default method of a model's law: "etdrk4" for differential laws (their
+    stiff relaxation -lam z is integrated exactly, so no k3 step limit), "rk4" for all others."""
+    return "etdrk4" if _is_differential(model) else "rk4"
+
+
+def default_max_step(model: StringModel, method: str | None = None) -> float:
+    """Automatic fixed step in tau for ``method`` (default: ``default_method(model)``).
+
+    All methods resolve the fastest mode (N pi, with a margin for nonlinear stiffening) with
+    STEPS_PER_RADIAN steps per radian. RK4 (and the adaptive method's largest step) on a
+    differential law also keeps the stiff relaxation rate inside RK4's stability region with a
+    margin (0.5 / lam_max); ETDRK4 has no such limit and takes ETD_STEP_FACTOR times the
+    accuracy step."""
+    if method is None:
+        method = default_method(model)
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     omega = STIFFENING_MARGIN * model.n_modes * math.pi
     d = min(MAX_AUTO_STEP, 1.0 / (STEPS_PER_RADIAN * omega))
-    lam = getattr(model.material, "lam", None)
-    if model.material.n_internal and lam is not None:
-        d = min(d, STIFF_STEP_FACTOR / float(np.max(lam)))
+    if method == "etdrk4":
+        return ETD_STEP_FACTOR * d
+    if _is_differential(model):
+        d = min(d, STIFF_STEP_FACTOR / float(np.max(model.material.lam)))
     return d
+
+
+_LOG = logging.getLogger("viscostring")
+_notice_given = False
+
+
+def _notice_kernel_missing() -> None:
+    """One line on the log (stderr by default), once per process."""
+    global _notice_given
+    if not _notice_given:
+        _notice_given = True
+        _LOG.warning("viscostring: compiled kernel not available (%s); running on numpy",
+                     kernel.unavailable_reason())
+
+
+def resolve_backend(backend: str, model: StringModel, method: str) -> str:
+    """The backend that runs ``model`` with ``method``: "numpy" or "c".
+
+    "numpy" is always numpy. "c" is the compiled kernel, or an error: KernelUnavailableError
+    when the kernel is not built or cannot load (with the reason), ValueError when it does not
+    cover the model (see ``viscostring.core.kernel.coverage_gap``). "auto" takes the kernel when
+    it is available and covers the model and method, numpy otherwise; a missing kernel is
+    reported once per process by a one-line log notice."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if backend == "numpy":
+        return "numpy"
+    gap = kernel.coverage_gap(model, method)
+    if backend == "c":
+        if not kernel.available():
+            raise KernelUnavailableError(f"backend='c' needs the compiled kernel, which is not available: "
+                                         f"{kernel.unavailable_reason()}")
+        if gap is not None:
+            raise ValueError(f"backend='c' does not cover this model: {gap}; use backend='numpy' or 'auto'")
+        return "c"
+    if gap is not None:
+        return "numpy"
+    if not kernel.available():
+        _notice_kernel_missing()
+        return "numpy"
+    return "c"
 
 
 @dataclass
@@ -157,9 +231,10 @@ class Stepper:
     tau0 : float
         Initial nondimensional time.
     max_step : float, optional
-        Fixed RK4 step bound (method "rk4") or largest step (method "adaptive") in tau;
-        default ``default_max_step(model)``.
-    method : {"rk4", "adaptive", "etdrk4"}
+        Fixed step bound (methods "rk4", "etdrk4") or largest step (method "adaptive") in tau;
+        default ``default_max_step(model, method)``.
+    method : {"rk4", "adaptive", "etdrk4"}, optional
+        Default ``default_method(model)``: "etdrk4" for differential laws, "rk4" otherwise.
         Fixed-step classical Runge-Kutta; step-doubling RK4 with error control; or the fixed-step
         exponential Runge-Kutta ETDRK4 (Cox & Matthews 2002), which treats the stiff relaxation
         -lam z of internal-variable (differential / Prony) laws exactly and reduces to classical
@@ -169,12 +244,19 @@ class Stepper:
         there the integral law with the linear rule is the faster route to a given error).
     rtol, atol : float
         Tolerances of the adaptive method (per component of [f, f', z]).
+    backend : {"auto", "numpy", "c"}
+        Who steps: the numpy code in this module, the compiled kernel, or ("auto", the default)
+        the kernel when it is available and covers the model and method (see
+        ``resolve_backend``), numpy otherwise. Both use the same state arrays (``y``, ``e_ref``,
+        ``history``) and the same step sequence; they agree to round-off.
     """
 
     def __init__(self, model: StringModel, f0, df0=None, tau0: float = 0.0, max_step: float | None = None,
-                 method: str = "rk4", rtol: float = 1e-8, atol: float = 1e-11):
+                 method: str | None = None, rtol: float = 1e-8, atol: float = 1e-11, backend: str = "auto"):
         if not isinstance(model, StringModel):
             raise ValueError(f"model must be a StringModel, got {model!r}")
+        if method is None:
+            method = default_method(model)
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {method!r}")
         if method == "etdrk4" and not (model.material.n_internal and hasattr(model.material, "lam")):
@@ -185,7 +267,7 @@ class Stepper:
         n = model.n_modes
         f0 = _as_modal("f0", f0, n)
         df0 = _as_modal("df0", df0, n)
-        self.max_step = default_max_step(model) if max_step is None else check_positive("max_step", max_step)
+        self.max_step = default_max_step(model, method) if max_step is None else check_positive("max_step", max_step)
         self.rtol = check_positive("rtol", rtol)
         self.atol = check_positive("atol", atol)
         self.tau = check_finite("tau0", tau0)
@@ -197,6 +279,8 @@ class Stepper:
         self._etd_cache = {}
         self._h = self.max_step   # adaptive step proposal
         self._layer = self._initial_layer_step()
+        self.backend = resolve_backend(backend, model, method)
+        self._kernel = kernel.KernelStepper(model, method, self.max_step) if self.backend == "c" else None
 
     # -- state access --------------------------------------------------------------------------
     @property
@@ -212,14 +296,20 @@ class Stepper:
 
     def mean_stress(self) -> float:
         """Span-averaged perturbed stress s_bar (nondimensional sigma A / T0)."""
+        if self._kernel is not None:
+            return float(self._kernel.diagnose(self, (kernel.DIAG_MEAN_STRESS,))[kernel.DIAG_MEAN_STRESS])
         return self.model.mean_stress(self.y, self.history)
 
     def top_energy_fraction(self) -> float:
         """Energy fraction in the top modes (convergence indicator; nan for N < 4)."""
+        if self._kernel is not None:
+            return float(self._kernel.diagnose(self, (kernel.DIAG_TOP_FRACTION,))[kernel.DIAG_TOP_FRACTION])
         return self.model.top_energy_fraction(self.y)
 
     def energy(self) -> float:
         """W (H for the elastic law) at the current time."""
+        if self._kernel is not None:
+            return float(self._kernel.diagnose(self, (kernel.DIAG_ENERGY,))[kernel.DIAG_ENERGY])
         return self.model.energy(self.tau, self.y, self.history)
 
     def get_state(self) -> StepperState:
@@ -262,11 +352,25 @@ class Stepper:
             raise ValueError(f"tau_target must be >= the current time {self.tau!r}, got {tau_target!r}")
         if span == 0.0:
             return
+        if self._kernel is not None:
+            status, tau_fail = self._kernel.advance(self, tau_target)
+            if status != kernel.OK:
+                self._kernel_failure(status, tau_fail)
+            return
         if self.method == "adaptive":
             self._advance_adaptive(tau_target)
         else:
             self._advance_fixed(tau_target, span)
         self.tau = tau_target
+
+    def _kernel_failure(self, status: int, tau_fail: float):
+        """Raise what the numpy path raises for the kernel's status."""
+        if status == kernel.NONFINITE_STATE:
+            raise NonFiniteStateError(f"state became non-finite at tau={tau_fail:.6g} "
+                                      f"(last finite state kept at tau={self.tau:.6g})")
+        if status == kernel.ERR_ARGUMENT:
+            raise ValueError(f"the compiled kernel rejected the inputs or state: {kernel.status_message(status)}")
+        raise kernel.KernelError(f"the compiled kernel failed: {kernel.status_message(status)}")
 
     def _initial_layer_step(self) -> float:
         """First graded step, or 0 when the initial layer needs no grading."""
@@ -428,6 +532,10 @@ class SimulationResult:
         False when the top-mode energy fraction exceeded CONVERGENCE_THRESHOLD.
     n_steps : int
         Accepted steps.
+    mean_stress : ndarray, shape (K,) or None
+        Span-averaged perturbed stress s_bar (sigma A / T0) at each output if requested.
+    backend : str
+        "numpy" or "c": who stepped.
     """
 
     tau: np.ndarray
@@ -438,12 +546,19 @@ class SimulationResult:
     dissipated: np.ndarray | None
     converged: bool
     n_steps: int
+    mean_stress: np.ndarray | None = None
+    backend: str = "numpy"
+
+
+#: simulate on the kernel with a progress callback runs in about this many chunks of outputs
+#: (one kernel call each, the callback after each).
+PROGRESS_CHUNKS = 100
 
 
 def simulate(model: StringModel, f0, df0=None, tau_eval=None, *, tau0: float = 0.0,
-             max_step: float | None = None, method: str = "rk4", rtol: float = 1e-8,
+             max_step: float | None = None, method: str | None = None, rtol: float = 1e-8,
              atol: float = 1e-11, energy: bool = False, warn: bool = True,
-             progress=None) -> SimulationResult:
+             progress=None, backend: str = "auto", mean_stress: bool = False) -> SimulationResult:
     """Integrate ``model`` from ``tau0`` and record the state at ``tau_eval``.
 
     Parameters
@@ -454,13 +569,19 @@ def simulate(model: StringModel, f0, df0=None, tau_eval=None, *, tau0: float = 0
     tau_eval : array_like, shape (K,)
         Increasing output times >= tau0.
     max_step, method, rtol, atol
-        See Stepper.
+        See Stepper (``method`` defaults to ``default_method(model)``).
     energy : bool
         Also record W (H) at each output.
     warn : bool
         Emit ConvergenceWarning when the modal series is not converged.
     progress : callable, optional
-        Called as progress(k, K) after each output.
+        Called as progress(k, K) after output k (numpy: after each output; kernel: after each
+        of about PROGRESS_CHUNKS chunks of outputs).
+    backend : {"auto", "numpy", "c"}
+        See Stepper. The kernel runs all outputs and recorded diagnostics in one call (one per
+        chunk with a progress callback).
+    mean_stress : bool
+        Also record the span-averaged perturbed stress s_bar.
     """
     if tau_eval is None:
         raise ValueError("tau_eval must be given (increasing output times)")
@@ -469,28 +590,52 @@ def simulate(model: StringModel, f0, df0=None, tau_eval=None, *, tau0: float = 0
         raise ValueError("tau_eval must be a non-empty 1-d array of finite times")
     if np.any(np.diff(tau_eval) < 0) or tau_eval[0] < tau0:
         raise ValueError(f"tau_eval must increase and start at or after tau0={tau0!r}")
-    st = Stepper(model, f0, df0, tau0=tau0, max_step=max_step, method=method, rtol=rtol, atol=atol)
+    st = Stepper(model, f0, df0, tau0=tau0, max_step=max_step, method=method, rtol=rtol, atol=atol,
+                 backend=backend)
     K, N = tau_eval.size, model.n_modes
     f = np.empty((K, N))
     df = np.empty((K, N))
     frac = np.empty(K)
     en = np.empty(K) if energy else None
     dis = np.empty(K) if model.track_dissipation else None
-    for k, tk in enumerate(tau_eval):
-        st.advance_to(tk)
-        f[k] = st.y[:N]
-        df[k] = st.y[N:2 * N]
-        frac[k] = st.top_energy_fraction()
-        if energy:
-            en[k] = st.energy()
-        if dis is not None:
-            dis[k] = model.dissipated(st.y)
-        if progress is not None:
-            progress(k + 1, K)
+    stress = np.empty(K) if mean_stress else None
+    if st.backend == "c":
+        _run_kernel(st, tau_eval, f, df, frac, en, dis, stress, progress)
+    else:
+        for k, tk in enumerate(tau_eval):
+            st.advance_to(tk)
+            f[k] = st.y[:N]
+            df[k] = st.y[N:2 * N]
+            frac[k] = st.top_energy_fraction()
+            if energy:
+                en[k] = st.energy()
+            if dis is not None:
+                dis[k] = model.dissipated(st.y)
+            if stress is not None:
+                stress[k] = st.mean_stress()
+            if progress is not None:
+                progress(k + 1, K)
     worst = float(np.nanmax(frac)) if np.any(np.isfinite(frac)) else float("nan")
     converged = not (worst > CONVERGENCE_THRESHOLD)
     if warn and not converged:
         warnings.warn(f"modal series not converged: {worst:.3g} of the modal energy sits in the top "
                       f"modes (threshold {CONVERGENCE_THRESHOLD:g}); increase n_modes or use the "
                       f"span-averaged strain", ConvergenceWarning, stacklevel=2)
-    return SimulationResult(tau_eval, f, df, frac, en, dis, converged, st.n_steps)
+    return SimulationResult(tau_eval, f, df, frac, en, dis, converged, st.n_steps, stress, st.backend)
+
+
+def _run_kernel(st: Stepper, tau_eval, f, df, frac, en, dis, stress, progress) -> None:
+    """simulate's output loop on the compiled kernel: one vs_run per chunk of outputs."""
+    K = tau_eval.size
+    chunk = K if progress is None else max(1, -(-K // PROGRESS_CHUNKS))
+    tau_eval = np.ascontiguousarray(tau_eval)
+    outputs = {kernel.DIAG_TOP_FRACTION: frac, kernel.DIAG_ENERGY: en, kernel.DIAG_DISSIPATED: dis,
+               kernel.DIAG_MEAN_STRESS: stress}
+    for start in range(0, K, chunk):
+        stop = min(K, start + chunk)
+        diag = {code: arr[start:stop] for code, arr in outputs.items() if arr is not None}
+        status, done, tau_fail = st._kernel.run(st, tau_eval[start:stop], f[start:stop], df[start:stop], diag)
+        if status != kernel.OK:
+            st._kernel_failure(status, tau_fail)
+        if progress is not None:
+            progress(stop, K)

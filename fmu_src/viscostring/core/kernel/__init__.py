@@ -1,0 +1,393 @@
+"""ctypes binding of the compiled step kernel (vs_kernel.c): loading, coverage rule, and the runner behind ``Stepper(backend="c")``.
+
+The kernel is a plain C99 shared library (no Python headers, no Python ABI tag), built by the
+package install when a C compiler is present (setup.py) and loaded here with ctypes. Without it
+the package runs on numpy; ``available()`` and ``unavailable_reason()`` say which is the case.
+The environment variable ``VISCOSTRING_KERNEL_LIBRARY`` names another library file to load
+(an empty value or a missing file makes the kernel unavailable).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..excitation import Constant, Harmonic, Held
+from ..materials import Elastic, Prony, PronyDifferential, ThreeParameter, ThreeParameterDifferential
+from ..model import StringModel
+
+#: Environment variable naming the kernel library to load instead of the one beside this module.
+LIBRARY_ENV = "VISCOSTRING_KERNEL_LIBRARY"
+#: File name stem of the built library (setup.py builds ``_vs_kernel.so`` / ``_vs_kernel.dll``).
+LIBRARY_STEM = "_vs_kernel"
+#: The C sources (vs_kernel.h, vs_kernel.c) beside this module, for builds that link them.
+SOURCE_DIR = Path(__file__).resolve().parent
+
+# -- constants of vs_kernel.h (checked against the library: ABI version and struct sizes) ------
+ABI_VERSION = 1
+MAX_TERMS = 64
+MAX_QUADRATURE_INTERVALS = 65536
+STATUS = {0: "VS_OK", 1: "VS_ERR_NULL", 2: "VS_ERR_SIZE", 3: "VS_ERR_ARGUMENT", 4: "VS_ERR_UNSUPPORTED",
+          5: "VS_ERR_TIME", 6: "VS_ERR_VERSION", 7: "VS_NONFINITE_STATE"}
+OK, ERR_ARGUMENT, NONFINITE_STATE = 0, 3, 7
+LAW_ELASTIC, LAW_PRONY_INTEGRAL, LAW_PRONY_DIFFERENTIAL = 0, 1, 2
+RULES = {"linear": 0, "lee-rogers": 1}
+STRAINS = {"local": 0, "averaged": 1}
+METHODS = {"rk4": 0, "etdrk4": 1}
+INPUT_CONSTANT, INPUT_HELD, INPUT_HARMONIC = 0, 1, 2
+DIAG_ENERGY, DIAG_TOP_FRACTION, DIAG_MEAN_STRESS, DIAG_DISSIPATED, DIAG_COUNT = 0, 1, 2, 3, 4
+
+#: Laws the kernel implements, by exact type (a subclass may change the physics).
+COVERED_MATERIALS = {Elastic: LAW_ELASTIC, Prony: LAW_PRONY_INTEGRAL, ThreeParameter: LAW_PRONY_INTEGRAL,
+                     PronyDifferential: LAW_PRONY_DIFFERENTIAL,
+                     ThreeParameterDifferential: LAW_PRONY_DIFFERENTIAL}
+#: Excitations the kernel evaluates itself, by exact type.
+COVERED_EXCITATIONS = (Constant, Harmonic, Held)
+
+
+class KernelUnavailableError(RuntimeError):
+    """The compiled kernel cannot be used (not built, not loadable, or incompatible)."""
+
+
+class KernelError(RuntimeError):
+    """The kernel refused a call that the Python side should have prevented (a binding bug)."""
+
+
+# -- struct layouts of vs_kernel.h ----------------------------------------------------------------
+_dp = ctypes.c_void_p
+
+
+class _Spec(ctypes.Structure):
+    _fields_ = [("abi_version", ctypes.c_int), ("n_modes", ctypes.c_int),
+                ("quadrature_intervals", ctypes.c_int), ("strain", ctypes.c_int), ("law", ctypes.c_int),
+                ("rule", ctypes.c_int), ("method", ctypes.c_int), ("track_dissipation", ctypes.c_int),
+                ("n_terms", ctypes.c_int), ("k1", ctypes.c_double), ("g", _dp), ("lam", _dp),
+                ("max_step", ctypes.c_double), ("slope_matrix", _dp), ("projection_matrix", _dp),
+                ("weights", _dp)]
+
+
+class _Dims(ctypes.Structure):
+    _fields_ = [("n_modes", ctypes.c_int), ("n_points", ctypes.c_int), ("n_terms", ctypes.c_int),
+                ("state_size", ctypes.c_size_t), ("history_size", ctypes.c_size_t),
+                ("work_bytes", ctypes.c_size_t)]
+
+
+class _State(ctypes.Structure):
+    _fields_ = [("tau", ctypes.c_double), ("layer_step", ctypes.c_double), ("step_hint", ctypes.c_double),
+                ("y", _dp), ("e_ref", _dp), ("history", _dp), ("y_size", ctypes.c_size_t),
+                ("e_ref_size", ctypes.c_size_t), ("history_size", ctypes.c_size_t)]
+
+
+class _Inputs(ctypes.Structure):
+    _fields_ = [("kind", ctypes.c_int), ("c", ctypes.c_double), ("dc", ctypes.c_double),
+                ("tension", ctypes.c_double), ("tau_k", ctypes.c_double), ("b0", ctypes.c_double),
+                ("b1", ctypes.c_double), ("omega0", ctypes.c_double), ("nu", ctypes.c_double),
+                ("omega_f", ctypes.c_double)]
+
+
+class _Report(ctypes.Structure):
+    _fields_ = [("n_steps", ctypes.c_longlong), ("n_done", ctypes.c_size_t), ("tau_fail", ctypes.c_double)]
+
+
+class _Record(ctypes.Structure):
+    _fields_ = [("f", _dp), ("df", _dp), ("diag", _dp * DIAG_COUNT)]
+
+
+class _Allocator(ctypes.Structure):
+    _fields_ = [("allocate", _dp), ("release", _dp), ("context", _dp)]
+
+
+_STRUCTS = (_Spec, _Dims, _State, _Inputs, _Report, _Record, _Allocator)   # VS_STRUCT_* order
+
+
+# -- loading ----------------------------------------------------------------------------------------
+def _library_path() -> Path | None:
+    override = os.environ.get(LIBRARY_ENV)
+    if override is not None:
+        return Path(override) if override else None
+    for suffix in (".dll",) if sys.platform == "win32" else (".so", ".dylib"):
+        path = SOURCE_DIR / (LIBRARY_STEM + suffix)
+        if path.is_file():
+            return path
+    return None
+
+
+def _declare(lib) -> None:
+    c_int, c_size, c_double, c_uint = ctypes.c_int, ctypes.c_size_t, ctypes.c_double, ctypes.c_uint
+    signatures = {
+        "vs_abi_version": (c_int, []),
+        "vs_struct_size": (c_size, [c_int]),
+        "vs_status_message": (ctypes.c_char_p, [c_int]),
+        "vs_model_size": (c_int, [_dp, _dp]),
+        "vs_model_init": (c_int, [_dp, _dp, c_size, _dp]),
+        "vs_model_dims": (c_int, [_dp, _dp]),
+        "vs_state_init": (c_int, [_dp, _dp, _dp, c_double, _dp]),
+        "vs_advance": (c_int, [_dp, _dp, _dp, c_double, _dp, c_size, _dp]),
+        "vs_run": (c_int, [_dp, _dp, _dp, _dp, c_size, _dp, _dp, c_size, _dp]),
+        "vs_diagnose": (c_int, [_dp, _dp, _dp, c_uint, _dp, c_size, _dp]),
+    }
+    for name, (restype, argtypes) in signatures.items():
+        fn = getattr(lib, name)
+        fn.restype = restype
+        fn.argtypes = argtypes
+
+
+def _load():
+    """(library, None) or (None, reason)."""
+    path = _library_path()
+    if path is None:
+        if os.environ.get(LIBRARY_ENV) == "":
+            return None, f"switched off ({LIBRARY_ENV} is empty)"
+        return None, (f"the library {LIBRARY_STEM} was not built next to {SOURCE_DIR} (no C compiler "
+                      f"when the package was installed?)")
+    try:
+        lib = ctypes.CDLL(str(path))
+        _declare(lib)
+    except (OSError, AttributeError) as exc:
+        return None, f"{path} cannot be loaded: {exc}"
+    if lib.vs_abi_version() != ABI_VERSION:
+        return None, f"{path} has ABI version {lib.vs_abi_version()}, this binding needs {ABI_VERSION}"
+    for code, struct in enumerate(_STRUCTS):
+        if lib.vs_struct_size(code) != ctypes.sizeof(struct):
+            return None, f"{path}: struct {struct.__name__} layout differs from the binding's"
+    return lib, None
+
+
+_LIB, _REASON = _load()
+
+
+def available() -> bool:
+    """True when the compiled kernel is loaded."""
+    return _LIB is not None
+
+
+def unavailable_reason() -> str | None:
+    """Why the kernel is not available (None when it is)."""
+    return _REASON
+
+
+def library():
+    """The loaded ctypes library; KernelUnavailableError saying why not."""
+    if _LIB is None:
+        raise KernelUnavailableError(f"the compiled kernel is not available: {_REASON}")
+    return _LIB
+
+
+def status_message(status: int) -> str:
+    """The kernel's description of a status code."""
+    text = library().vs_status_message(int(status)).decode()
+    return f"{STATUS.get(status, status)}: {text}"
+
+
+# -- coverage ---------------------------------------------------------------------------------------
+def coverage_gap(model: StringModel, method: str) -> str | None:
+    """Why the kernel does not cover this model and method, or None when it does.
+
+    Covered: the elastic, Prony / three-parameter integral (both recursion rules) and Prony /
+    three-parameter differential laws (exact types, at most MAX_TERMS terms), local and
+    span-averaged strain, Constant, Harmonic and Held excitations, methods "rk4" and "etdrk4".
+    Not covered (numpy only): HereditaryKernel and other laws, Function and other excitations,
+    the adaptive method."""
+    if method not in METHODS:
+        return f"method {method!r} is numpy-only (the kernel has {', '.join(METHODS)})"
+    mat = model.material
+    if type(mat) not in COVERED_MATERIALS:
+        return f"material {type(mat).__name__} ({mat.name!r}) is numpy-only"
+    if COVERED_MATERIALS[type(mat)] != LAW_ELASTIC and mat.g.size > MAX_TERMS:
+        return f"material has {mat.g.size} Prony terms, the kernel at most {MAX_TERMS}"
+    if type(model.excitation) not in COVERED_EXCITATIONS:
+        return f"excitation {type(model.excitation).__name__} is numpy-only (the kernel evaluates " \
+               f"{', '.join(c.__name__ for c in COVERED_EXCITATIONS)})"
+    if model.basis.quadrature_intervals > MAX_QUADRATURE_INTERVALS:
+        return f"quadrature_intervals {model.basis.quadrature_intervals} above {MAX_QUADRATURE_INTERVALS}"
+    return None
+
+
+def _address(arr: np.ndarray | None) -> int | None:
+    return None if arr is None else arr.ctypes.data
+
+
+def model_spec(model: StringModel, method: str, max_step: float, keep: list, basis: bool = True) -> _Spec:
+    """The vs_model_spec of a covered model; arrays it points to are appended to ``keep``.
+    ``basis``: pass numpy's quadrature matrices (False: the kernel computes its own)."""
+    mat = model.material
+    law = COVERED_MATERIALS[type(mat)]
+    spec = _Spec(abi_version=ABI_VERSION, n_modes=model.n_modes,
+                 quadrature_intervals=model.basis.quadrature_intervals, strain=STRAINS[model.strain_kind],
+                 law=law, rule=RULES[getattr(mat, "scheme", "linear")], method=METHODS[method],
+                 track_dissipation=int(model.track_dissipation), k1=float(mat.k1), max_step=float(max_step))
+    if law != LAW_ELASTIC:
+        g, lam = (np.ascontiguousarray(a, float) for a in (mat.g, mat.lam))
+        keep += [g, lam]
+        spec.n_terms, spec.g, spec.lam = g.size, _address(g), _address(lam)
+    if basis and model.local:
+        arrays = [np.ascontiguousarray(a, float) for a in (model.basis.slope_matrix,
+                                                           model.basis.projection_matrix, model.basis.weights)]
+        keep += arrays
+        spec.slope_matrix, spec.projection_matrix, spec.weights = (_address(a) for a in arrays)
+    return spec
+
+
+def _inputs_filler(excitation, inputs: _Inputs):
+    """A function that copies the excitation's current values into the vs_inputs struct."""
+    if type(excitation) is Held:
+        inputs.kind = INPUT_HELD
+
+        def fill():
+            inputs.c, inputs.dc, inputs.tension, inputs.tau_k = (excitation.c, excitation.dc, excitation.tension,
+                                                                 excitation.tau_k)
+    elif type(excitation) is Harmonic:
+        inputs.kind = INPUT_HARMONIC
+
+        def fill():
+            inputs.b0, inputs.b1, inputs.omega0, inputs.nu, inputs.omega_f = (
+                excitation.b0, excitation.b1, excitation.Omega0, excitation.nu, excitation.Omega_f)
+    else:
+        inputs.kind = INPUT_CONSTANT
+
+        def fill():
+            inputs.c, inputs.tension = excitation.c, excitation.tension
+    return fill
+
+
+class KernelStepper:
+    """The compiled backend of one Stepper: the model in kernel memory, a workspace, and a
+    vs_state whose arrays are the Stepper's own ``y``, ``e_ref`` and ``history``.
+
+    Parameters
+    ----------
+    model : StringModel
+        A model the kernel covers (``coverage_gap(model, method) is None``).
+    method : {"rk4", "etdrk4"}
+    max_step : float
+        Fixed step bound in tau.
+    basis : bool
+        Use numpy's quadrature matrices (default; the two backends then share every bit of the
+        model data) or the kernel's own.
+    """
+
+    def __init__(self, model: StringModel, method: str, max_step: float, basis: bool = True):
+        lib = library()
+        gap = coverage_gap(model, method)
+        if gap is not None:
+            raise ValueError(f"the compiled kernel does not cover this model: {gap}")
+        keep: list = []
+        spec = model_spec(model, method, max_step, keep, basis)
+        size = ctypes.c_size_t()
+        self._check(lib.vs_model_size(ctypes.addressof(spec), ctypes.addressof(size)), "vs_model_size")
+        self._model_memory = np.empty(size.value // 8 + 1)
+        handle = ctypes.c_void_p()
+        self._check(lib.vs_model_init(ctypes.addressof(spec), self._model_memory.ctypes.data, size.value,
+                                      ctypes.addressof(handle)), "vs_model_init")
+        self._model = handle.value
+        dims = _Dims()
+        self._check(lib.vs_model_dims(self._model, ctypes.addressof(dims)), "vs_model_dims")
+        self.dims = dims
+        self._work = np.zeros(dims.work_bytes // 8 + 1)
+        self._work_address, self._work_bytes = self._work.ctypes.data, dims.work_bytes
+        self._state, self._inputs, self._report = _State(), _Inputs(), _Report()
+        self._state_address = ctypes.addressof(self._state)
+        self._inputs_address = ctypes.addressof(self._inputs)
+        self._report_address = ctypes.addressof(self._report)
+        self._model_ref, self._excitation = model, model.excitation
+        self._fill_inputs = _inputs_filler(model.excitation, self._inputs)
+        self._advance = lib.vs_advance
+        self._run = lib.vs_run
+        self._diagnose = lib.vs_diagnose
+        self._lib = lib
+        self._bound = (None, None, None)
+
+    @staticmethod
+    def _check(status: int, where: str) -> None:
+        if status != OK:
+            raise KernelError(f"{where} failed: {status_message(status)}")
+
+    # -- state binding ---------------------------------------------------------------------------
+    def _bind(self, st) -> None:
+        """Point the vs_state at the stepper's arrays (again after they were replaced)."""
+        for name in ("y", "e_ref"):
+            arr = getattr(st, name)
+            if not (arr.dtype == np.float64 and arr.flags.c_contiguous and arr.flags.writeable):
+                setattr(st, name, np.ascontiguousarray(arr, dtype=np.float64).copy())
+        if st.history is not None and not (st.history.dtype == np.float64 and st.history.flags.c_contiguous
+                                           and st.history.flags.writeable):
+            st.history = np.ascontiguousarray(st.history, dtype=np.float64).copy()
+        s = self._state
+        s.y, s.y_size = st.y.ctypes.data, st.y.size
+        s.e_ref, s.e_ref_size = st.e_ref.ctypes.data, st.e_ref.size
+        if st.history is None:
+            s.history, s.history_size = None, 0
+        else:
+            s.history, s.history_size = st.history.ctypes.data, st.history.size
+        self._bound = (st.y, st.e_ref, st.history)
+
+    def _sync_in(self, st) -> None:
+        if self._model_ref.excitation is not self._excitation:     # the model got a new excitation
+            gap = coverage_gap(self._model_ref, "rk4")
+            if gap is not None:
+                raise ValueError(f"the compiled kernel does not cover this model any more: {gap}")
+            self._excitation = self._model_ref.excitation
+            self._fill_inputs = _inputs_filler(self._excitation, self._inputs)
+        bound = self._bound
+        if st.y is not bound[0] or st.e_ref is not bound[1] or st.history is not bound[2]:
+            self._bind(st)
+        s = self._state
+        s.tau, s.layer_step, s.step_hint = st.tau, st._layer, st._h
+        self._fill_inputs()
+
+    # -- calls -------------------------------------------------------------------------------------
+    def advance(self, st, tau_target: float) -> tuple[int, float]:
+        """vs_advance on the stepper's state to ``tau_target``: (status, tau of the failing step).
+        Updates the stepper's tau, layer step and step count."""
+        self._sync_in(st)
+        status = self._advance(self._model, self._state_address, self._inputs_address, tau_target,
+                               self._work_address, self._work_bytes, self._report_address)
+        s = self._state
+        st.tau, st._layer = s.tau, s.layer_step
+        st.n_steps += self._report.n_steps
+        return status, self._report.tau_fail
+
+    def run(self, st, tau_out: np.ndarray, f: np.ndarray, df: np.ndarray,
+            diagnostics: dict[int, np.ndarray]) -> tuple[int, int, float]:
+        """vs_run through the output times ``tau_out`` (contiguous float64), writing rows of ``f``,
+        ``df`` (shape (K, N)) and the diagnostics {DIAG_*: array (K,)}: (status, outputs done,
+        tau of the failing step)."""
+        self._sync_in(st)
+        rec = _Record(f=f.ctypes.data, df=df.ctypes.data)
+        for code, arr in diagnostics.items():
+            rec.diag[code] = arr.ctypes.data
+        status = self._run(self._model, self._state_address, self._inputs_address, tau_out.ctypes.data,
+                           tau_out.size, ctypes.addressof(rec), self._work_address, self._work_bytes,
+                           self._report_address)
+        s = self._state
+        st.tau, st._layer = s.tau, s.layer_step
+        st.n_steps += self._report.n_steps
+        return status, self._report.n_done, self._report.tau_fail
+
+    def diagnose(self, st, which: tuple[int, ...]) -> np.ndarray:
+        """Diagnostics (DIAG_* codes) at the stepper's current state, shape (DIAG_COUNT,)."""
+        self._sync_in(st)
+        out = np.full(DIAG_COUNT, np.nan)
+        mask = 0
+        for code in which:
+            mask |= 1 << code
+        self._check(self._diagnose(self._model, self._state_address, self._inputs_address, mask,
+                                   self._work_address, self._work_bytes, out.ctypes.data), "vs_diagnose")
+        return out
+
+    def initial_state(self, f0: np.ndarray, df0: np.ndarray, tau0: float):
+        """The kernel's own initial state (vs_state_init): (y, e_ref, history or None, layer_step)."""
+        dims = self.dims
+        y, e_ref = np.zeros(dims.state_size), np.zeros(dims.n_points)
+        history = np.zeros(dims.history_size) if dims.history_size else None
+        s = _State(y=y.ctypes.data, e_ref=e_ref.ctypes.data, y_size=y.size, e_ref_size=e_ref.size,
+                   history=None if history is None else history.ctypes.data,
+                   history_size=0 if history is None else history.size)
+        f0, df0 = (np.ascontiguousarray(a, float) for a in (f0, df0))
+        self._check(self._lib.vs_state_init(self._model, f0.ctypes.data, df0.ctypes.data, float(tau0),
+                                            ctypes.addressof(s)), "vs_state_init")
+        return y, e_ref, history, s.layer_step
