@@ -44,10 +44,14 @@ STIFF_STEP_FACTOR = 0.5
 STIFFENING_MARGIN = 1.5
 #: Largest automatic step in tau.
 MAX_AUTO_STEP = 0.02
-#: ETDRK4 (the default for differential laws): its automatic step is this multiple of the
-#: accuracy step 1 / (STEPS_PER_RADIAN * omega), without the stiff limit. Chosen so that its error
-#: matches the integral law's at its automatic step (measured by benchmarks/bench_default_step.py).
-ETD_STEP_FACTOR = 1.0
+#: ETDRK4 (the default for differential laws) keeps lam_max * d below this. Its error is set by
+#: lam d (stiff order reduction; x11-13 per doubling of lam d near 1, whatever N), so the limit is
+#: an accuracy limit, not a stability one. Measured (benchmarks/bench_default_step.py, Fig. 4
+#: case, tau <= 10, max error of f relative to max |f|): at lam d = 1 the error is 2.7e-6 to
+#: 3.1e-6 for k3 = 1000 and 2.7e-7 to 3.3e-7 for k3 = 1e4 (N = 4, 8, 16), against 2.6e-6 to
+#: 9.4e-6 and 9.6e-7 to 1.6e-6 for the integral law at its automatic step; at lam d = 2 it is
+#: 3e-5. RK4 needs lam d <= STIFF_STEP_FACTOR = 0.5 for stability.
+ETD_STIFF_FACTOR = 1.0
 #: Initial layer: the strain jumps at tau0 while the hereditary memory starts empty, so the stress
 #: relaxes like exp(-lam tau) during the first 1/lam. Fixed-step runs grade their first steps
 #: geometrically from LAYER_FIRST_STEP / lam_max, doubling up to max_step. Measured (Fig. 4 case,
@@ -91,20 +95,20 @@ def default_max_step(model: StringModel, method: str | None = None) -> float:
     """Automatic fixed step in tau for ``method`` (default: ``default_method(model)``).
 
     All methods resolve the fastest mode (N pi, with a margin for nonlinear stiffening) with
-    STEPS_PER_RADIAN steps per radian. RK4 (and the adaptive method's largest step) on a
-    differential law also keeps the stiff relaxation rate inside RK4's stability region with a
-    margin (0.5 / lam_max); ETDRK4 has no such limit and takes ETD_STEP_FACTOR times the
-    accuracy step."""
+    STEPS_PER_RADIAN steps per radian. On a differential law RK4 (and the adaptive method's
+    largest step) also keeps the stiff relaxation rate inside RK4's stability region with a
+    margin (d <= STIFF_STEP_FACTOR / lam_max = 0.5 / lam_max); ETDRK4 is stable at any step and
+    keeps d <= ETD_STIFF_FACTOR / lam_max = 1 / lam_max for accuracy (its error then matches the
+    integral law's at that law's automatic step)."""
     if method is None:
         method = default_method(model)
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     omega = STIFFENING_MARGIN * model.n_modes * math.pi
     d = min(MAX_AUTO_STEP, 1.0 / (STEPS_PER_RADIAN * omega))
-    if method == "etdrk4":
-        return ETD_STEP_FACTOR * d
     if _is_differential(model):
-        d = min(d, STIFF_STEP_FACTOR / float(np.max(model.material.lam)))
+        factor = ETD_STIFF_FACTOR if method == "etdrk4" else STIFF_STEP_FACTOR
+        d = min(d, factor / float(np.max(model.material.lam)))
     return d
 
 
