@@ -218,3 +218,25 @@ def test_held_input_run_matches_the_continuous_excitation_for_linear_speed_ramp(
         st.advance_to(t)
         out.append(st.f)
     assert np.abs(np.array(out) - cont).max() < 1e-15
+
+
+def test_etdrk4_weights_are_accurate_to_round_off():
+    """Q, f1, f2, f3 against their Taylor series in exact rational arithmetic (200 terms, exact
+    for these z), on both sides of the series/closed-form switch and near z = -1, where the
+    former contour mean lost 5e-14: absolute error <= 1 eps (measured 0.375 eps on a grid of
+    z in [-6, 0]; the weights are O(1) near 0)."""
+    from fractions import Fraction
+    from viscostring.core.integrate import etd_weights
+
+    def exact(z):
+        z = Fraction(z)
+        terms = range(200)
+        return [float(sum(Fraction(1, math.factorial(j + 1)) * (z / 2) ** j for j in terms) / 2),
+                float(sum(Fraction((j + 1) ** 2, math.factorial(j + 3)) * z ** j for j in terms)),
+                float(sum(Fraction(j + 1, math.factorial(j + 3)) * z ** j for j in terms)),
+                float(sum(Fraction(1 - j, math.factorial(j + 3)) * z ** j for j in terms))]
+    zs = np.array([0.0, -1e-9, -0.3, -0.97, -1.0, -1.02, -1.05, -1.9, -2.0, -2.0000001, -2.5, -5.0, -20.0])
+    got = np.array(etd_weights(zs)).T
+    errors = np.abs(got - np.array([exact(z) for z in zs]))
+    assert errors.max() <= np.finfo(float).eps, f"worst {errors.max():.1e} at z = {zs[errors.max(axis=1).argmax()]}"
+    assert tuple(got[0]) == (0.5, 1 / 6, 1 / 6, 1 / 6), "z = 0 must give classical RK4"

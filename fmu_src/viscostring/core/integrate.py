@@ -31,10 +31,50 @@ METHODS = ("rk4", "adaptive", "etdrk4")
 #: ``backend`` values of Stepper and simulate.
 BACKENDS = ("auto", "numpy", "c")
 
-#: Points on the contour used to evaluate the ETDRK4 coefficients without cancellation
-#: (Kassam & Trefethen 2005): the mean over a circle of radius 1 around each h*L is exact to
-#: round-off for these entire functions with 32 points.
-_ETD_CONTOUR_POINTS = 32
+#: ETDRK4 coefficients phi(z), z = d L (real, <= 0): Taylor series (Horner, fixed terms) for
+#: |z| <= _ETD_SERIES_RADIUS, closed forms beyond. 30 terms truncate below 1e-24 at |z| = 2; the
+#: rounding error is about one unit of d * eps on either side of the switch (checked against exact
+#: rational series in tests/test_integrate.py). The contour mean of Kassam & Trefethen (a circle of
+#: radius 1 around z) lost up to 5e-14 near z = -1, where the circle passes close to the origin,
+#: and lam d = 1 is the automatic ETDRK4 step.
+_ETD_SERIES_RADIUS = 2.0
+_ETD_SERIES_TERMS = 30
+
+
+def _etd_series_tables():
+    """Taylor coefficients of f1/d, f2/d, f3/d: (j+1)^2, (j+1), (1-j) over (j+3)!, j = 0.. ; the
+    factorial by repeated products so that the compiled kernel reproduces every bit."""
+    tables = np.empty((3, _ETD_SERIES_TERMS))
+    fact = 6.0
+    for j in range(_ETD_SERIES_TERMS):
+        if j > 0:
+            fact *= j + 3
+        tables[:, j] = ((j + 1) * (j + 1) / fact, (j + 1) / fact, (1 - j) / fact)
+    return tables
+
+
+_ETD_SERIES = _etd_series_tables()
+
+
+def etd_weights(z: np.ndarray):
+    """ETDRK4 (Cox & Matthews 2002) weights over d for the linear rates z = d L, elementwise:
+    Q = (e^(z/2) - 1)/z, f1 = (-4 - z + e^z (4 - 3z + z^2))/z^3, f2 = (2 + z + e^z (z - 2))/z^3,
+    f3 = (-4 - 3z - z^2 + e^z (4 - z))/z^3 (limits 1/2, 1/6, 1/6, 1/6 at z = 0, where ETDRK4 is
+    classical RK4). Returns (Q, f1, f2, f3), each shaped like z."""
+    z = np.asarray(z, float)
+    near = np.abs(z) <= _ETD_SERIES_RADIUS
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        q = np.where(z == 0.0, 0.5, np.expm1(0.5 * z) / z)
+        e, z3 = np.exp(z), z * z * z
+        closed = ((-4.0 - z + e * (4.0 - 3.0 * z + z * z)) / z3, (2.0 + z + e * (-2.0 + z)) / z3,
+                  (-4.0 - 3.0 * z - z * z + e * (4.0 - z)) / z3)
+    out = [q]
+    for table, far in zip(_ETD_SERIES, closed):
+        series = np.zeros_like(z)
+        for coefficient in table[::-1]:
+            series = series * z + coefficient
+        out.append(np.where(near, series, far))
+    return tuple(out)
 
 #: Accuracy target of the automatic step: fraction of a period of the fastest linear mode.
 STEPS_PER_RADIAN = 10.0
@@ -438,13 +478,7 @@ class Stepper:
             L = np.zeros(model.size)
             n2 = 2 * model.n_modes
             L[n2:n2 + model.n_internal] = -np.repeat(model.material.lam, model.n_points)
-            r = np.exp(1j * np.pi * (np.arange(1, _ETD_CONTOUR_POINTS + 1) - 0.5) / _ETD_CONTOUR_POINTS)
-            LR = d * L[:, None] + r[None, :]
-            eLR = np.exp(LR)
-            Q = d * np.real(np.mean((np.exp(LR / 2) - 1) / LR, axis=1))
-            f1 = d * np.real(np.mean((-4 - LR + eLR * (4 - 3 * LR + LR ** 2)) / LR ** 3, axis=1))
-            f2 = d * np.real(np.mean((2 + LR + eLR * (-2 + LR)) / LR ** 3, axis=1))
-            f3 = d * np.real(np.mean((-4 - 3 * LR - LR ** 2 + eLR * (4 - LR)) / LR ** 3, axis=1))
+            Q, f1, f2, f3 = (d * w for w in etd_weights(d * L))
             if len(self._etd_cache) > 8:
                 self._etd_cache.clear()
             coeffs = self._etd_cache[d] = (L, np.exp(d * L), np.exp(0.5 * d * L), Q, f1, f2, f3)

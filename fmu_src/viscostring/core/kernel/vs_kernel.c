@@ -28,8 +28,9 @@
 #define SERIES_SWITCH 1e-8
 /* materials.Prony: tolerance on sum(g) <= 1 */
 #define SUM_G_SLACK 1e-12
-/* integrate._ETD_CONTOUR_POINTS: contour points of the ETDRK4 coefficients */
-#define ETD_CONTOUR_POINTS 32
+/* integrate._ETD_SERIES_RADIUS, _ETD_SERIES_TERMS: ETDRK4 weights by series for |d L| <= radius */
+#define ETD_SERIES_RADIUS 2.0
+#define ETD_SERIES_TERMS 30
 /* model.TOP_MODE_SHARE = 1/4, MIN_TOP_MODES, MIN_MODES_FOR_INDICATOR */
 #define MIN_TOP_MODES 2
 #define MIN_MODES_FOR_INDICATOR 4
@@ -60,31 +61,6 @@ static void matvec(const double *A, const double *x, int rows, int cols, double 
 {
     int r;
     for (r = 0; r < rows; ++r) y[r] = dot(A + (size_t)r * (size_t)cols, x, cols);
-}
-
-/* Complex arithmetic as numpy does it (Smith's division), for the ETDRK4 contour integral. */
-typedef struct { double re, im; } cplx;
-static cplx c_make(double re, double im) { cplx z; z.re = re; z.im = im; return z; }
-static cplx c_add(cplx a, cplx b) { return c_make(a.re + b.re, a.im + b.im); }
-static cplx c_sub(cplx a, cplx b) { return c_make(a.re - b.re, a.im - b.im); }
-static cplx c_mul(cplx a, cplx b) { return c_make(a.re * b.re - a.im * b.im, a.re * b.im + a.im * b.re); }
-static cplx c_scale(double s, cplx a) { return c_mul(c_make(s, 0.0), a); }
-static cplx c_div(cplx a, cplx b)
-{
-    double rat, scl;
-    if (fabs(b.re) >= fabs(b.im)) {
-        rat = b.im / b.re;
-        scl = 1.0 / (b.re + b.im * rat);
-        return c_make((a.re + a.im * rat) * scl, (a.im - a.re * rat) * scl);
-    }
-    rat = b.re / b.im;
-    scl = 1.0 / (b.im + b.re * rat);
-    return c_make((a.re * rat + a.im) * scl, (a.im * rat - a.re) * scl);
-}
-static cplx c_exp(cplx a)
-{
-    double m = exp(a.re);
-    return c_make(m * cos(a.im), m * sin(a.im));
 }
 
 /* ============================================================================================
@@ -337,36 +313,41 @@ static void compute_slot(const vs_model *m, double *work, int index, double t)
     base[4 * J + 1] = sum_q;
 }
 
-/* ETDRK4 coefficients of dy/dtau = L y + N(y) for one diagonal entry L (Kassam & Trefethen:
-   the mean over a circle of radius 1 around d L, as integrate.Stepper._etd_coefficients). */
+/* ETDRK4 coefficients of dy/dtau = L y + N(y) for one diagonal entry L (integrate.etd_weights):
+   E = e^z, E2 = e^(z/2) and d times Q = (e^(z/2) - 1)/z, f1 = (-4 - z + e^z (4 - 3z + z^2))/z^3,
+   f2 = (2 + z + e^z (z - 2))/z^3, f3 = (-4 - 3z - z^2 + e^z (4 - z))/z^3 with z = d L; f1..f3 by
+   their Taylor series (Horner) for |z| <= ETD_SERIES_RADIUS, where the closed forms cancel. The
+   series coefficients are built by the same products as in the numpy code, so every bit agrees. */
 static void etd_entry(double d, double L, double *out)
 {
-    cplx sq = c_make(0.0, 0.0), s1 = sq, s2 = sq, s3 = sq;
-    const cplx one = c_make(1.0, 0.0);
-    int k;
-    for (k = 1; k <= ETD_CONTOUR_POINTS; ++k) {
-        double theta = PI * ((double)k - 0.5) / (double)ETD_CONTOUR_POINTS;
-        cplx r = c_exp(c_make(0.0, theta));
-        cplx lr = c_add(c_make(d * L, 0.0), r);
-        cplx e = c_exp(lr), e2 = c_exp(c_make(lr.re / 2.0, lr.im / 2.0));
-        cplx lr2 = c_mul(lr, lr), lr3 = c_mul(lr, lr2);
-        /* (exp(LR/2) - 1)/LR */
-        sq = c_add(sq, c_div(c_sub(e2, one), lr));
-        /* (-4 - LR + e (4 - 3 LR + LR^2))/LR^3 */
-        s1 = c_add(s1, c_div(c_add(c_sub(c_make(-4.0, 0.0), lr),
-                                   c_mul(e, c_add(c_sub(c_make(4.0, 0.0), c_scale(3.0, lr)), lr2))), lr3));
-        /* (2 + LR + e (-2 + LR))/LR^3 */
-        s2 = c_add(s2, c_div(c_add(c_add(c_make(2.0, 0.0), lr), c_mul(e, c_add(c_make(-2.0, 0.0), lr))), lr3));
-        /* (-4 - 3 LR - LR^2 + e (4 - LR))/LR^3 */
-        s3 = c_add(s3, c_div(c_add(c_sub(c_sub(c_make(-4.0, 0.0), c_scale(3.0, lr)), lr2),
-                                   c_mul(e, c_sub(c_make(4.0, 0.0), lr))), lr3));
-    }
+    double z = d * L, fact = 6.0, a[ETD_SERIES_TERMS], b[ETD_SERIES_TERMS], c[ETD_SERIES_TERMS];
+    double w1, w2, w3;
+    int j;
     out[0] = exp(d * L);
     out[1] = exp(0.5 * d * L);
-    out[2] = d * (sq.re / (double)ETD_CONTOUR_POINTS);
-    out[3] = d * (s1.re / (double)ETD_CONTOUR_POINTS);
-    out[4] = d * (s2.re / (double)ETD_CONTOUR_POINTS);
-    out[5] = d * (s3.re / (double)ETD_CONTOUR_POINTS);
+    out[2] = d * (z == 0.0 ? 0.5 : expm1(0.5 * z) / z);
+    if (fabs(z) <= ETD_SERIES_RADIUS) {
+        for (j = 0; j < ETD_SERIES_TERMS; ++j) {
+            if (j > 0) fact *= (double)(j + 3);
+            a[j] = (double)((j + 1) * (j + 1)) / fact;
+            b[j] = (double)(j + 1) / fact;
+            c[j] = (double)(1 - j) / fact;
+        }
+        w1 = w2 = w3 = 0.0;
+        for (j = ETD_SERIES_TERMS - 1; j >= 0; --j) {
+            w1 = w1 * z + a[j];
+            w2 = w2 * z + b[j];
+            w3 = w3 * z + c[j];
+        }
+    } else {
+        double e = exp(z), z3 = z * z * z;
+        w1 = (-4.0 - z + e * (4.0 - 3.0 * z + z * z)) / z3;
+        w2 = (2.0 + z + e * (-2.0 + z)) / z3;
+        w3 = (-4.0 - 3.0 * z - z * z + e * (4.0 - z)) / z3;
+    }
+    out[3] = d * w1;
+    out[4] = d * w2;
+    out[5] = d * w3;
 }
 
 /* Make the workspace hold the coefficients of step d for this model's coefficients. */

@@ -1,0 +1,413 @@
+"""The compiled kernel against the numpy Stepper: the same step sequence, the same state arrays,
+the same numbers to 1e-13; cross-backend state restore; non-finite states; the backend switch."""
+
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from backends import needs_kernel
+
+from viscostring.core import kernel
+from viscostring.core.excitation import Constant, Function, Harmonic, Held
+from viscostring.core.integrate import (ETD_STIFF_FACTOR, PROGRESS_CHUNKS, NonFiniteStateError, Stepper,
+                                        StepperState, default_max_step, default_method, simulate)
+from viscostring.core.materials import (REGISTRY, HereditaryKernel, Prony, PronyDifferential, make_material,
+                                        three_parameter_relaxation)
+from viscostring.core.model import STRAINS, StringModel
+from viscostring.core.parameters import NondimensionalParameters
+
+pytestmark = needs_kernel
+
+#: The issue's bound on the relative difference of the two backends. Measured over the step-by-step
+#: matrix below: <= 3e-15 for f, f', z, e_ref and the memory, 1.4e-15 for W and s_bar, 2.7e-14 for
+#: the top-mode energy fraction at N = 64 (a ratio of tiny energies); the kernel's matrix products
+#: sum in another order than numpy's BLAS.
+BACKEND_TOL = 1e-13
+#: Fig. 4 material; k3 = 1000 makes the initial layer graded and RK4 stiff-limited on the
+#: differential law, so every branch of the step sequence runs.
+ND = NondimensionalParameters(k1=20.0, k2=0.5, k3=1000.0)
+MODES = (1, 2, 4, 16, 64)
+F0, DF0 = [0.01, 0.003], [0.0, 0.02]
+
+
+def _laws():
+    """Every registered law with each hereditary rule it has, plus two-term Prony laws."""
+    laws = {}
+    for entry in REGISTRY:
+        for scheme in ("linear", "lee-rogers"):
+            mat = entry.build(ND, scheme)
+            if scheme == "lee-rogers" and not isinstance(mat, Prony):
+                continue                            # the rule only matters for integral laws
+            key = f"{entry.name}/{scheme}" if isinstance(mat, Prony) else entry.name
+            laws[key] = (lambda e=entry, s=scheme: e.build(ND, s))
+    for scheme in ("linear", "lee-rogers"):
+        laws[f"prony/{scheme}"] = (lambda s=scheme: Prony(20.0, [0.3, 0.2], [2.0, 400.0], scheme=s))
+    laws["prony-differential"] = lambda: PronyDifferential(20.0, [0.3, 0.2], [2.0, 400.0])
+    return laws
+
+
+LAWS = _laws()
+#: (law, method): every law with its default method; differential laws also with RK4.
+LAW_METHODS = [(law, None) for law in LAWS] + [
+    (law, "rk4") for law, make in LAWS.items() if default_method(StringModel(1, make())) == "etdrk4"]
+
+
+def _excitation(kind):
+    return {"constant": lambda: Constant(0.2, tension=1.1),
+            "harmonic": lambda: Harmonic(b0=0.2, b1=0.05, Omega0=5.0, nu=0.1, Omega_f=7.0),
+            "held": Held}[kind]()
+
+
+def _held_inputs(k, tau):
+    """A co-simulation master's inputs at communication step k (deterministic, changing)."""
+    return (0.2 + 0.05 * math.sin(0.7 * k), 0.3 * math.cos(1.3 * k), 1.0 + 0.1 * math.sin(0.4 * k), tau)
+
+
+class Trajectory:
+    """Everything a stepper holds and reports, stacked over the outputs of a run."""
+
+    def __init__(self):
+        self.rows = {}
+
+    def record(self, st):
+        n = st.model.n_modes
+        parts = {"tau": [st.tau], "n_steps": [st.n_steps], "layer": [st._layer], "f": st.y[:n],
+                 "df": st.y[n:2 * n], "z": st.y[2 * n:2 * n + st.model.n_internal], "D": st.y[2 * n + st.model.n_internal:],
+                 "e_ref": st.e_ref, "history": np.zeros(0) if st.history is None else st.history.ravel(),
+                 "energy": [st.energy()], "mean_stress": [st.mean_stress()],
+                 "top_energy_fraction": [st.top_energy_fraction()]}
+        for key, value in parts.items():
+            self.rows.setdefault(key, []).append(np.array(value, float))
+
+    def arrays(self):
+        return {key: np.array(value) for key, value in self.rows.items()}
+
+
+def relative_gap(a, b):
+    """max |a - b| / max |b| over a whole trajectory (NaN where both are NaN; 0 for equal zeros)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    assert a.shape == b.shape, (a.shape, b.shape)
+    nan = np.isnan(b)
+    assert np.array_equal(np.isnan(a), nan), "NaN in one backend only"
+    a, b = a[~nan], b[~nan]
+    scale = np.abs(b).max() if b.size else 0.0
+    if scale == 0.0:
+        return 0.0 if np.array_equal(a, b) else math.inf
+    return float(np.abs(a - b).max() / scale)
+
+
+def compare(runs, label):
+    c, ref = runs["c"].arrays(), runs["numpy"].arrays()
+    for key in ("tau", "n_steps", "layer"):            # the step sequence itself: identical
+        assert np.array_equal(c[key], ref[key]), f"{label}: {key} differs: {c[key].ravel()[:5]} vs {ref[key].ravel()[:5]}"
+    gaps = {key: relative_gap(c[key], ref[key]) for key in c if key not in ("tau", "n_steps", "layer")}
+    worst = max(gaps, key=gaps.get)
+    assert gaps[worst] <= BACKEND_TOL, f"{label}: {worst} differs by {gaps[worst]:.2e} relative ({gaps})"
+    return gaps
+
+
+def paired_run(law, method, strain, n, excitation, track=False, n_outputs=100, substeps=2.5):
+    """Both backends through the same calls: ~substeps internal steps per output (n_outputs)."""
+    runs, steppers = {}, {}
+    for backend in ("numpy", "c"):
+        model = StringModel(n, LAWS[law](), strain=strain, excitation=_excitation(excitation),
+                            track_dissipation=track)
+        steppers[backend] = Stepper(model, F0[:n], DF0[:n], method=method, backend=backend)
+        runs[backend] = Trajectory()
+        runs[backend].record(steppers[backend])
+    assert steppers["c"].backend == "c" and steppers["numpy"].backend == "numpy"
+    h = substeps * steppers["numpy"].max_step
+    for k in range(n_outputs):
+        for backend, st in steppers.items():
+            if excitation == "held":
+                st.model.excitation.set(*_held_inputs(k, st.tau))
+            st.advance_to((k + 1) * h)
+            runs[backend].record(st)
+    assert steppers["c"].n_steps >= 2 * n_outputs, steppers["c"].n_steps
+    return runs
+
+
+@pytest.mark.parametrize("excitation", ["constant", "harmonic", "held"])
+@pytest.mark.parametrize("n", MODES)
+@pytest.mark.parametrize("strain", STRAINS)
+@pytest.mark.parametrize("law, method", LAW_METHODS)
+def test_kernel_equals_numpy_step_by_step(law, method, strain, n, excitation):
+    """f, f', z, e_ref, the hereditary memory and the diagnostics after every output (hundreds of
+    steps, graded initial layer included) agree to BACKEND_TOL; tau, the step count and the layer
+    step are identical."""
+    compare(paired_run(law, method, strain, n, excitation), f"{law}/{method}/{strain}/N={n}/{excitation}")
+
+
+@pytest.mark.parametrize("n", (2, 16))
+@pytest.mark.parametrize("strain", STRAINS)
+@pytest.mark.parametrize("law, method", LAW_METHODS)
+def test_kernel_equals_numpy_with_the_dissipation_tally(law, method, strain, n):
+    """track_dissipation takes the general (non-affine) right-hand side for every law and adds D."""
+    gaps = compare(paired_run(law, method, strain, n, "harmonic", track=True), f"{law}/{strain}/N={n}/track")
+    assert "D" in gaps
+
+
+@pytest.mark.parametrize("law, method", LAW_METHODS)
+@pytest.mark.parametrize("strain", STRAINS)
+def test_simulate_records_the_same_outputs_in_one_kernel_call(law, method, strain):
+    tau = np.linspace(0.0, 0.5, 51)
+    res = {}
+    for backend in ("numpy", "c"):
+        model = StringModel(8, LAWS[law](), strain=strain, excitation=_excitation("harmonic"), track_dissipation=True)
+        res[backend] = simulate(model, F0, DF0, tau, method=method, energy=True, mean_stress=True, warn=False,
+                                backend=backend)
+    assert res["c"].backend == "c" and res["numpy"].backend == "numpy"
+    assert res["c"].n_steps == res["numpy"].n_steps
+    for name in ("f", "df", "top_energy_fraction", "energy", "dissipated", "mean_stress"):
+        gap = relative_gap(getattr(res["c"], name), getattr(res["numpy"], name))
+        assert gap <= BACKEND_TOL, f"{law}/{strain}: {name} differs by {gap:.2e}"
+
+
+def test_kernel_computes_its_own_basis_to_the_same_accuracy():
+    """The native FMU builds the quadrature matrices in C (no numpy): same results to BACKEND_TOL."""
+    for law, method in LAW_METHODS:
+        model = StringModel(16, LAWS[law](), excitation=_excitation("harmonic"))
+        ref = Stepper(model, F0, DF0, method=method, backend="numpy")
+        st = Stepper(model, F0, DF0, method=method, backend="c")
+        st._kernel = kernel.KernelStepper(model, st.method, st.max_step, basis=False)
+        for t in np.linspace(0.05, 0.5, 10):
+            ref.advance_to(t)
+            st.advance_to(t)
+        gap = relative_gap(st.y, ref.y)
+        assert gap <= BACKEND_TOL, f"{law}: kernel basis gives {gap:.2e}"
+
+
+def test_custom_quadrature_grid():
+    runs = {}
+    for backend in ("numpy", "c"):
+        model = StringModel(6, LAWS["three-parameter/linear"](), excitation=Constant(0.2), quadrature_intervals=40)
+        st = Stepper(model, F0, DF0, backend=backend)
+        st.advance_to(0.3)
+        runs[backend] = st.y
+    assert relative_gap(runs["c"], runs["numpy"]) <= BACKEND_TOL
+
+
+@pytest.mark.parametrize("n", (1, 4, 64))
+@pytest.mark.parametrize("strain", STRAINS)
+@pytest.mark.parametrize("law, method", LAW_METHODS)
+def test_kernel_initial_state_equals_numpy(law, method, strain, n):
+    """vs_state_init (for C callers) gives the numpy Stepper's initial arrays and layer step."""
+    model = StringModel(n, LAWS[law](), strain=strain)
+    st = Stepper(model, F0[:n], DF0[:n], method=method, backend="c")
+    y, e_ref, history, layer = st._kernel.initial_state(st.y[:n], st.y[n:2 * n], 0.0)
+    assert np.array_equal(y, st.y) and layer == st._layer, (y, st.y, layer, st._layer)
+    assert relative_gap(e_ref, st.e_ref) <= BACKEND_TOL
+    assert (history is None) == (st.history is None)
+    if history is not None:
+        assert np.array_equal(history, st.history.ravel())
+
+
+# -- state across backends ------------------------------------------------------------------------
+@pytest.mark.parametrize("strain", STRAINS)
+@pytest.mark.parametrize("law, method", LAW_METHODS)
+def test_state_saved_under_one_backend_continues_under_the_other(law, method, strain):
+    """A state from to_bytes restores bit for bit in either backend; continuing it gives the same
+    result as the saving backend to BACKEND_TOL, and bit for bit in the same backend."""
+    def stepper(backend):
+        model = StringModel(4, LAWS[law](), strain=strain, excitation=Held())
+        return Stepper(model, F0, DF0, method=method, backend=backend)
+
+    def drive(st, k0, k1):
+        h = 2.5 * st.max_step
+        for k in range(k0, k1):
+            st.model.excitation.set(*_held_inputs(k, st.tau))
+            st.advance_to((k + 1) * h)
+
+    for saver, loader in (("numpy", "c"), ("c", "numpy"), ("c", "c")):
+        a = stepper(saver)
+        drive(a, 0, 30)
+        blob = a.get_state().to_bytes()
+        b = stepper(loader)
+        b.set_state(StepperState.from_bytes(blob))
+        assert b.tau == a.tau and np.array_equal(b.y, a.y) and np.array_equal(b.e_ref, a.e_ref)
+        assert b._layer == a._layer and (b.history is None or np.array_equal(b.history, a.history))
+        drive(a, 30, 60)
+        drive(b, 30, 60)
+        assert b.tau == a.tau
+        if saver == loader:
+            assert np.array_equal(b.y, a.y), f"{law}: {saver} -> {loader} not bit-identical"
+        else:
+            gap = relative_gap(b.y, a.y)
+            assert gap <= BACKEND_TOL, f"{law}/{strain}: {saver} -> {loader} continues {gap:.2e} apart"
+
+
+def test_state_replaced_by_set_state_is_rebound():
+    """The kernel writes into the stepper's own arrays; after set_state (new arrays) it must write
+    into the new ones, and a restored state replays bit for bit."""
+    model = StringModel(4, LAWS["three-parameter/linear"](), excitation=Constant(0.2))
+    st = Stepper(model, F0, DF0, backend="c")
+    st.advance_to(0.1)
+    saved = st.get_state()
+    st.advance_to(0.2)
+    first = st.y.copy()
+    st.set_state(saved)
+    assert np.array_equal(st.y, saved.y)
+    st.advance_to(0.2)
+    assert np.array_equal(st.y, first)
+    assert not np.shares_memory(st.y, saved.y), "set_state must copy"
+
+
+# -- non-finite states ------------------------------------------------------------------------------
+def _blowup_model():
+    return StringModel(2, LAWS["three-parameter-differential"](), excitation=Constant(0.2))
+
+
+def test_non_finite_state_is_reported_exactly_as_on_numpy():
+    """RK4 at k3 d = 2.9 (beyond its stability limit 2.78) diverges: both backends stop at the same
+    step with the same message, keeping a finite state. (The two diverging trajectories are not
+    compared: ~4000 unstable steps amplify round-off far beyond BACKEND_TOL; see the next test.)"""
+    outcome = {}
+    for backend in ("numpy", "c"):
+        st = Stepper(_blowup_model(), [0.01], method="rk4", max_step=2.9e-3, backend=backend)
+        with np.errstate(all="ignore"), pytest.raises(NonFiniteStateError) as err:
+            st.advance_to(50.0)
+        assert np.all(np.isfinite(st.y)) and st.tau < 50.0, "the last finite state must be kept"
+        outcome[backend] = (str(err.value), st.tau, st.n_steps)
+    assert outcome["c"] == outcome["numpy"], outcome
+    assert "non-finite at tau=" in outcome["c"][0]
+
+
+def test_non_finite_step_keeps_the_last_finite_state_and_the_run_can_continue():
+    """A co-simulation input that overflows (c^2 = inf) in step 21: the call fails on its first
+    internal step, the state stays the one after step 20 (both backends, to BACKEND_TOL), and
+    after sane inputs the run continues as on numpy."""
+    steppers = {b: Stepper(StringModel(4, LAWS["three-parameter/linear"](), excitation=Held()), F0, DF0, backend=b)
+                for b in ("numpy", "c")}
+    messages = {}
+    for backend, st in steppers.items():
+        h = 2.5 * st.max_step
+        for k in range(20):
+            st.model.excitation.set(*_held_inputs(k, st.tau))
+            st.advance_to((k + 1) * h)
+        before = (st.tau, st.y.copy(), st.e_ref.copy(), st.history.copy(), st.n_steps)
+        st.model.excitation.set(1e200, 0.0, 1.0, st.tau)
+        with np.errstate(all="ignore"), pytest.raises(NonFiniteStateError) as err:
+            st.advance_to(21 * h)
+        messages[backend] = str(err.value)
+        assert st.tau == before[0] and st.n_steps == before[4]
+        for kept, old in zip((st.y, st.e_ref, st.history), before[1:4]):
+            assert np.array_equal(kept, old), "the failed step must leave the state untouched"
+        st.model.excitation.set(*_held_inputs(20, st.tau))
+        st.advance_to(21 * h)
+    assert messages["c"] == messages["numpy"], messages
+    assert relative_gap(steppers["c"].y, steppers["numpy"].y) <= BACKEND_TOL
+
+
+def test_non_finite_state_in_simulate_raises_on_the_kernel():
+    for backend in ("numpy", "c"):
+        with pytest.raises(NonFiniteStateError, match="non-finite at tau="):
+            simulate(_blowup_model(), [0.01], None, np.linspace(0, 50, 11), method="rk4", max_step=2.9e-3,
+                     backend=backend, warn=False)
+
+
+# -- the backend switch -----------------------------------------------------------------------------
+def test_every_registered_law_is_covered_by_the_kernel():
+    """A law added to the registry must get a C implementation (or this test says which)."""
+    for entry in REGISTRY:
+        for scheme in ("linear", "lee-rogers"):
+            model = StringModel(4, entry.build(ND, scheme), excitation=Held())
+            gap = kernel.coverage_gap(model, default_method(model))
+            assert gap is None, f"registered law {entry.name!r} is not covered by the kernel: {gap}"
+
+
+def test_auto_takes_the_kernel_where_it_covers_the_model():
+    covered = StringModel(4, LAWS["three-parameter/linear"](), excitation=Constant(0.2))
+    assert Stepper(covered, F0).backend == "c"
+    assert Stepper(covered, F0, method="adaptive").backend == "numpy"
+    hereditary = StringModel(4, HereditaryKernel(20.0, three_parameter_relaxation(0.5, 10.0)))
+    assert Stepper(hereditary, F0).backend == "numpy"
+    ramp = StringModel(4, LAWS["elastic"](), excitation=Function(lambda t: 0.1 * t, lambda t: 0.1))
+    assert Stepper(ramp, F0).backend == "numpy"
+
+
+@pytest.mark.parametrize("model, method, pattern", [
+    (lambda: StringModel(4, HereditaryKernel(20.0, three_parameter_relaxation(0.5, 10.0))), "rk4",
+     "material HereditaryKernel"),
+    (lambda: StringModel(4, LAWS["elastic"](), excitation=Function(lambda t: 0.1, lambda t: 0.0)), "rk4",
+     "excitation Function is numpy-only"),
+    (lambda: StringModel(4, LAWS["elastic"]()), "adaptive", "method 'adaptive' is numpy-only"),
+])
+def test_backend_c_refuses_what_it_does_not_cover(model, method, pattern):
+    with pytest.raises(ValueError, match=f"backend='c' does not cover this model: {pattern}"):
+        Stepper(model(), F0, method=method, backend="c")
+
+
+def test_bad_backend_is_named():
+    with pytest.raises(ValueError, match="backend must be one of"):
+        Stepper(StringModel(2, LAWS["elastic"]()), F0, backend="fortran")
+
+
+def test_progress_is_reported_in_chunks_with_identical_results():
+    model = StringModel(4, LAWS["three-parameter/linear"](), excitation=Constant(0.2))
+    tau = np.linspace(0.0, 2.0, 501)
+    calls = []
+    with_progress = simulate(model, F0, None, tau, progress=lambda k, n: calls.append((k, n)), warn=False)
+    plain = simulate(model, F0, None, tau, warn=False)
+    assert with_progress.backend == "c"
+    assert calls[-1] == (501, 501) and len(calls) <= PROGRESS_CHUNKS + 1
+    assert all(b[0] > a[0] for a, b in zip(calls, calls[1:])), calls[:5]
+    assert np.array_equal(with_progress.f, plain.f), "chunked kernel runs must equal one call bit for bit"
+
+
+def test_missing_kernel_falls_back_to_numpy_with_one_notice():
+    """The library switched off (as after an install without a C compiler): "auto" runs numpy and
+    says so once per process; backend="c" raises and says why."""
+    code = """
+import numpy as np
+from viscostring import Constant, StringModel, make_material, simulate, NondimensionalParameters
+from viscostring.core.kernel import KernelUnavailableError
+model = StringModel(4, make_material("three-parameter", NondimensionalParameters(20.0)), excitation=Constant(0.2))
+for _ in range(2):
+    res = simulate(model, [0.01], None, np.linspace(0, 0.1, 3), warn=False)
+    print("backend", res.backend)
+try:
+    simulate(model, [0.01], None, [0.1], backend="c")
+except KernelUnavailableError as exc:
+    print("error", exc)
+"""
+    env = dict(os.environ, **{kernel.LIBRARY_ENV: ""})
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.count("backend numpy") == 2, proc.stdout
+    assert "error backend='c' needs the compiled kernel, which is not available: switched off" in proc.stdout
+    notices = [line for line in proc.stderr.splitlines() if "compiled kernel not available" in line]
+    assert len(notices) == 1 and "running on numpy" in notices[0], proc.stderr
+
+
+# -- the default method and step of each law ------------------------------------------------------
+def test_default_method_is_etdrk4_for_differential_laws_only():
+    for law, make in LAWS.items():
+        model = StringModel(4, make())
+        expected = "etdrk4" if isinstance(model.material, PronyDifferential) else "rk4"
+        assert default_method(model) == expected, law
+        assert Stepper(model, F0, backend="numpy").method == expected
+
+
+def test_etdrk4_automatic_step_error_matches_the_integral_law():
+    """Fig. 4 case, tau <= 10, N = 4 and 8: the differential law by ETDRK4 at its automatic step
+    (1 / k3 here) is within 1.2x of the integral law's error at that law's automatic step
+    (measured 2.7e-6 vs 9.4e-6 and 2.9e-6 vs 5.3e-6), and takes half the steps of RK4."""
+    tau = np.linspace(0.0, 10.0, 501)
+    for n in (4, 8):
+        def run(kind, method=None, d=None):
+            model = StringModel(n, make_material(kind, ND), excitation=Constant(0.2))
+            return simulate(model, [0.01], None, tau, method=method, max_step=d, warn=False)
+        integral_model = StringModel(n, make_material("three-parameter", ND))
+        ref = run("three-parameter-differential", "rk4", default_max_step(integral_model) / 16).f
+        scale = np.abs(ref).max()
+        etd, integral = run("three-parameter-differential"), run("three-parameter")
+        rk4 = run("three-parameter-differential", "rk4")
+        e_etd = np.abs(etd.f - ref).max() / scale
+        e_int = np.abs(integral.f - ref).max() / scale
+        assert e_etd <= 1.2 * e_int, f"N={n}: ETDRK4 error {e_etd:.2e} vs integral law {e_int:.2e}"
+        assert etd.n_steps < 0.55 * rk4.n_steps, (etd.n_steps, rk4.n_steps)
+        model = StringModel(n, make_material("three-parameter-differential", ND))
+        assert default_max_step(model) == pytest.approx(min(default_max_step(integral_model), ETD_STIFF_FACTOR / ND.k3))
