@@ -16,7 +16,8 @@ __version__ = "0.1.0"
 
 from .core.excitation import Constant, Excitation, Function, Harmonic, Held
 from .core.integrate import (ConvergenceWarning, NonFiniteStateError, SimulationResult, Stepper,
-                             StepperState, default_max_step, simulate)
+                             StepperState, default_max_step, default_method, simulate)
+from .core.kernel import KernelUnavailableError
 from .core.materials import (MATERIALS, Elastic, HereditaryKernel, Material, Prony,
                              PronyDifferential, ThreeParameter, ThreeParameterDifferential,
                              make_material)
@@ -34,5 +35,6 @@ __all__ = [
     "PronyDifferential", "ThreeParameterDifferential", "HereditaryKernel",
     # model and time integration
     "STRAINS", "StringModel", "linear_frequencies", "Stepper", "StepperState", "simulate",
-    "SimulationResult", "default_max_step", "ConvergenceWarning", "NonFiniteStateError",
+    "SimulationResult", "default_max_step", "default_method", "ConvergenceWarning", "NonFiniteStateError",
+    "KernelUnavailableError",
 ]
