@@ -24,3 +24,15 @@ def peak_memory(fn):
         return tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
+
+
+def best_times_interleaved(fns, rounds=3):
+    """Smallest wall time of each of ``fns`` over ``rounds`` rounds that call them in turn (the
+    load of the shared machine then affects all alike), and the last return values."""
+    best, out = [float("inf")] * len(fns), [None] * len(fns)
+    for _ in range(rounds):
+        for i, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            out[i] = fn()
+            best[i] = min(best[i], time.perf_counter() - t0)
+    return best, out

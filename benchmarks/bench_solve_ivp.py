@@ -1,5 +1,5 @@
 """This solver against a plain scipy solve_ivp implementation of the same equations at equal
-accuracy (issue: solver core, benchmark 3).
+accuracy (issue: solver core, benchmark 3), on the numpy backend and on the compiled kernel.
 
 Fig. 4 case (k1 = 20, k2 = 0.5, k3 = 1000, c = 0.2, f1(0) = 0.01), N = 4, tau in [0, 10],
 accuracy target: max |f_n(tau) - f_ref| <= 1e-6 over n = 1..4 and 201 output times. The reference
@@ -9,7 +9,7 @@ which is exact for its kernel; the integral law converges to it as d -> 0).
 Baseline: the textbook implementation, an ODE right-hand side with the internal variable z at
 the quadrature nodes (z' = k3 (e - z)), handed to solve_ivp; each method at the loosest rtol
 (atol = 1e-2 rtol) that meets the target. This solver: each scheme at the largest step that meets
-it. Reported: best-of-3 wall time and the ratio baseline / this solver.
+it, on each backend. Reported: best-of-3 wall time and the ratio baseline / this solver.
 
 Run:  python benchmarks/bench_solve_ivp.py
 """
@@ -58,48 +58,67 @@ def baseline(method, rtol):
     return sol.y[:N].T
 
 
-def ours(kind, scheme, method, d):
+def ours(kind, scheme, method, d, backend="numpy"):
     model = StringModel(N, make_material(kind, NondimensionalParameters(K1, K2, K3), scheme=scheme),
                         excitation=Constant(C))
-    return simulate(model, [0.01], None, TAU, max_step=d, method=method, warn=False).f
+    return simulate(model, [0.01], None, TAU, max_step=d, method=method, warn=False, backend=backend).f
 
 
-def cheapest(candidates, ref):
+def cheapest(candidates, ref, repeats=3):
     """First candidate (ordered cheapest first) meeting the target: (label, time, error)."""
     for label, fn in candidates:
         err = np.abs(fn() - ref).max()
         if err <= TARGET:
-            wall, _ = best_time(fn, 3)
+            wall, _ = best_time(fn, repeats)
             return label, wall, err
     return None
 
 
-def main():
-    print("reference: DOP853 rtol=1e-13 ...", flush=True)
-    ref = baseline("DOP853", 1e-13)
-    rtols = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)
-    steps = (0.04, 0.02, 0.01, 0.007, 0.005, 0.0035, 0.0025, 0.0015, 0.001, 5e-4, 2.5e-4)
-    rows = []
-    for method in ("RK45", "DOP853", "LSODA", "BDF"):
-        rows.append(("solve_ivp " + method, cheapest(
-            [(f"rtol={r:g}", lambda r=r, m=method: baseline(m, r)) for r in rtols], ref)))
-    for label, kind, scheme, method in (
-            ("viscostring integral, linear scheme, RK4", "three-parameter", "linear", "rk4"),
-            ("viscostring integral, Lee-Rogers, RK4", "three-parameter", "lee-rogers", "rk4"),
-            ("viscostring differential, ETDRK4", "three-parameter-differential", "lee-rogers", "etdrk4")):
-        rows.append((label, cheapest(
-            [(f"d={d:g}", lambda d=d, k=kind, s=scheme, m=method: ours(k, s, m, d)) for d in steps], ref)))
-    print(f"\n{'solver':44s} {'setting':>12s} {'error':>10s} {'wall [s]':>10s}")
+RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)
+STEPS = (0.04, 0.02, 0.01, 0.007, 0.005, 0.0035, 0.0025, 0.0015, 0.001, 5e-4, 2.5e-4)
+SCHEMES = (("integral, linear scheme, RK4", "three-parameter", "linear", "rk4"),
+           ("integral, Lee-Rogers, RK4", "three-parameter", "lee-rogers", "rk4"),
+           ("differential, ETDRK4", "three-parameter-differential", "lee-rogers", "etdrk4"))
+
+
+def solve_ivp_rows(ref, methods=("RK45", "DOP853", "LSODA", "BDF")):
+    """[(name, (setting, wall, error) or None)] of each solve_ivp method at the target."""
+    return [("solve_ivp " + m, cheapest([(f"rtol={r:g}", lambda r=r, m=m: baseline(m, r)) for r in RTOLS], ref))
+            for m in methods]
+
+
+def viscostring_rows(ref, backend, repeats=3):
+    """[(name, (setting, wall, error) or None)] of each of this solver's schemes at the target."""
+    return [(f"viscostring {backend} {label}", cheapest(
+        [(f"d={d:g}", lambda d=d, k=kind, s=scheme, m=method: ours(k, s, m, d, backend)) for d in STEPS], ref,
+        repeats)) for label, kind, scheme, method in SCHEMES]
+
+
+def print_rows(rows):
+    print(f"\n{'solver':50s} {'setting':>12s} {'error':>10s} {'wall [s]':>10s}")
     for name, res in rows:
         if res is None:
-            print(f"{name:44s} {'-':>12s} {'not met':>10s}")
+            print(f"{name:50s} {'-':>12s} {'not met':>10s}")
         else:
-            print(f"{name:44s} {res[0]:>12s} {res[2]:10.2e} {res[1]:10.3f}")
-    ours_best = min(r[1][1] for r in rows if r[0].startswith("viscostring") and r[1])
+            print(f"{name:50s} {res[0]:>12s} {res[2]:10.2e} {res[1]:10.4f}")
+
+
+def main():
+    from viscostring.core import kernel
+    print("reference: DOP853 rtol=1e-13 ...", flush=True)
+    ref = baseline("DOP853", 1e-13)
+    rows = solve_ivp_rows(ref) + viscostring_rows(ref, "numpy")
+    if kernel.available():
+        rows += viscostring_rows(ref, "c", repeats=7)
+    print_rows(rows)
     print()
-    for name, res in rows:
-        if name.startswith("solve_ivp") and res:
-            print(f"{name:20s} / fastest viscostring: {res[1] / ours_best:6.1f}x")
+    for backend in ("numpy", "c"):
+        ours_rows = [r[1][1] for r in rows if r[0].startswith(f"viscostring {backend}") and r[1]]
+        if not ours_rows:
+            continue
+        for name, res in rows:
+            if name.startswith("solve_ivp") and res:
+                print(f"{name:20s} / fastest viscostring ({backend}): {res[1] / min(ours_rows):7.1f}x")
 
 
 if __name__ == "__main__":

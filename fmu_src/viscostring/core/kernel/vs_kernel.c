@@ -56,11 +56,23 @@ static double dot(const double *a, const double *b, int n)
     return s;
 }
 
-/* y = A x for A (rows x cols) row-major */
-static void matvec(const double *A, const double *x, int rows, int cols, double *y)
+/* y = A x for A (rows x cols) given as its transpose AT (cols x rows, row-major): y accumulates
+   a_c x_c column by column, in the order of the row dot product, as vectorisable axpy loops over
+   blocks of four columns (the left-to-right sum keeps that order, so the bits do not change). */
+static void matvec_transposed(const double *AT, const double *x, size_t rows, size_t cols, double *y)
 {
-    int r;
-    for (r = 0; r < rows; ++r) y[r] = dot(A + (size_t)r * (size_t)cols, x, cols);
+    size_t r, c = 0;
+    for (r = 0; r < rows; ++r) y[r] = 0.0;
+    for (; c + 4 <= cols; c += 4) {
+        const double *a0 = AT + c * rows, *a1 = a0 + rows, *a2 = a1 + rows, *a3 = a2 + rows;
+        double x0 = x[c], x1 = x[c + 1], x2 = x[c + 2], x3 = x[c + 3];
+        for (r = 0; r < rows; ++r) y[r] = y[r] + a0[r] * x0 + a1[r] * x1 + a2[r] * x2 + a3[r] * x3;
+    }
+    for (; c < cols; ++c) {
+        const double *col = AT + c * rows;
+        double xc = x[c];
+        for (r = 0; r < rows; ++r) y[r] += col[r] * xc;
+    }
 }
 
 /* ============================================================================================
@@ -77,7 +89,10 @@ struct vs_model {
     size_t history_size;       /* hereditary memory (J * P for the integral law) */
     size_t work_doubles;
     double k1, k1sq, g_inf, max_step, lam_max;
-    /* byte offsets from the model's address of its arrays (the block is relocatable) */
+    /* byte offsets from the model's address of its arrays (the block is relocatable); the slope
+       gyroscopic, slope and projection matrices are stored transposed (GT: N x N, CT: N x P,
+       PmT: P x N) so that their products run as vectorisable axpy loops, summing in the order
+       of a row dot product */
     size_t off_K, off_G, off_C, off_Pm, off_w, off_g, off_lam, off_cg, off_glam, off_L;
     /* workspace layout (offsets in doubles) */
     size_t w_cache, w_slots, w_etd, w_vec, w_enew, w_vx, w_e, w_s, w_u, w_h, w_beta, w_v, w_gv,
@@ -189,20 +204,18 @@ static size_t layout(const vs_model_spec *s, struct vs_model *m)
    projection -2 w_j n pi cos(n pi x_j) (basis.SineBasis). */
 static void compute_basis(struct vs_model *m)
 {
-    double *C = MARR_MUT(m, off_C), *Pm = MARR_MUT(m, off_Pm), *w = MARR_MUT(m, off_w);
-    int j, n, P = m->P, N = m->N;
+    double *CT = MARR_MUT(m, off_C), *PmT = MARR_MUT(m, off_Pm), *w = MARR_MUT(m, off_w);
+    size_t j, n, P = (size_t)m->P, N = (size_t)m->N;
     double step = 1.0 / (double)m->M;
     for (j = 0; j < P; ++j) {
         double x = j == P - 1 ? 1.0 : (double)j * step;
         w[j] = (j == 0 || j == P - 1) ? 0.5 / (double)m->M : 1.0 / (double)m->M;
         for (n = 0; n < N; ++n) {
             double k = (double)(n + 1) * PI;
-            C[(size_t)j * (size_t)N + (size_t)n] = cos(x * k) * k;
+            CT[n * P + j] = cos(x * k) * k;
+            PmT[j * N + n] = -2.0 * (CT[n * P + j] * w[j]);
         }
     }
-    for (n = 0; n < N; ++n)
-        for (j = 0; j < P; ++j)
-            Pm[(size_t)n * (size_t)P + (size_t)j] = -2.0 * (C[(size_t)j * (size_t)N + (size_t)n] * w[j]);
 }
 
 static void build_model(const vs_model_spec *s, struct vs_model *m)
@@ -228,13 +241,18 @@ static void build_model(const vs_model_spec *s, struct vs_model *m)
     for (i = 0; i < N; ++i)
         for (j = 0; j < N; ++j) {
             double mm = (double)(i + 1), nn = (double)(j + 1);
-            G[(size_t)i * (size_t)N + (size_t)j] = ((i + j) % 2 == 1) ? 4.0 * mm * nn / (mm * mm - nn * nn) : 0.0;
+            G[(size_t)j * (size_t)N + (size_t)i] = ((i + j) % 2 == 1) ? 4.0 * mm * nn / (mm * mm - nn * nn) : 0.0;
         }
     if (m->strain == VS_STRAIN_LOCAL) {
         if (s->slope_matrix != NULL) {
-            memcpy(MARR_MUT(m, off_C), s->slope_matrix, (size_t)m->P * (size_t)N * sizeof(double));
-            memcpy(MARR_MUT(m, off_Pm), s->projection_matrix, (size_t)m->P * (size_t)N * sizeof(double));
-            memcpy(MARR_MUT(m, off_w), s->weights, (size_t)m->P * sizeof(double));
+            double *CT = MARR_MUT(m, off_C), *PmT = MARR_MUT(m, off_Pm);
+            size_t P = (size_t)m->P, nN = (size_t)N, p, n;
+            for (p = 0; p < P; ++p)
+                for (n = 0; n < nN; ++n) {
+                    CT[n * P + p] = s->slope_matrix[p * nN + n];
+                    PmT[p * nN + n] = s->projection_matrix[n * P + p];
+                }
+            memcpy(MARR_MUT(m, off_w), s->weights, P * sizeof(double));
         } else {
             compute_basis(m);
         }
@@ -594,7 +612,7 @@ static void strain_of(const vs_model *m, const double *f, double *e, double *vx)
 {
     int p;
     if (m->strain == VS_STRAIN_LOCAL) {
-        matvec(MARR(m, off_C), f, m->P, m->N, vx);
+        matvec_transposed(MARR(m, off_C), f, (size_t)m->P, (size_t)m->N, vx);
         for (p = 0; p < m->P; ++p) e[p] = 0.5 * vx[p] * vx[p];
     } else {
         const double *K = MARR(m, off_K);
@@ -614,17 +632,13 @@ static double integrate_points(const vs_model *m, const double *values)
 static void modal_acceleration(const vs_model *m, const stage *st, const double *f, const double *g,
                                const double *q, double *work, double *acc)
 {
-    const double *G = MARR(m, off_G), *K = MARR(m, off_K);
-    double *v = work + m->w_v;
+    const double *K = MARR(m, off_K);
+    double *v = work + m->w_v, *gv = work + m->w_gv;
     double two_c = 2.0 * st->c, coef = st->T - st->c * st->c;
     int N = m->N, i, j;
     for (j = 0; j < N; ++j) v[j] = two_c * g[j] + st->dc * f[j];
-    for (i = 0; i < N; ++i) {
-        const double *Gi = G + (size_t)i * (size_t)N;
-        double gv = 0.0;
-        for (j = (i + 1) % 2; j < N; j += 2) gv += Gi[j] * v[j];   /* G_ij = 0 when i + j is even */
-        acc[i] = q[i] - gv - (coef * K[i]) * f[i];
-    }
+    matvec_transposed(MARR(m, off_G), v, (size_t)N, (size_t)N, gv);   /* G is stored transposed */
+    for (i = 0; i < N; ++i) acc[i] = q[i] - gv[i] - (coef * K[i]) * f[i];
 }
 
 /* dy/dtau (model.StringModel.rhs) */
@@ -638,9 +652,9 @@ static void rhs(const vs_model *m, const stage *st, const double *y, double *out
     if (st->affine) {                               /* s = alpha e + beta */
         if (m->strain == VS_STRAIN_LOCAL) {
             double half_alpha = 0.5 * st->alpha;
-            matvec(MARR(m, off_C), f, P, N, vx);
+            matvec_transposed(MARR(m, off_C), f, (size_t)P, (size_t)N, vx);
             for (p = 0; p < P; ++p) u[p] = vx[p] * (half_alpha * (vx[p] * vx[p]) + st->beta[p]);
-            matvec(MARR(m, off_Pm), u, N, P, q);
+            matvec_transposed(MARR(m, off_Pm), u, (size_t)N, (size_t)P, q);
         } else {
             double kff = 0.0, s;
             for (n = 0; n < N; ++n) kff += K[n] * (f[n] * f[n]);
@@ -658,7 +672,7 @@ static void rhs(const vs_model *m, const stage *st, const double *y, double *out
         law->stress(m, e, z, st, s, work + m->w_h, &q_eff);
         if (m->strain == VS_STRAIN_LOCAL) {
             for (p = 0; p < P; ++p) u[p] = s[p] * vx[p];
-            matvec(MARR(m, off_Pm), u, N, P, q);
+            matvec_transposed(MARR(m, off_Pm), u, (size_t)N, (size_t)P, q);
         } else {
             for (n = 0; n < N; ++n) q[n] = -s[0] * K[n] * f[n];
         }
@@ -1068,10 +1082,11 @@ int vs_state_init(const vs_model *model, const double *f0, const double *df0, do
     for (k = 0; k < model->history_size; ++k) state->history[k] = 0.0;
     /* strain at tau0 (strain_of without V_x scratch: there is no workspace here) */
     if (model->strain == VS_STRAIN_LOCAL) {
-        const double *C = MARR(model, off_C);
-        int p;
-        for (p = 0; p < model->P; ++p) {
-            double v = dot(C + (size_t)p * (size_t)model->N, state->y, model->N);
+        const double *CT = MARR(model, off_C);
+        size_t p, P = (size_t)model->P, c;
+        for (p = 0; p < P; ++p) {
+            double v = 0.0;
+            for (c = 0; c < (size_t)model->N; ++c) v += CT[c * P + p] * state->y[c];
             state->e_ref[p] = 0.5 * v * v;
         }
     } else {
