@@ -16,6 +16,8 @@ MAX_MODES = 256
 
 def check_finite(name: str, value) -> float:
     """Return ``value`` as float, or raise ValueError naming ``name`` if it is not a finite real."""
+    if type(value) is float and math.isfinite(value):    # fast path (per-step calls of the FMU)
+        return value
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ValueError(f"{name} must be a finite real number, got {value!r}")
     value = float(value)
