@@ -455,32 +455,31 @@ static void prony_stress_from(const vs_model *m, const double *e, const double *
     }
 }
 
+/* sum_i w_i (e - q_i)^2 at one strain point; q_i = q[i * P] */
+static double weighted_squares(const double *w, size_t J, double e, const double *q, size_t P)
+{
+    double d0 = e - q[0], sum = w[0] * (d0 * d0);
+    size_t i;
+    for (i = 1; i < J; ++i) {
+        double di = e - q[i * P];
+        sum += w[i] * (di * di);
+    }
+    return sum;
+}
+
 static void prony_stored(const vs_model *m, const double *e, const double *q, double *out)
 {
-    size_t P = (size_t)m->P, J = (size_t)m->J, i, p;
+    size_t P = (size_t)m->P, J = (size_t)m->J, p;
     const double *g = MARR(m, off_g);
-    for (p = 0; p < P; ++p) {
-        double d0 = e[p] - q[p], sum = g[0] * (d0 * d0);
-        for (i = 1; i < J; ++i) {
-            double di = e[p] - q[i * P + p];
-            sum += g[i] * (di * di);
-        }
-        out[p] = 0.5 * m->k1sq * (m->g_inf * (e[p] * e[p]) + sum);
-    }
+    for (p = 0; p < P; ++p)
+        out[p] = 0.5 * m->k1sq * (m->g_inf * (e[p] * e[p]) + weighted_squares(g, J, e[p], q + p, P));
 }
 
 static void prony_dissipation(const vs_model *m, const double *e, const double *q, double *out)
 {
-    size_t P = (size_t)m->P, J = (size_t)m->J, i, p;
+    size_t P = (size_t)m->P, J = (size_t)m->J, p;
     const double *glam = MARR(m, off_glam);
-    for (p = 0; p < P; ++p) {
-        double d0 = e[p] - q[p], sum = glam[0] * (d0 * d0);
-        for (i = 1; i < J; ++i) {
-            double di = e[p] - q[i * P + p];
-            sum += glam[i] * (di * di);
-        }
-        out[p] = m->k1sq * sum;
-    }
+    for (p = 0; p < P; ++p) out[p] = m->k1sq * weighted_squares(glam, J, e[p], q + p, P);
 }
 
 static void no_rate(const vs_model *m, const double *e, const double *z, double *zdot)
@@ -1061,6 +1060,18 @@ static void clear_report(vs_report *report)
     report->tau_fail = NAN;
 }
 
+/* The checks of every call on a state: model, state arrays, inputs, workspace; clears the report. */
+static int check_call(const vs_model *m, const vs_state *state, const vs_inputs *in, const void *work,
+                      size_t work_bytes, vs_report *report)
+{
+    int status = check_model(m);
+    if (status != VS_OK) return status;
+    if (report != NULL) clear_report(report);
+    if ((status = check_state(m, state)) != VS_OK) return status;
+    if ((status = check_inputs(in)) != VS_OK) return status;
+    return check_work(m, work, work_bytes);
+}
+
 int vs_state_init(const vs_model *model, const double *f0, const double *df0, double tau0, vs_state *state)
 {
     int status = check_model(model), n;
@@ -1103,13 +1114,9 @@ int vs_state_init(const vs_model *model, const double *f0, const double *df0, do
 int vs_advance(const vs_model *model, vs_state *state, const vs_inputs *inputs, double tau_target,
                void *work, size_t work_bytes, vs_report *report)
 {
-    int status = check_model(model);
-    if (status != VS_OK) return status;
+    int status;
     if (report == NULL) return VS_ERR_NULL;
-    clear_report(report);
-    if ((status = check_state(model, state)) != VS_OK) return status;
-    if ((status = check_inputs(inputs)) != VS_OK) return status;
-    if ((status = check_work(model, work, work_bytes)) != VS_OK) return status;
+    if ((status = check_call(model, state, inputs, work, work_bytes, report)) != VS_OK) return status;
     if (!is_finite(tau_target)) return VS_ERR_ARGUMENT;
     return advance_impl(model, state, inputs, tau_target, (double *)work, report);
 }
@@ -1129,13 +1136,9 @@ int vs_run(const vs_model *model, vs_state *state, const vs_inputs *inputs, cons
            const vs_record *record, void *work, size_t work_bytes, vs_report *report)
 {
     size_t k;
-    int status = check_model(model);
-    if (status != VS_OK) return status;
+    int status;
     if (report == NULL) return VS_ERR_NULL;
-    clear_report(report);
-    if ((status = check_state(model, state)) != VS_OK) return status;
-    if ((status = check_inputs(inputs)) != VS_OK) return status;
-    if ((status = check_work(model, work, work_bytes)) != VS_OK) return status;
+    if ((status = check_call(model, state, inputs, work, work_bytes, report)) != VS_OK) return status;
     if (record == NULL || (tau_out == NULL && n_out > 0)) return VS_ERR_NULL;
     for (k = 0; k < n_out; ++k) {
         if (!is_finite(tau_out[k])) return VS_ERR_ARGUMENT;
@@ -1153,11 +1156,8 @@ int vs_run(const vs_model *model, vs_state *state, const vs_inputs *inputs, cons
 int vs_diagnose(const vs_model *model, const vs_state *state, const vs_inputs *inputs, unsigned which,
                 void *work, size_t work_bytes, double *out)
 {
-    int status = check_model(model), j;
-    if (status != VS_OK) return status;
-    if ((status = check_state(model, state)) != VS_OK) return status;
-    if ((status = check_inputs(inputs)) != VS_OK) return status;
-    if ((status = check_work(model, work, work_bytes)) != VS_OK) return status;
+    int status, j;
+    if ((status = check_call(model, state, inputs, work, work_bytes, NULL)) != VS_OK) return status;
     if (out == NULL) return VS_ERR_NULL;
     if (which >= (1u << VS_DIAG_COUNT)) return VS_ERR_ARGUMENT;
     for (j = 0; j < VS_DIAG_COUNT; ++j)
