@@ -411,3 +411,30 @@ def test_etdrk4_automatic_step_error_matches_the_integral_law():
         assert etd.n_steps < 0.55 * rk4.n_steps, (etd.n_steps, rk4.n_steps)
         model = StringModel(n, make_material("three-parameter-differential", ND))
         assert default_max_step(model) == pytest.approx(min(default_max_step(integral_model), ETD_STIFF_FACTOR / ND.k3))
+
+
+def test_inputs_outside_the_validated_ranges_are_refused_by_the_kernel():
+    """Held.set validates; an attribute written directly past it reaches the kernel, which
+    checks every call's inputs and refuses instead of stepping."""
+    st = Stepper(StringModel(4, LAWS["elastic"](), excitation=Held()), F0, backend="c")
+    st.model.excitation.tension = -1.0
+    with pytest.raises(ValueError, match="the compiled kernel rejected the inputs or state: VS_ERR_ARGUMENT"):
+        st.advance_to(0.1)
+    assert st.tau == 0.0 and st.n_steps == 0
+
+
+def test_a_new_excitation_object_on_the_model_is_followed():
+    """The kernel reads the model's excitation at every call (numpy does at every stage)."""
+    runs = {}
+    for backend in ("numpy", "c"):
+        model = StringModel(4, LAWS["three-parameter/linear"](), excitation=Constant(0.2))
+        st = Stepper(model, F0, backend=backend)
+        st.advance_to(0.1)
+        model.excitation = Harmonic(b0=0.3, b1=0.1, Omega0=4.0)
+        st.advance_to(0.2)
+        runs[backend] = st.y.copy()
+        model.excitation = Function(lambda t: 0.1, lambda t: 0.0)
+        if backend == "c":
+            with pytest.raises(ValueError, match="does not cover this model any more: excitation Function"):
+                st.advance_to(0.3)
+    assert relative_gap(runs["c"], runs["numpy"]) <= BACKEND_TOL

@@ -293,7 +293,7 @@ class KernelStepper:
         self._state_address = ctypes.addressof(self._state)
         self._inputs_address = ctypes.addressof(self._inputs)
         self._report_address = ctypes.addressof(self._report)
-        self._model_ref, self._excitation = model, model.excitation
+        self._model_ref, self._excitation, self._method = model, model.excitation, method
         self._fill_inputs = _inputs_filler(model.excitation, self._inputs)
         self._advance = lib.vs_advance
         self._run = lib.vs_run
@@ -327,7 +327,7 @@ class KernelStepper:
 
     def _sync_in(self, st) -> None:
         if self._model_ref.excitation is not self._excitation:     # the model got a new excitation
-            gap = coverage_gap(self._model_ref, "rk4")
+            gap = coverage_gap(self._model_ref, self._method)
             if gap is not None:
                 raise ValueError(f"the compiled kernel does not cover this model any more: {gap}")
             self._excitation = self._model_ref.excitation

@@ -401,7 +401,8 @@ static void ensure_coefficients(const vs_model *m, double *work, double d)
  *   stress:     s (P) from e, the internal variables z, the frozen memory and the offset weights;
  *               q_eff receives the internal variable the energy densities use (z or the
  *               stage-updated history h), or NULL
- *   rate:       dz/dtau of the internal variables (or nothing)
+ *   rate:       dz/dtau of the internal variables (or nothing); gets the stage, so a law whose
+ *               internal fields are advected along the span can use the transport speed
  *   commit:     hereditary memory after a completed step
  *   stored / dissipation: energy densities (P) for strain e and internal variable q
  * ============================================================================================ */
@@ -420,7 +421,7 @@ typedef struct {
                   double *alpha, double *beta);
     void (*stress)(const vs_model *m, const double *e, const double *z, const stage *st, double *s,
                    double *h_scratch, const double **q_eff);
-    void (*rate)(const vs_model *m, const double *e, const double *z, double *zdot);
+    void (*rate)(const vs_model *m, const stage *st, const double *e, const double *z, double *zdot);
     void (*commit)(const vs_model *m, double *history, const double *e_ref, const double *e_new, const slot *w);
     void (*stored)(const vs_model *m, const double *e, const double *q, double *out);
     void (*dissipation)(const vs_model *m, const double *e, const double *q, double *out);
@@ -482,9 +483,9 @@ static void prony_dissipation(const vs_model *m, const double *e, const double *
     for (p = 0; p < P; ++p) out[p] = m->k1sq * weighted_squares(glam, J, e[p], q + p, P);
 }
 
-static void no_rate(const vs_model *m, const double *e, const double *z, double *zdot)
+static void no_rate(const vs_model *m, const stage *st, const double *e, const double *z, double *zdot)
 {
-    (void)m; (void)e; (void)z; (void)zdot;
+    (void)m; (void)st; (void)e; (void)z; (void)zdot;
 }
 
 static void no_commit(const vs_model *m, double *history, const double *e_ref, const double *e_new, const slot *w)
@@ -571,10 +572,11 @@ static void differential_stress(const vs_model *m, const double *e, const double
     *q_eff = z;
 }
 
-static void differential_rate(const vs_model *m, const double *e, const double *z, double *zdot)
+static void differential_rate(const vs_model *m, const stage *st, const double *e, const double *z, double *zdot)
 {
     size_t P = (size_t)m->P, J = (size_t)m->J, i, p;
     const double *lam = MARR(m, off_lam);
+    (void)st;
     for (i = 0; i < J; ++i)
         for (p = 0; p < P; ++p) zdot[i * P + p] = lam[i] * (e[p] - z[i * P + p]);
 }
@@ -676,7 +678,7 @@ static void rhs(const vs_model *m, const stage *st, const double *y, double *out
             for (n = 0; n < N; ++n) q[n] = -s[0] * K[n] * f[n];
         }
         modal_acceleration(m, st, f, g, q, work, out + N);
-        if (m->n_internal) law->rate(m, e, z, out + 2 * N);
+        if (m->n_internal) law->rate(m, st, e, z, out + 2 * N);
         if (m->track) {
             double *diss = work + m->w_diss;
             law->dissipation(m, e, q_eff, diss);
