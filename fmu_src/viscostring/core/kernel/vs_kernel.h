@@ -9,7 +9,12 @@
  *
  * state y = [f (N), f' (N), z (n_terms * P, differential law), D (1, if tracked)], the
  * hereditary memory h (n_terms * P, integral law) and the strain at the last step e_ref (P),
- * with P = 2N + 2 quadrature nodes (local strain) or P = 1 (span-averaged strain).
+ * with P = M + 1 quadrature nodes (local strain; M = 2N + 1 intervals by default) or P = 1
+ * (span-averaged strain).
+ *
+ * Extension points: a constitutive law is one block of functions behind the law table in
+ * vs_kernel.c (stage stress, affine form, internal-variable rate, commit of the memory, energy
+ * densities) plus a VS_LAW_* code; a diagnostic is one function plus a VS_DIAG_* index.
  *
  * Three kinds of data, kept apart:
  *   vs_model  constant description: mode count, quadrature grid and matrices, material
