@@ -1,1 +1,1 @@
-"""The physics and its solvers: parameters, sine basis, excitation, constitutive laws, the Galerkin model and its time steppers (numpy + scipy; no FMI, files or plots)."""
+"""The physics and its solvers: parameters, sine basis, excitation, constitutive laws, the Galerkin model and its time steppers (numpy + scipy, with an optional compiled C step kernel in ``kernel/``; no FMI, files or plots)."""
