@@ -438,3 +438,34 @@ def test_a_new_excitation_object_on_the_model_is_followed():
             with pytest.raises(ValueError, match="does not cover this model any more: excitation Function"):
                 st.advance_to(0.3)
     assert relative_gap(runs["c"], runs["numpy"]) <= BACKEND_TOL
+
+
+def test_steppers_in_parallel_threads_equal_their_serial_runs():
+    """The kernel keeps no global state and ctypes releases the GIL during a call: two steppers
+    (different laws and sizes) advanced in two threads at once give their serial results bit for bit."""
+    import threading
+
+    def make(law, n):
+        return Stepper(StringModel(n, LAWS[law](), excitation=Harmonic(b0=0.2, b1=0.05, Omega0=5.0)), F0, DF0,
+                       backend="c")
+
+    cases = [("three-parameter/linear", 16), ("three-parameter-differential", 8)]
+    targets = np.linspace(0.05, 2.0, 40)
+    serial = []
+    for law, n in cases:
+        st = make(law, n)
+        for t in targets:
+            st.advance_to(t)
+        serial.append(st.y.copy())
+    steppers = [make(law, n) for law, n in cases]
+
+    def drive(st):
+        for t in targets:
+            st.advance_to(t)
+    threads = [threading.Thread(target=drive, args=(st,)) for st in steppers]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    for st, ref in zip(steppers, serial):
+        assert np.array_equal(st.y, ref)
