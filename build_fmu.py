@@ -3,12 +3,15 @@
     python build_fmu.py                     # models/ViscoelasticString.fmu with 4 modes
     python build_fmu.py --modes 16 --output /tmp/String16.fmu
     python build_fmu.py --model BeltDrive --output /tmp/BeltDrive.fmu
+    python build_fmu.py --backend native    # native C FMUs (no Python at run time) in models/native/
 
 Building all models (the default) also writes models/belt_drive.ssp, the belt-drive system
 (BeltDrive + two ViscoelasticString spans) as an SSP archive (viscostring.studies.belt).
 
 Each FMU is a pythonfmu slave script in fmu_src/ plus its variable table; the generic machinery
-(vendoring the package, configuration, documentation, checks) is viscostring.fmi.build.
+(vendoring the package, configuration, documentation, checks) is viscostring.fmi.build. The
+native backend (``--backend native``: the C FMI layer and a model.c per model, compiled with
+fmpy's CMake project) is viscostring.fmi.native.build; so far it builds the BeltDrive.
 Exit code 0 on success, 1 if a build or its checks failed, 2 on bad arguments.
 """
 
@@ -72,6 +75,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--modes", type=int, default=DEFAULT_MODES,
                    help=f"number of sine modes N of the string (default {DEFAULT_MODES}); the "
                         f"FMU then has outputs f[1]..f[N]")
+    p.add_argument("--backend", choices=("pythonfmu", "native"), default="pythonfmu",
+                   help="pythonfmu (default): Python slaves, need Python with numpy/scipy at run "
+                        "time; native: C code compiled with the system C compiler, needs nothing "
+                        "at run time (written to models/native/)")
     p.add_argument("--output", type=Path,
                    help="path of the .fmu to write (only with a single model, default "
                         "ViscoelasticString; default path models/<ModelName>.fmu)")
@@ -84,6 +91,11 @@ def main(argv=None) -> int:
     names = args.model or (["ViscoelasticString"] if args.output is not None else sorted(TARGETS))
     if args.output is not None and len(names) != 1:
         parser.error("--output needs exactly one --model")
+    if args.backend == "native":
+        from viscostring.fmi.native.build import build_models
+        return build_models(args.model or (names if args.output is not None else None),
+                            args.output, MODELS / "native",
+                            lambda name: TARGETS[name].options(args))
     from viscostring.fmi.build import BuildError
     status = 0
     for name in names:

@@ -58,21 +58,51 @@ def markdown_table(info: ModelInfo, config: Mapping[str, int] | None = None) -> 
     return "\n".join(lines) + "\n"
 
 
-def documentation_html(info: ModelInfo, config: Mapping[str, int] | None = None) -> str:
-    """documentation/index.html: the model, usage notes and every variable."""
+#: Backends an FMU is built with, and how the page introduces each.
+BACKENDS = {
+    "pythonfmu": "FMI 2.0 co-simulation",
+    "native": "FMI 2.0 co-simulation, native build (C code: no Python at run time; the "
+              "sources/ folder holds every C file, so it rebuilds on other platforms)",
+}
+
+
+def sections(info: ModelInfo, backend: str = "pythonfmu") -> list[tuple[str, str]]:
+    """The (title, body template) sections of the page for ``backend``: the table's
+    documentation, with the native build's own sections in place of those with its titles."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {sorted(BACKENDS)}, got {backend!r}")
+    out = list(info.documentation)
+    if backend == "native":
+        titles = [title for title, _ in out]
+        for title, body in info.native_documentation:
+            if title in titles:
+                out[titles.index(title)] = (title, body)
+            else:
+                out.append((title, body))
+    return out
+
+
+def documentation_html(info: ModelInfo, config: Mapping[str, int] | None = None, *,
+                       backend: str = "pythonfmu") -> str:
+    """documentation/index.html: the model, usage notes and every variable.
+
+    ``backend`` ("pythonfmu" or "native") picks the sections that differ between the builds
+    (errors and statuses); the variables and the model are the same for both.
+    """
     config = info.resolve_config(config)
     values = dict(info.documentation_values(config)) if info.documentation_values else {}
+    body_sections = sections(info, backend)
     parts = [
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
         f"<title>{html.escape(info.model_name)}</title><style>{_CSS}</style></head><body>",
         f"<h1>{html.escape(info.model_name)}</h1>",
         f"<p>{html.escape(info.description)}</p>",
-        "<p>FMI 2.0 co-simulation. Build options: "
+        f"<p>{html.escape(BACKENDS[backend])}. Build options: "
         + ", ".join(f"<code>{html.escape(k)} = {v}</code>" for k, v in config.items())
         + (f". Version {html.escape(str(info.version))}." if info.version else ".") + "</p>",
     ]
-    for title, body in info.documentation:
+    for title, body in body_sections:
         parts.append(f"<h2>{html.escape(title)}</h2>")
         parts.append(body.format(**values))
     parts.append("<h2>Variables</h2>")

@@ -112,6 +112,33 @@ rejected. Log messages are forwarded when the instance is created with loggingOn
 )
 
 
+#: The native build (fmi/native) reports errors with the statuses FMI 2.0 prescribes.
+_NATIVE_DOCS = (
+    ("Errors and statuses", """
+<p>Every call answers with the status FMI 2.0 prescribes, and every failure is logged with a
+message naming the variable, its value and the allowed range. A parameter or input value outside
+its range (the range column below; NaN and infinities included) makes the setter return
+<code>fmi2Error</code>. Combinations the table cannot check make
+<code>fmi2ExitInitializationMode</code> return <code>fmi2Error</code>: the crank speed fluctuation
+eps = eps_idle (rpm_idle/rpm)^2 must stay below 1, and both span tensions must be positive at the
+start. A step size &lt;= 0, a step that does not start at the FMU's time, a non-finite state and
+a span tension that drops to zero or below during a step (the belt goes slack: near the rotational
+resonance the tension swing can exceed the mean tension; the message names the span, the tension
+and the time) make <code>fmi2DoStep</code> return <code>fmi2Error</code>. A call that FMI does not
+allow in the instance's current state returns <code>fmi2Error</code> naming the function and the
+state.</p>
+<p>After <code>fmi2Error</code> the instance is in FMI's error state: it accepts
+<code>fmi2Reset</code>, <code>fmi2SetFMUstate</code> (an FMU state saved before the failure),
+<code>fmi2FreeInstance</code>, the FMU-state functions, <code>fmi2SetDebugLogging</code> and
+reading variables (outputs read NaN); everything else returns <code>fmi2Error</code>.</p>
+<p>Error messages always reach the logger; warnings and Discard messages only when logging is on
+(loggingOn in fmi2Instantiate, or fmi2SetDebugLogging with the categories logStatusWarning,
+logStatusDiscard or logAll). FMU states (fmi2GetFMUstate, fmi2SerializeFMUstate) carry a
+magic, the model identifier, the GUID, a layout hash, their length and a checksum: a truncated,
+corrupted or foreign state is refused with <code>fmi2Error</code>.</p>"""),
+)
+
+
 def documentation_values(config: dict) -> dict:
     import math
     w = _D.rotational_frequency
@@ -137,5 +164,6 @@ DRIVE_FMU = ModelInfo(
     },
     documentation=_DOCS,
     documentation_values=documentation_values,
+    native_documentation=_NATIVE_DOCS,
     version=__version__,
 )

@@ -33,12 +33,10 @@ from pythonfmu import __version__ as PYTHONFMU_VERSION
 
 from .. import __version__ as PACKAGE_VERSION
 from . import state as state_codec
+from .rules import TIME_RTOL
 from .table import ModelInfo, Scalar
 from .xml import model_description
 
-#: A step must start at the FMU's current time within this fraction of max(|t|, h)
-#: (rounding of t_k + h by the master; far below any meaningful time shift).
-TIME_RTOL = 1e-9
 
 _NAN = float("nan")
 #: Phases of the FMI 2.0 co-simulation state machine as seen by the slave.

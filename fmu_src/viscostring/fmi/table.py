@@ -199,6 +199,9 @@ class ModelInfo:
         ``str.format`` templates filled from ``documentation_values(config)``.
     documentation_values : callable, optional
         Build configuration -> values for the documentation templates.
+    native_documentation : tuple of (str, str)
+        Sections of the native build's page (``docs.documentation_html(backend="native")``):
+        each replaces the section of ``documentation`` with the same title (or is appended).
     """
 
     model_name: str
@@ -213,6 +216,7 @@ class ModelInfo:
     log_categories: Mapping[str, str] = field(default_factory=lambda: dict(LOG_CATEGORIES))
     documentation: tuple = ()
     documentation_values: Callable[[Mapping[str, int]], Mapping[str, object]] | None = None
+    native_documentation: tuple = ()
 
     def __post_init__(self):
         names = [v.name for v in self.variables]

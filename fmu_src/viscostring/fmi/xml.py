@@ -7,7 +7,7 @@ units, no UnitDefinitions and no InitialUnknowns. Element order follows fmi2Mode
 from __future__ import annotations
 
 import datetime
-from typing import Mapping
+from typing import Mapping, Sequence
 from xml.dom.minidom import parseString
 from xml.etree.ElementTree import Element, SubElement, tostring
 
@@ -28,7 +28,9 @@ def _number(value) -> str:
 
 def model_description(info: ModelInfo, config: Mapping[str, int] | None = None, *,
                       guid: str, generation_tool: str,
-                      generated: datetime.datetime | None = None) -> Element:
+                      generated: datetime.datetime | None = None,
+                      capabilities: Mapping[str, bool] | None = None,
+                      source_files: Sequence[str] = ()) -> Element:
     """The <fmiModelDescription> element for ``info`` built with ``config``.
 
     Parameters
@@ -43,6 +45,11 @@ def model_description(info: ModelInfo, config: Mapping[str, int] | None = None, 
         generationTool attribute.
     generated : datetime, optional
         generationDateAndTime (default: now, UTC).
+    capabilities : mapping, optional
+        CoSimulation attributes replacing ``info.capabilities`` (a native build has no
+        needsExecutionTool and uses the host's memory callbacks).
+    source_files : sequence of str
+        Files of the FMU's sources/ folder to list in <SourceFiles> (a source FMU).
     """
     scalars = info.expand(config)
     generated = generated or datetime.datetime.now(datetime.timezone.utc)
@@ -63,8 +70,13 @@ def model_description(info: ModelInfo, config: Mapping[str, int] | None = None, 
     root = Element("fmiModelDescription", attrib)
 
     cs = {"modelIdentifier": info.model_name, "canNotUseMemoryManagementFunctions": "true"}
-    cs.update({k: _number(bool(v)) for k, v in info.capabilities.items()})
-    SubElement(root, "CoSimulation", cs)
+    caps = info.capabilities if capabilities is None else capabilities
+    cs.update({k: _number(bool(v)) for k, v in caps.items()})
+    cosim = SubElement(root, "CoSimulation", cs)
+    if source_files:
+        files = SubElement(cosim, "SourceFiles")
+        for name in source_files:
+            SubElement(files, "File", {"name": name})
 
     _unit_definitions(root, scalars)
 
