@@ -1,0 +1,70 @@
+"""The native FMUs under AddressSanitizer, UndefinedBehaviorSanitizer and ThreadSanitizer, loaded
+with dlopen by the C drivers of c/ (the FMU's own sources compiled with the sanitizers)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from native_support import guid_of, run_sanitized
+
+#: Random call sequences per seed; each is 40-80 calls (about 60 000 calls per seed).
+SEQUENCES = 1000
+SEEDS = (1, 2, 3, 4, 5)
+
+
+@pytest.mark.parametrize("model, overrides", [
+    ("BeltDrive", ["two_way=1", "rpm=4000"]),   # feedback inputs acting, near the resonance band
+    ("BeltDrive", []),
+    ("Nothing", []),
+])
+def test_scenario_runs_clean_under_asan_and_ubsan(sanitized_drivers, model, overrides):
+    """Varying inputs, rollback replayed twice to the bit, a serialized state continued in
+    another instance to the bit, refused blobs, a bad call sequence with recovery, two threads
+    equal to their solo runs, and every allocation freed."""
+    lib = sanitized_drivers / f"lib_{model}" / f"{model}.so"
+    proc = run_sanitized([str(sanitized_drivers / f"scenario_{model}"), str(lib), "all",
+                          *overrides])
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "checks passed, 0 failed" in proc.stdout, proc.stdout
+    passed = int(proc.stdout.split("scenario: ")[1].split()[0])
+    assert passed >= 60, f"only {passed} checks ran"
+
+
+def test_two_instances_in_threads_run_clean_under_tsan(thread_sanitized_drivers):
+    lib = thread_sanitized_drivers / "lib_BeltDrive" / "BeltDrive.so"
+    proc = run_sanitized([str(thread_sanitized_drivers / "scenario_BeltDrive"), str(lib),
+                          "threads", "two_way=1"])
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "checks passed, 0 failed" in proc.stdout, proc.stdout
+
+
+@pytest.mark.slow
+def test_random_call_sequences_answer_as_fmi_prescribes(sanitized_drivers, native_nothing_fmu):
+    """Thousands of random call sequences against the oracle in c/fuzz.c: no crash, no sanitizer
+    report, every illegal call answered fmi2Error with a message naming the function, every
+    instance usable after fmi2Reset, every allocation freed."""
+    lib = sanitized_drivers / "lib_BeltDrive" / "BeltDrive.so"
+    foreign = sanitized_drivers / "lib_Nothing" / "Nothing.so"
+    totals: dict[str, int] = {}
+    for seed in SEEDS:
+        proc = run_sanitized([str(sanitized_drivers / "fuzz_BeltDrive"), str(lib), str(foreign),
+                              guid_of(native_nothing_fmu), str(SEQUENCES), str(seed)])
+        assert proc.returncode == 0, f"seed {seed}:\n{proc.stdout}\n{proc.stderr[-4000:]}"
+        counts = json.loads(proc.stdout.strip().splitlines()[-1])
+        assert counts["mismatches"] == 0, f"seed {seed}: {counts}\n{proc.stderr[-4000:]}"
+        for key, value in counts.items():
+            totals[key] = totals.get(key, 0) + value
+    n = SEQUENCES * len(SEEDS)
+    assert totals["calls"] > 200_000, totals
+    assert totals["errors_answered"] == totals["illegal"] > 50_000, totals
+    assert totals["messages"] >= totals["errors_answered"] + totals["physics_errors"], totals
+    assert totals["null_instance_calls"] > 1000 and totals["instantiations_refused"] > 300, totals
+    assert totals["sequences_usable"] == n - totals["instantiations_refused"], \
+        f"an instance was not usable after fmi2Reset: {totals}"
+    # the sequences reach the model, not only the argument checks
+    for key, least in (("steps_ok", 5000), ("exits_ok", 5000), ("restores_ok", 5000),
+                       ("deserialized_ok", 1000), ("discards", 1000), ("physics_errors", 20)):
+        assert totals[key] >= least, f"{key} = {totals[key]} < {least}: {totals}"
+    assert totals["live_allocations"] == 0, totals
