@@ -1,0 +1,413 @@
+"""Bad input to the native BeltDrive: the exact status FMI prescribes and the exact message,
+through fmpy's FMU2Slave with a logger (it raises FMICallException on statuses above Warning).
+
+Where the pythonfmu FMU reports the same problem, the native message is its message with the
+FMI function named in front: the wording is shared, only the status differs (pythonfmu can only
+Discard a step; the native FMU answers fmi2Error where FMI says Error)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from fmpy.fmi1 import FMICallException
+
+from fmu_support import DISCARD, ERROR, Session
+from viscostring.fmi.drive_table import DRIVE_FMU
+from viscostring.fmi.table import check_value
+
+H = 2e-4
+OUTPUTS = ("tight_speed", "tight_acceleration", "tight_tension", "slack_speed",
+           "slack_acceleration", "slack_tension", "stretch", "crank_speed", "alternator_speed")
+VARIABLES = {v.name: v for v in DRIVE_FMU.variables}
+
+
+def raises(status: int, call, *args, **kwargs) -> None:
+    with pytest.raises(FMICallException) as info:
+        call(*args, **kwargs)
+    assert info.value.status == status, f"status {info.value.status}, expected {status}"
+
+
+def last_error(s: Session) -> str:
+    errors = s.texts(ERROR)
+    assert errors, f"no error message was logged: {s.messages}"
+    return errors[-1]
+
+
+def in_error_state_until_reset(s: Session) -> None:
+    """After fmi2Error: other calls are refused naming the error state; fmi2Reset recovers."""
+    raises(ERROR, s.fmu.doStep, currentCommunicationPoint=s.time, communicationStepSize=H)
+    assert last_error(s) == ("fmi2DoStep: not allowed in the error state (allowed in: step "
+                             "complete)"), last_error(s)
+    raises(ERROR, s.fmu.exitInitializationMode)
+    assert all(math.isnan(v) for v in s.get(*OUTPUTS)), "outputs read NaN in the error state"
+    s.fmu.reset()
+    s.fmu.setupExperiment(startTime=0.0)
+    s.fmu.enterInitializationMode()
+    s.fmu.exitInitializationMode()
+    s.time = 0.0
+    s.step(H)
+    assert np.all(np.isfinite(s.get(*OUTPUTS))), "a reset instance works again"
+
+
+BAD_PARAMETERS = [
+    ("rpm", -100.0), ("rpm", 0.0), ("r1", 0.0), ("r2", -0.03), ("I2", 0.0), ("EA", -1.0),
+    ("L_t", 0.0), ("L_s", math.nan), ("T_pre", -5.0), ("T_pre", math.inf), ("k_tens", 0.0),
+    ("order", 0.0), ("rpm_idle", -800.0), ("c_alt", -1.0), ("beta", -1e-4), ("eps_idle", 1.0),
+    ("eps_idle", -0.1), ("max_step", -1e-5), ("M2", math.nan), ("M2", -math.inf),
+    ("two_way", 2), ("two_way", -1),
+]
+
+
+@pytest.mark.parametrize("name, value", BAD_PARAMETERS)
+def test_parameter_out_of_range_fails_its_setter_with_the_pythonfmu_wording(
+        drive_fmu, native_drive_fmu, name, value):
+    python = Session(drive_fmu, parameters={name: value})   # pythonfmu: logged at exit, Discard later
+    try:
+        python_message = python.texts(ERROR)[0]
+    finally:
+        python.close()
+    assert python_message == f"invalid parameter: {check_value(VARIABLES[name], value)}"
+    s = Session(native_drive_fmu, initialize=False)
+    try:
+        s.fmu.setupExperiment(startTime=0.0)
+        s.fmu.enterInitializationMode()
+        raises(ERROR, s.set, **{name: value})
+        kind = "Integer" if VARIABLES[name].type == "Integer" else "Real"
+        assert last_error(s) == f"fmi2Set{kind}: {python_message}", last_error(s)
+        in_error_state_until_reset(s)
+    finally:
+        s.close()
+
+
+@pytest.mark.parametrize("params, words", [
+    ({"rpm": 100.0}, "the crank speed fluctuation eps"),         # eps = 0.03 (800/100)^2 > 1
+    ({"T_pre": 1.0, "M2": 4.0}, "slack span tension"),           # slack at the start
+])
+def test_invalid_combination_fails_exit_initialization(drive_fmu, native_drive_fmu, params, words):
+    python = Session(drive_fmu, parameters=params)
+    try:
+        python_message = python.texts(ERROR)[0]
+    finally:
+        python.close()
+    assert words in python_message
+    s = Session(native_drive_fmu, initialize=False)
+    try:
+        s.fmu.setupExperiment(startTime=0.0)
+        s.fmu.enterInitializationMode()
+        s.set(**params)                                   # each value alone is allowed
+        raises(ERROR, s.fmu.exitInitializationMode)
+        assert last_error(s) == f"fmi2ExitInitializationMode: {python_message}", last_error(s)
+        in_error_state_until_reset(s)
+    finally:
+        s.close()
+
+
+def test_corrected_parameter_before_exit_is_accepted(native_drive_fmu):
+    s = Session(native_drive_fmu, initialize=False)
+    try:
+        s.fmu.setupExperiment(startTime=0.0)
+        s.fmu.enterInitializationMode()
+        s.set(rpm=100.0)                                  # a bad combination, not yet checked
+        s.set(rpm=3000.0)
+        s.fmu.exitInitializationMode()
+        s.step(H)
+        assert not s.texts(ERROR)
+    finally:
+        s.close()
+
+
+@pytest.mark.parametrize("name, value", [
+    ("tight_dynamic_tension", math.nan), ("slack_dynamic_tension", math.inf),
+    ("tight_dynamic_tension", -math.inf)])
+def test_non_finite_input_fails_the_setter(drive_fmu, native_drive_fmu, name, value):
+    python = Session(drive_fmu, parameters={"two_way": 1})
+    try:
+        python.set(**{name: value})
+        raises(DISCARD, python.step, H)
+        python_message = python.texts(DISCARD)[-1]
+    finally:
+        python.close()
+    prefix = "doStep at t = 0.0 s rejected: "
+    assert python_message.startswith(prefix)
+    s = Session(native_drive_fmu, parameters={"two_way": 1})
+    try:
+        raises(ERROR, s.set, **{name: value})
+        assert last_error(s) == "fmi2SetReal: " + python_message[len(prefix):], last_error(s)
+        in_error_state_until_reset(s)
+    finally:
+        s.close()
+
+
+@pytest.mark.parametrize("h", [0.0, -1e-4, math.nan, math.inf])
+def test_bad_step_size_is_an_error_with_the_pythonfmu_wording(drive_fmu, native_drive_fmu, h):
+    python = Session(drive_fmu)
+    try:
+        raises(DISCARD, python.step, h)
+        python_message = python.texts(DISCARD)[-1]
+    finally:
+        python.close()
+    s = Session(native_drive_fmu)
+    try:
+        raises(ERROR, s.step, h)
+        assert last_error(s) == "fmi2D" + python_message[1:], last_error(s)
+        assert f"communicationStepSize = {h!r} s" in last_error(s)
+        in_error_state_until_reset(s)
+    finally:
+        s.close()
+
+
+def test_step_not_starting_at_the_current_time_is_an_error(drive_fmu, native_drive_fmu):
+    python = Session(drive_fmu)
+    try:
+        python.step(H)
+        raises(DISCARD, python.step, H, t=5 * H)
+        python_message = python.texts(DISCARD)[-1]
+    finally:
+        python.close()
+    s = Session(native_drive_fmu)
+    try:
+        s.step(H)
+        good = s.fmu.getFMUstate()
+        raises(ERROR, s.step, H, t=5 * H)
+        assert last_error(s) == "fmi2D" + python_message[1:], last_error(s)
+        assert f"currentCommunicationPoint = {5 * H!r} s" in last_error(s)
+        s.fmu.setFMUstate(good)                         # the error state accepts a restore
+        s.time = H
+        s.step(H)
+        assert np.all(np.isfinite(s.get(*OUTPUTS)))
+    finally:
+        s.close()
+
+
+def test_step_within_the_time_tolerance_is_accepted(native_drive_fmu):
+    s = Session(native_drive_fmu)
+    try:
+        s.step(H)
+        s.step(H, t=H * (1 + 1e-12))                    # rounding of t_k + h by a master
+        assert not s.texts(ERROR)
+    finally:
+        s.close()
+
+
+def test_belt_slack_during_a_step_is_an_error_naming_span_tension_and_time(drive_fmu,
+                                                                             native_drive_fmu):
+    """At 1700 rpm (rotational resonance) the tension swing exceeds the mean: the belt goes
+    slack. Both builds fail at the same step with the same numbers (same arithmetic)."""
+    python = Session(drive_fmu, parameters={"rpm": 1700.0})
+    try:
+        with pytest.raises(FMICallException):
+            for _ in range(200):
+                python.step(H)
+        python_message = python.texts(ERROR)[-1]
+        python_time = python.time
+    finally:
+        python.close()
+    s = Session(native_drive_fmu, parameters={"rpm": 1700.0})
+    try:
+        good = s.fmu.getFMUstate()
+        with pytest.raises(FMICallException) as info:
+            for _ in range(200):
+                s.step(H)
+        assert info.value.status == ERROR
+        assert s.time == python_time, "the same step fails"
+        assert last_error(s) == "fmi2D" + python_message[1:], last_error(s)
+        assert "tight span tension" in last_error(s) and "t=" in last_error(s) \
+            and "(rpm=1700)" in last_error(s)
+        raises(ERROR, s.step, H)                        # persistent until a restore or reset
+        assert "error state" in last_error(s)
+        s.fmu.setFMUstate(good)
+        s.time = 0.0
+        s.step(H)
+        assert np.all(np.isfinite(s.get(*OUTPUTS)))
+    finally:
+        s.close()
+
+
+def test_non_finite_state_is_an_error_until_a_state_is_restored(native_drive_fmu):
+    s = Session(native_drive_fmu, parameters={"two_way": 1})
+    try:
+        good = s.fmu.getFMUstate()
+        s.set(tight_dynamic_tension=1.7e308, slack_dynamic_tension=-1.7e308)  # finite, huge
+        raises(ERROR, s.step, H)
+        assert "the drive state became non-finite" in last_error(s), last_error(s)
+        assert all(math.isnan(v) for v in s.get(*OUTPUTS))
+        raises(ERROR, s.step, H)
+        s.fmu.setFMUstate(good)
+        s.set(tight_dynamic_tension=0.0, slack_dynamic_tension=0.0)
+        s.time = 0.0
+        s.step(H)
+        assert np.all(np.isfinite(s.get(*OUTPUTS)))
+    finally:
+        s.close()
+
+
+def test_calls_against_the_rules_name_the_function_and_the_state(native_drive_fmu):
+    s = Session(native_drive_fmu, initialize=False)
+    vr = s.vr
+    try:
+        raises(ERROR, s.fmu.getReal, [vr["tight_speed"]])
+        assert last_error(s) == ("fmi2GetReal: not allowed in the instantiated state (allowed in: "
+                                 "initialization mode, step complete, step failed, terminated, "
+                                 "error)"), last_error(s)
+        s.fmu.reset()
+        s.fmu.enterInitializationMode()
+        raises(ERROR, s.fmu.setupExperiment, startTime=0.0)
+        assert "fmi2SetupExperiment: not allowed in the initialization mode state" in last_error(s)
+        s.fmu.reset()
+        s.fmu.setupExperiment(startTime=0.0)
+        s.fmu.enterInitializationMode()
+        s.fmu.exitInitializationMode()
+        checks = [
+            (lambda: s.fmu.setReal([vr["rpm"]], [5.0]),
+             "fmi2SetReal: rpm is a fixed parameter and can only be set before "
+             "fmi2ExitInitializationMode; value 5.0 ignored"),
+            (lambda: s.fmu.setReal([vr["tight_speed"]], [3.0]),
+             "fmi2SetReal: tight_speed has causality output and cannot be set; value 3.0 ignored"),
+            (lambda: s.fmu.getInteger([vr["rpm"]]),
+             f"fmi2GetInteger: valueReference {vr['rpm']} (rpm) is of type Real, not Integer"),
+            (lambda: s.fmu.getReal([10_000]),
+             "fmi2GetReal: vr[0] = 10000 is not a valueReference of BeltDrive (allowed range: "
+             "0 .. 27)"),
+            (lambda: s.fmu.getBoolean([0]),
+             "fmi2GetBoolean: valueReference 0 (tight_dynamic_tension) is of type Real, not Boolean"),
+            (lambda: s.fmu.fmi2GetReal(s.fmu.component, None, 1, None),
+             "fmi2GetReal: vr is NULL while nvr = 1"),
+            (lambda: s.fmu.fmi2SetDebugLogging(s.fmu.component, 1, 1, None),
+             "fmi2SetDebugLogging: categories is NULL while nCategories = 1"),
+            (lambda: s.fmu.setDebugLogging(True, ["logEverything"]),
+             "fmi2SetDebugLogging: categories[0] = logEverything is not a log category of "
+             "BeltDrive (declared: logStatusWarning, logStatusDiscard, logStatusError, "
+             "logStatusFatal, logAll)"),
+            (lambda: s.fmu.fmi2CancelStep(s.fmu.component),
+             "fmi2CancelStep: not allowed in the step complete state (allowed in: the "
+             "stepInProgress state of an asynchronous doStep, which this FMU never enters)"),
+            (lambda: s.fmu.getDirectionalDerivative([vr["tight_speed"]], [vr["rpm"]], [1.0]),
+             "fmi2GetDirectionalDerivative: not provided (providesDirectionalDerivative = false)"),
+        ]
+        state = s.fmu.getFMUstate()
+        for call, message in checks:
+            raises(ERROR, call)
+            assert last_error(s) == message, last_error(s)
+            s.fmu.setFMUstate(state)                    # back from the error state
+        s.step(H)
+    finally:
+        s.close()
+
+
+def test_setters_are_atomic(native_drive_fmu):
+    """A setter call with one bad value changes nothing."""
+    s = Session(native_drive_fmu, initialize=False)
+    try:
+        s.fmu.setupExperiment(startTime=0.0)
+        s.fmu.enterInitializationMode()
+        raises(ERROR, s.fmu.setReal, [s.vr["rpm"], s.vr["T_pre"]], [2500.0, -1.0])
+        s.fmu.reset()
+        s.fmu.setupExperiment(startTime=0.0)
+        s.fmu.enterInitializationMode()
+        assert s.get("rpm") == [3000.0], "the valid first value must not have been applied"
+    finally:
+        s.close()
+
+
+def test_status_inquiry_of_a_synchronous_fmu(native_drive_fmu):
+    from ctypes import byref, c_double, c_int
+    s = Session(native_drive_fmu)
+    try:
+        s.step(H)
+        t = c_double()
+        assert s.fmu.fmi2GetRealStatus(s.fmu.component, 2, byref(t)) == 0   # fmi2LastSuccessfulTime
+        assert t.value == H
+        flag = c_int(1)
+        assert s.fmu.fmi2GetBooleanStatus(s.fmu.component, 3, byref(flag)) == 0   # fmi2Terminated
+        assert flag.value == 0
+        status = c_int()
+        raises(DISCARD, s.fmu.fmi2GetStatus, s.fmu.component, 0, byref(status))  # fmi2DoStepStatus
+        assert "fmi2Pending" in s.texts(DISCARD)[-1]
+        s.step(H)                                        # Discard leaves the instance usable
+    finally:
+        s.close()
+
+
+def test_foreign_truncated_and_corrupted_states_are_refused(native_drive_fmu, native_nothing_fmu,
+                                                            drive_fmu):
+    other = Session(native_nothing_fmu)
+    foreign = bytes(other.fmu.serializeFMUstate(other.fmu.getFMUstate()))
+    other.close()
+    python = Session(drive_fmu)
+    python_blob = bytes(python.fmu.serializeFMUstate(python.fmu.getFMUstate()))
+    python.close()
+    s = Session(native_drive_fmu)
+    try:
+        blob = bytes(s.fmu.serializeFMUstate(s.fmu.getFMUstate()))
+        corrupted = bytearray(blob)
+        corrupted[len(blob) // 2] ^= 0x01
+        for bad, words in ((foreign, "belongs to another model, not BeltDrive"),
+                           (blob[:-1], "truncated"), (blob + b"\0", "trailing bytes"),
+                           (bytes(corrupted), "checksum mismatch"),
+                           (python_blob, "bad magic"), (b"", "bad magic")):
+            raises(ERROR, s.fmu.deSerializeFMUstate, bad)
+            assert words in last_error(s) and last_error(s).startswith("fmi2DeSerializeFMUstate: "), \
+                last_error(s)
+            s.fmu.reset()
+        restored = s.fmu.deSerializeFMUstate(blob)      # the intact blob is accepted
+        s.fmu.setFMUstate(restored)
+        s.step(H)
+    finally:
+        s.close()
+
+
+def test_errors_are_logged_even_with_logging_off_and_discards_only_with_it(native_drive_fmu):
+    from ctypes import byref, c_int
+    s = Session(native_drive_fmu)
+    try:
+        s.fmu.setDebugLogging(False, [])                # all categories off
+        status = c_int()
+        raises(DISCARD, s.fmu.fmi2GetStatus, s.fmu.component, 0, byref(status))
+        assert not s.messages, "a Discard message was logged with its category off"
+        s.fmu.setDebugLogging(True, ["logStatusDiscard"])
+        raises(DISCARD, s.fmu.fmi2GetStatus, s.fmu.component, 0, byref(status))
+        assert len(s.texts(DISCARD)) == 1, s.messages
+        s.fmu.setDebugLogging(False, [])
+        raises(ERROR, s.step, -1.0)
+        assert len(s.texts(ERROR)) == 1 and "communicationStepSize = -1.0 s" in last_error(s)
+    finally:
+        s.close()
+
+
+def _probe_values(var) -> list:
+    values = [0.0, -1.0, 1.0, 1e300, -1e300, math.nan, math.inf, -math.inf]
+    if var.start is not None:
+        values.append(float(var.start))
+    for bound in (var.minimum, var.maximum):
+        if bound is not None:
+            values += [float(bound), math.nextafter(bound, math.inf), math.nextafter(bound, -math.inf)]
+    if var.type == "Integer":
+        values = sorted({int(v) for v in values if math.isfinite(v) and abs(v) < 2**31}) + [2, -2]
+    return values
+
+
+def test_native_range_checks_agree_with_the_table_everywhere(native_drive_fmu):
+    """For every parameter and input, at its bounds, next to them and at extreme values: the
+    native setter accepts exactly what table.check_value accepts."""
+    s = Session(native_drive_fmu, initialize=False)
+    disagreements = []
+    try:
+        for var in DRIVE_FMU.variables:
+            if var.causality not in ("parameter", "input"):
+                continue
+            for value in _probe_values(var):
+                s.fmu.reset()
+                s.fmu.setupExperiment(startTime=0.0)
+                s.fmu.enterInitializationMode()
+                try:
+                    s.set(**{var.name: value})
+                    accepted = True
+                except FMICallException:
+                    accepted = False
+                if accepted != (check_value(var, value) is None):
+                    disagreements.append((var.name, value, accepted))
+    finally:
+        s.close()
+    assert not disagreements, f"native and table disagree: {disagreements}"
