@@ -73,7 +73,7 @@ static vs_instance *begin(fmi2Component c, const vs_function *f) {
     vs_instance *s = (vs_instance *)c;
     char allowed[200];
     if (s == NULL || s->magic != VS_INSTANCE_MAGIC) return NULL;
-    vs_set_prefix(s, "%s: ", f->name);
+    vs_enter_call(s, f->name);
     if (s->phase & f->phases) return s;
     vs_phase_list(f->phases, allowed, sizeof allowed);
     vs_fail(s, fmi2Error, "not allowed in the %s state (allowed in: %s)", vs_phase_name(s->phase),
@@ -666,7 +666,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     vs_status status;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (s == NULL) return fmi2Error;
-    vs_set_prefix(s, "fmi2DoStep at t = %s s rejected: ", vs_repr(t, &a));
+    s->call_words = VS_WORDS_REJECTED;   /* "fmi2DoStep at t = ... s rejected: " */
+    s->call_time = t;
     if (!(isfinite(h) && h > 0.0))
         return vs_fail(s, fmi2Error, "communicationStepSize = %s s is not allowed (allowed "
                        "range: finite, (0, inf))", vs_repr(h, &a));
@@ -682,8 +683,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         && t + h > s->stop_time + VS_TIME_RTOL * fmax(fabs(s->stop_time), h))
         return vs_fail(s, fmi2Error, "the step would end at %s s, after stopTime = %s s "
                        "(fmi2SetupExperiment)", vs_repr(t + h, &a), vs_repr(s->stop_time, &b));
-    vs_set_prefix(s, "fmi2DoStep at t = %s s", vs_repr(t, &a));
-    s->prefix_by_status = 1;
+    s->call_words = VS_WORDS_BY_STATUS;  /* the model's messages: failed, rejected or plain */
     s->outputs_valid = 0;
     status = VS_MODEL.step(s, s->data, s->values, t, h);
     if (status >= VS_ERROR) return model_status(s, status);

@@ -36,7 +36,7 @@ typedef struct vs_fmu_state {
 } vs_fmu_state;
 
 #define VS_INSTANCE_MAGIC 0x56534E4154495645ULL  /* "VSNATIVE" */
-#define VS_PREFIX_SIZE 160
+#define VS_PREFIX_SIZE 160   /* longest message prefix */
 
 struct vs_instance {
     uint64_t magic;
@@ -49,8 +49,11 @@ struct vs_instance {
     /* logging */
     int logging_at_instantiation;
     int category_on[VS_N_LOG_CATEGORIES];
-    char prefix[VS_PREFIX_SIZE];  /* "fmi2Xxx: " for messages of the call in progress */
-    int prefix_by_status;         /* append " failed: ", " rejected: " or ": " by status */
+    /* the call in progress, for the prefix of its messages (formatted only when one is
+     * logged: "fmi2Xxx: ", or for doStep "fmi2DoStep at t = 0.1 s rejected: " and the like) */
+    const char *call;
+    int call_words;               /* VS_WORDS_PLAIN, VS_WORDS_REJECTED or VS_WORDS_BY_STATUS */
+    double call_time;
     /* FMI state */
     vs_phase phase;
     double time;                 /* current communication point */
@@ -71,7 +74,8 @@ struct vs_instance {
 typedef struct vs_instance vs_instance;
 
 /* vs_util.c */
-VS_INTERNAL void vs_set_prefix(vs_instance *s, const char *format, ...) VS_PRINTF(2, 3);
+enum { VS_WORDS_PLAIN, VS_WORDS_REJECTED, VS_WORDS_BY_STATUS };
+VS_INTERNAL void vs_enter_call(vs_instance *s, const char *function);
 VS_INTERNAL fmi2Status vs_fail(vs_instance *s, fmi2Status status, const char *format, ...)
     VS_PRINTF(3, 4);
 VS_INTERNAL void vs_log_raw(fmi2CallbackLogger logger, fmi2ComponentEnvironment env,

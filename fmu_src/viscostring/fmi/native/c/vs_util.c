@@ -44,15 +44,27 @@ void vs_log_raw(fmi2CallbackLogger logger, fmi2ComponentEnvironment env, const c
     logger(env, name != NULL ? name : "?", status, CATEGORY_NAMES[category_of(status)], escaped);
 }
 
+/* "fmi2Xxx: " or, for a step, "fmi2DoStep at t = 0.1 s failed: " (by the message's status). */
+static void format_prefix(const vs_instance *s, fmi2Status status, char *out, size_t size) {
+    vs_repr_buf t;
+    const char *words = ": ";
+    if (s->call_words == VS_WORDS_PLAIN) {
+        snprintf(out, size, "%s: ", s->call);
+        return;
+    }
+    if (s->call_words == VS_WORDS_REJECTED || status == fmi2Discard) words = " rejected: ";
+    else if (status >= fmi2Error) words = " failed: ";
+    snprintf(out, size, "%s at t = %s s%s", s->call, vs_repr(s->call_time, &t), words);
+}
+
 static void emit(vs_instance *s, fmi2Status status, const char *format, va_list args) {
-    char body[VS_MESSAGE_SIZE], text[VS_MESSAGE_SIZE + VS_PREFIX_SIZE + 16];
+    char prefix[VS_PREFIX_SIZE], body[VS_MESSAGE_SIZE], text[VS_MESSAGE_SIZE + VS_PREFIX_SIZE];
     int category = category_of(status);
     int on = s->category_on[category] || s->category_on[VS_LOG_ALL];
-    const char *words = "";
-    if (s->prefix_by_status)
-        words = status >= fmi2Error ? " failed: " : status == fmi2Discard ? " rejected: " : ": ";
+    if (status < fmi2Error && !on) return;   /* nothing to format */
+    format_prefix(s, status, prefix, sizeof prefix);
     vsnprintf(body, sizeof body, format, args);
-    snprintf(text, sizeof text, "%s%s%s", s->prefix, words, body);
+    snprintf(text, sizeof text, "%s%s", prefix, body);
     vs_log_raw(s->logger, s->environment, s->name, on, status, text);
 }
 
@@ -73,12 +85,9 @@ fmi2Status vs_fail(vs_instance *s, fmi2Status status, const char *format, ...) {
     return status;
 }
 
-void vs_set_prefix(vs_instance *s, const char *format, ...) {
-    va_list args;
-    va_start(args, format);
-    vsnprintf(s->prefix, sizeof s->prefix, format, args);
-    va_end(args);
-    s->prefix_by_status = 0;
+void vs_enter_call(vs_instance *s, const char *function) {
+    s->call = function;
+    s->call_words = VS_WORDS_PLAIN;
 }
 
 /* -- memory ---------------------------------------------------------------------------------- */
