@@ -54,15 +54,26 @@ GENERATION_TOOL = f"viscostring {__version__} (native FMI 2.0 C layer, fmi/nativ
 
 @dataclass(frozen=True)
 class NativeTarget:
-    """One natively buildable model: its table, its model.c folder and its shared constants."""
+    """One natively buildable model.
+
+    ``info`` gives its table; its physics is ``c/models/<name>/model.c`` (vs_model.h);
+    ``constants`` are numbers shared with the Python side, written into model_variables.h;
+    ``extra_sources`` are further C files and headers the model needs (e.g. the compiled step
+    kernel of core/kernel), copied into sources/ beside it (the .c files are compiled).
+    """
 
     name: str
     info: Callable[[], ModelInfo]
     constants: Callable[[], Mapping[str, float]] = dict
+    extra_sources: Callable[[], tuple[Path, ...]] = tuple
 
     @property
     def model_source(self) -> Path:
         return C_DIR / "models" / self.name / "model.c"
+
+    def sources(self) -> list[Path]:
+        """Every file of the model's own (layer files excluded)."""
+        return [self.model_source, *self.extra_sources()]
 
 
 def _drive_info() -> ModelInfo:
@@ -103,7 +114,7 @@ def native_capabilities(info: ModelInfo) -> dict:
 
 def _source_digest(target: NativeTarget) -> str:
     h = hashlib.sha256()
-    for path in [C_DIR / n for n in LAYER_SOURCES + LAYER_HEADERS] + [target.model_source]:
+    for path in [C_DIR / n for n in LAYER_SOURCES + LAYER_HEADERS] + target.sources():
         h.update(path.name.encode() + b"\0" + path.read_bytes())
     return h.hexdigest()
 
@@ -131,11 +142,17 @@ def stage(target: NativeTarget, folder: Path, config: Mapping[str, int]) -> list
     for name in LAYER_SOURCES + LAYER_HEADERS:
         shutil.copyfile(C_DIR / name, sources / name)
     shutil.copyfile(target.model_source, sources / "model.c")
+    extra = target.extra_sources()
+    for path in extra:
+        if (sources / path.name).exists():
+            raise BuildError(f"{path.name} of {target.name} clashes with a file of sources/")
+        shutil.copyfile(path, sources / path.name)
     for name in FMI_HEADERS:
         shutil.copyfile(_fmpy_c_code() / name, sources / name)
     (sources / codegen.HEADER).write_text(codegen.header(info, config, constants=target.constants()))
     (sources / codegen.SOURCE).write_text(codegen.source(info, config, guid=guid))
-    c_files = sorted(LAYER_SOURCES + ("model.c", codegen.SOURCE))
+    c_files = sorted(LAYER_SOURCES + ("model.c", codegen.SOURCE)
+                     + tuple(p.name for p in extra if p.suffix == ".c"))
     root = model_description(info, config, guid=guid, generation_tool=GENERATION_TOOL,
                              capabilities=native_capabilities(info), source_files=c_files)
     (folder / "modelDescription.xml").write_bytes(to_bytes(root))
