@@ -35,6 +35,33 @@ def last_error(s: Session) -> str:
     return errors[-1]
 
 
+def pythonfmu_message(path, status: int, parameters=None, action=None) -> str:
+    """The last message of ``status`` the pythonfmu BeltDrive logs for the same case."""
+    s = Session(path, parameters=parameters)
+    try:
+        if action is not None:
+            action(s)
+        return s.texts(status)[-1]
+    finally:
+        s.close()
+
+
+def initializing(path) -> Session:
+    """A session in initialization mode (start time 0)."""
+    s = Session(path, initialize=False)
+    restart(s, reset=False)
+    return s
+
+
+def restart(s: Session, reset: bool = True) -> None:
+    """fmi2Reset, then into initialization mode again (start time 0)."""
+    if reset:
+        s.fmu.reset()
+    s.fmu.setupExperiment(startTime=0.0)
+    s.fmu.enterInitializationMode()
+    s.time = 0.0
+
+
 def in_error_state_until_reset(s: Session) -> None:
     """After fmi2Error: other calls are refused naming the error state; fmi2Reset recovers."""
     raises(ERROR, s.fmu.doStep, currentCommunicationPoint=s.time, communicationStepSize=H)
@@ -42,11 +69,8 @@ def in_error_state_until_reset(s: Session) -> None:
                              "complete)"), last_error(s)
     raises(ERROR, s.fmu.exitInitializationMode)
     assert all(math.isnan(v) for v in s.get(*OUTPUTS)), "outputs read NaN in the error state"
-    s.fmu.reset()
-    s.fmu.setupExperiment(startTime=0.0)
-    s.fmu.enterInitializationMode()
+    restart(s)
     s.fmu.exitInitializationMode()
-    s.time = 0.0
     s.step(H)
     assert np.all(np.isfinite(s.get(*OUTPUTS))), "a reset instance works again"
 
@@ -63,16 +87,10 @@ BAD_PARAMETERS = [
 @pytest.mark.parametrize("name, value", BAD_PARAMETERS)
 def test_parameter_out_of_range_fails_its_setter_with_the_pythonfmu_wording(
         drive_fmu, native_drive_fmu, name, value):
-    python = Session(drive_fmu, parameters={name: value})   # pythonfmu: logged at exit, Discard later
-    try:
-        python_message = python.texts(ERROR)[0]
-    finally:
-        python.close()
+    python_message = pythonfmu_message(drive_fmu, ERROR, {name: value})   # logged at exit
     assert python_message == f"invalid parameter: {check_value(VARIABLES[name], value)}"
-    s = Session(native_drive_fmu, initialize=False)
+    s = initializing(native_drive_fmu)
     try:
-        s.fmu.setupExperiment(startTime=0.0)
-        s.fmu.enterInitializationMode()
         raises(ERROR, s.set, **{name: value})
         kind = "Integer" if VARIABLES[name].type == "Integer" else "Real"
         assert last_error(s) == f"fmi2Set{kind}: {python_message}", last_error(s)
@@ -86,16 +104,10 @@ def test_parameter_out_of_range_fails_its_setter_with_the_pythonfmu_wording(
     ({"T_pre": 1.0, "M2": 4.0}, "slack span tension"),           # slack at the start
 ])
 def test_invalid_combination_fails_exit_initialization(drive_fmu, native_drive_fmu, params, words):
-    python = Session(drive_fmu, parameters=params)
-    try:
-        python_message = python.texts(ERROR)[0]
-    finally:
-        python.close()
+    python_message = pythonfmu_message(drive_fmu, ERROR, params)
     assert words in python_message
-    s = Session(native_drive_fmu, initialize=False)
+    s = initializing(native_drive_fmu)
     try:
-        s.fmu.setupExperiment(startTime=0.0)
-        s.fmu.enterInitializationMode()
         s.set(**params)                                   # each value alone is allowed
         raises(ERROR, s.fmu.exitInitializationMode)
         assert last_error(s) == f"fmi2ExitInitializationMode: {python_message}", last_error(s)
@@ -105,10 +117,8 @@ def test_invalid_combination_fails_exit_initialization(drive_fmu, native_drive_f
 
 
 def test_corrected_parameter_before_exit_is_accepted(native_drive_fmu):
-    s = Session(native_drive_fmu, initialize=False)
+    s = initializing(native_drive_fmu)
     try:
-        s.fmu.setupExperiment(startTime=0.0)
-        s.fmu.enterInitializationMode()
         s.set(rpm=100.0)                                  # a bad combination, not yet checked
         s.set(rpm=3000.0)
         s.fmu.exitInitializationMode()
@@ -122,13 +132,11 @@ def test_corrected_parameter_before_exit_is_accepted(native_drive_fmu):
     ("tight_dynamic_tension", math.nan), ("slack_dynamic_tension", math.inf),
     ("tight_dynamic_tension", -math.inf)])
 def test_non_finite_input_fails_the_setter(drive_fmu, native_drive_fmu, name, value):
-    python = Session(drive_fmu, parameters={"two_way": 1})
-    try:
+    def bad_input(python):
         python.set(**{name: value})
         raises(DISCARD, python.step, H)
-        python_message = python.texts(DISCARD)[-1]
-    finally:
-        python.close()
+
+    python_message = pythonfmu_message(drive_fmu, DISCARD, {"two_way": 1}, bad_input)
     prefix = "doStep at t = 0.0 s rejected: "
     assert python_message.startswith(prefix)
     s = Session(native_drive_fmu, parameters={"two_way": 1})
@@ -142,12 +150,8 @@ def test_non_finite_input_fails_the_setter(drive_fmu, native_drive_fmu, name, va
 
 @pytest.mark.parametrize("h", [0.0, -1e-4, math.nan, math.inf])
 def test_bad_step_size_is_an_error_with_the_pythonfmu_wording(drive_fmu, native_drive_fmu, h):
-    python = Session(drive_fmu)
-    try:
-        raises(DISCARD, python.step, h)
-        python_message = python.texts(DISCARD)[-1]
-    finally:
-        python.close()
+    python_message = pythonfmu_message(drive_fmu, DISCARD,
+                                       action=lambda python: raises(DISCARD, python.step, h))
     s = Session(native_drive_fmu)
     try:
         raises(ERROR, s.step, h)
@@ -159,13 +163,11 @@ def test_bad_step_size_is_an_error_with_the_pythonfmu_wording(drive_fmu, native_
 
 
 def test_step_not_starting_at_the_current_time_is_an_error(drive_fmu, native_drive_fmu):
-    python = Session(drive_fmu)
-    try:
+    def wrong_time(python):
         python.step(H)
         raises(DISCARD, python.step, H, t=5 * H)
-        python_message = python.texts(DISCARD)[-1]
-    finally:
-        python.close()
+
+    python_message = pythonfmu_message(drive_fmu, DISCARD, action=wrong_time)
     s = Session(native_drive_fmu)
     try:
         s.step(H)
@@ -255,9 +257,7 @@ def test_calls_against_the_rules_name_the_function_and_the_state(native_drive_fm
         s.fmu.enterInitializationMode()
         raises(ERROR, s.fmu.setupExperiment, startTime=0.0)
         assert "fmi2SetupExperiment: not allowed in the initialization mode state" in last_error(s)
-        s.fmu.reset()
-        s.fmu.setupExperiment(startTime=0.0)
-        s.fmu.enterInitializationMode()
+        restart(s)
         s.fmu.exitInitializationMode()
         checks = [
             (lambda: s.fmu.setReal([vr["rpm"]], [5.0]),
@@ -298,14 +298,10 @@ def test_calls_against_the_rules_name_the_function_and_the_state(native_drive_fm
 
 def test_setters_are_atomic(native_drive_fmu):
     """A setter call with one bad value changes nothing."""
-    s = Session(native_drive_fmu, initialize=False)
+    s = initializing(native_drive_fmu)
     try:
-        s.fmu.setupExperiment(startTime=0.0)
-        s.fmu.enterInitializationMode()
         raises(ERROR, s.fmu.setReal, [s.vr["rpm"], s.vr["T_pre"]], [2500.0, -1.0])
-        s.fmu.reset()
-        s.fmu.setupExperiment(startTime=0.0)
-        s.fmu.enterInitializationMode()
+        restart(s)
         assert s.get("rpm") == [3000.0], "the valid first value must not have been applied"
     finally:
         s.close()
@@ -398,9 +394,7 @@ def test_native_range_checks_agree_with_the_table_everywhere(native_drive_fmu):
             if var.causality not in ("parameter", "input"):
                 continue
             for value in _probe_values(var):
-                s.fmu.reset()
-                s.fmu.setupExperiment(startTime=0.0)
-                s.fmu.enterInitializationMode()
+                restart(s)
                 try:
                     s.set(**{var.name: value})
                     accepted = True

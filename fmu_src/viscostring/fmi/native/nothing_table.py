@@ -7,6 +7,7 @@ benchmarks: what the layer and the host cost per call, with no physics.
 from __future__ import annotations
 
 from ... import __version__
+from ..drive_table import DRIVE_FMU
 from ..table import ModelInfo, Variable
 
 NOTHING_FMU = ModelInfo(
@@ -20,14 +21,9 @@ NOTHING_FMU = ModelInfo(
                  initial="calculated", initial_dependencies=("u",), output_dependencies=("u",)),
     ),
     default_experiment={"startTime": 0.0, "stopTime": 1.0, "stepSize": 1e-3},
-    capabilities={
-        "canHandleVariableCommunicationStepSize": True,
-        "canInterpolateInputs": False,
-        "canBeInstantiatedOnlyOncePerProcess": False,
-        "canGetAndSetFMUstate": True,
-        "canSerializeFMUstate": True,
-        "providesDirectionalDerivative": False,
-    },
+    # the capabilities of the model it is the floor for (the native build drops
+    # needsExecutionTool and declares the host's memory callbacks)
+    capabilities=DRIVE_FMU.capabilities,
     documentation=(("Model", "<pre>y = u</pre><p>fmi2DoStep does nothing.</p>"),),
     version=__version__,
 )

@@ -373,14 +373,21 @@ static fmi2Status check_references(vs_instance *s, int type, const fmi2ValueRefe
     return fmi2OK;
 }
 
+/* begin() and check_references() of a getter or setter: the instance, or NULL (logged). */
+static vs_instance *begin_access(fmi2Component c, const vs_function *f, int type,
+                                 const fmi2ValueReference vr[], size_t nvr, const void *value,
+                                 int *any_output) {
+    vs_instance *s = begin(c, f);
+    if (s == NULL || check_references(s, type, vr, nvr, value, any_output) != fmi2OK) return NULL;
+    return s;
+}
+
 static fmi2Status get_values(fmi2Component c, const vs_function *f, int type,
                              const fmi2ValueReference vr[], size_t nvr, void *value) {
-    vs_instance *s = begin(c, f);
     int any_output;
-    fmi2Status status;
+    fmi2Status status = fmi2OK;
+    vs_instance *s = begin_access(c, f, type, vr, nvr, value, &any_output);
     if (s == NULL) return fmi2Error;
-    status = check_references(s, type, vr, nvr, value, &any_output);
-    if (status != fmi2OK) return status;
     if (any_output) {
         status = refresh_outputs(s);
         if (status > fmi2Warning) return status;
@@ -404,12 +411,9 @@ static const char *not_settable(const vs_instance *s, const vs_variable *v) {
 
 static fmi2Status set_values(fmi2Component c, const vs_function *f, int type,
                              const fmi2ValueReference vr[], size_t nvr, const void *value) {
-    vs_instance *s = begin(c, f);
     int any_output;
-    fmi2Status status;
+    vs_instance *s = begin_access(c, f, type, vr, nvr, value, &any_output);
     if (s == NULL) return fmi2Error;
-    status = check_references(s, type, vr, nvr, value, &any_output);
-    if (status != fmi2OK) return status;
     for (size_t i = 0; i < nvr; i++) {   /* check everything before changing anything */
         const vs_variable *v = &VS_TABLE.variables[vr[i]];
         const char *why = not_settable(s, v);
@@ -720,50 +724,51 @@ static fmi2Status status_kind(vs_instance *s, fmi2StatusKind kind, int wanted, c
     return fmi2OK;
 }
 
-fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Status *value) {
-    vs_instance *s = begin(c, &GET_STATUS);
+/* begin() and status_kind() of one inquiry; a kind the FMU never has (unavailable != NULL) is
+ * answered fmi2Discard with that reason. The instance goes to *out. */
+static fmi2Status inquire(fmi2Component c, const vs_function *f, fmi2StatusKind kind, int wanted,
+                          const void *value, const char *unavailable, vs_instance **out) {
+    vs_instance *s = begin(c, f);
     fmi2Status status;
+    *out = s;
     if (s == NULL) return fmi2Error;
-    status = status_kind(s, kind, (int)fmi2DoStepStatus, value);
-    if (status != fmi2OK) return status;
-    vs_log(s, VS_DISCARD, "fmi2DoStepStatus is only defined after fmi2DoStep returned "
-           "fmi2Pending, which this FMU never does");
+    status = status_kind(s, kind, wanted, value);
+    if (status != fmi2OK || unavailable == NULL) return status;
+    vs_log(s, VS_DISCARD, "%s", unavailable);
     return fmi2Discard;
 }
 
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Status *value) {
+    vs_instance *s;
+    return inquire(c, &GET_STATUS, kind, (int)fmi2DoStepStatus, value, "fmi2DoStepStatus is "
+                   "only defined after fmi2DoStep returned fmi2Pending, which this FMU never does",
+                   &s);
+}
+
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Real *value) {
-    vs_instance *s = begin(c, &GET_REAL_STATUS);
-    fmi2Status status;
-    if (s == NULL) return fmi2Error;
-    status = status_kind(s, kind, (int)fmi2LastSuccessfulTime, value);
+    vs_instance *s;
+    fmi2Status status = inquire(c, &GET_REAL_STATUS, kind, (int)fmi2LastSuccessfulTime, value,
+                                NULL, &s);
     if (status == fmi2OK) *value = s->time;
     return status;
 }
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Integer *value) {
-    vs_instance *s = begin(c, &GET_INTEGER_STATUS);
-    fmi2Status status;
-    if (s == NULL) return fmi2Error;
-    status = status_kind(s, kind, -1, value);   /* FMI 2.0 defines none */
-    return status;
+    vs_instance *s;
+    return inquire(c, &GET_INTEGER_STATUS, kind, -1, value, NULL, &s);   /* FMI 2.0 has none */
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Boolean *value) {
-    vs_instance *s = begin(c, &GET_BOOLEAN_STATUS);
-    fmi2Status status;
-    if (s == NULL) return fmi2Error;
-    status = status_kind(s, kind, (int)fmi2Terminated, value);
+    vs_instance *s;
+    fmi2Status status = inquire(c, &GET_BOOLEAN_STATUS, kind, (int)fmi2Terminated, value, NULL,
+                                &s);
     if (status == fmi2OK) *value = fmi2False;   /* the FMU never asks to end the simulation */
     return status;
 }
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind kind, fmi2String *value) {
-    vs_instance *s = begin(c, &GET_STRING_STATUS);
-    fmi2Status status;
-    if (s == NULL) return fmi2Error;
-    status = status_kind(s, kind, (int)fmi2PendingStatus, value);
-    if (status != fmi2OK) return status;
-    vs_log(s, VS_DISCARD, "fmi2PendingStatus is only defined while an asynchronous fmi2DoStep "
-           "is pending, which this FMU never has");
-    return fmi2Discard;
+    vs_instance *s;
+    return inquire(c, &GET_STRING_STATUS, kind, (int)fmi2PendingStatus, value, "fmi2PendingStatus "
+                   "is only defined while an asynchronous fmi2DoStep is pending, which this FMU "
+                   "never has", &s);
 }
