@@ -68,8 +68,9 @@ def build(name: str, output: Path | None = None, **options) -> Path:
 
 def _parser() -> argparse.ArgumentParser:
     from viscostring.fmi.string_table import DEFAULT_MODES
-    p = argparse.ArgumentParser(description="Build the viscostring FMUs (FMI 2.0 co-simulation, "
-                                            "pythonfmu) into models/.")
+    p = argparse.ArgumentParser(description="Build the viscostring FMUs (FMI 2.0 co-simulation; "
+                                            "pythonfmu, or native C with --backend native) into "
+                                            "models/.")
     p.add_argument("--model", choices=sorted(TARGETS), action="append",
                    help="FMU to build (repeatable; default: all)")
     p.add_argument("--modes", type=int, default=DEFAULT_MODES,
