@@ -190,3 +190,20 @@ def test_reset_instance_repeats_a_fresh_run_to_the_bit(native_drive_fmu):
     finally:
         s.close()
     assert again.tobytes() == fresh.tobytes()
+
+
+def test_initial_unknowns_equal_between_the_builds(drive_fmu, native_drive_fmu):
+    """Outputs read in initialization mode (from the parameters and inputs set so far)."""
+    got = {}
+    for name, path in (("python", drive_fmu), ("native", native_drive_fmu)):
+        s = Session(path, initialize=False)
+        try:
+            s.fmu.setupExperiment(startTime=0.013)
+            s.fmu.enterInitializationMode()
+            s.set(two_way=1, rpm=4100.0, tight_dynamic_tension=25.0)
+            got[name] = np.array(s.get(*OUTPUTS))
+            s.fmu.exitInitializationMode()
+        finally:
+            s.close()
+    assert np.all(np.isfinite(got["native"]))
+    assert worst_relative(got["native"][None], got["python"][None]) <= REL_TOL, got
