@@ -9,8 +9,8 @@ import pytest
 
 from native_support import guid_of, run_sanitized
 
-#: Random call sequences per seed; each is 40-80 calls (about 60 000 calls per seed).
-SEQUENCES = 1000
+#: Random call sequences per seed; each is 40-80 calls (about 120 000 calls per seed).
+SEQUENCES = 2000
 SEEDS = (1, 2, 3, 4, 5)
 
 
@@ -57,7 +57,7 @@ def test_random_call_sequences_answer_as_fmi_prescribes(sanitized_drivers, nativ
         for key, value in counts.items():
             totals[key] = totals.get(key, 0) + value
     n = SEQUENCES * len(SEEDS)
-    assert totals["calls"] > 200_000, totals
+    assert totals["calls"] > 500_000, totals
     assert totals["errors_answered"] == totals["illegal"] > 50_000, totals
     assert totals["messages"] >= totals["errors_answered"] + totals["physics_errors"], totals
     assert totals["null_instance_calls"] > 1000 and totals["instantiations_refused"] > 300, totals
