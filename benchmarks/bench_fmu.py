@@ -78,26 +78,21 @@ def build(folder: Path) -> tuple[Path, dict[int, Path]]:
 
 # -- internal error of the core at a given max_step ------------------------------------------------
 def core_run(n: int, material: str, max_step_tau: float | None, steps: int):
-    """f at each communication point, the stepper (for its step count) and the wall time."""
-    from viscostring.core.excitation import Held
-    from viscostring.fmi.string_table import STRING_FMU
-    from viscostring.core.integrate import Stepper
-    from viscostring.core.materials import make_material
-    from viscostring.core.model import StringModel
+    """f at each communication point, the span (for its step count) and the wall time."""
     from viscostring.core.parameters import fig4_physical
+    from viscostring.core.span import Span
+    from viscostring.fmi.string_table import STRING_FMU
 
     phys = fig4_physical()
-    held = Held()
-    model = StringModel(n, make_material(material, phys.to_nondimensional()), excitation=held)
     f0 = next(v for v in STRING_FMU.variables if v.name == "f0").start
-    st = Stepper(model, [f0(i) for i in range(1, n + 1)], tau0=0.0, max_step=max_step_tau)
+    span = Span(phys, n, material=material, f0=[f0(i) for i in range(1, n + 1)],
+                max_step=0.0 if max_step_tau is None else phys.t(max_step_tau))
     rows = np.empty((steps, n))
     t0 = CLOCK()
     for k in range(steps):
-        held.set(0.0, 0.0, 1.0, st.tau)
-        st.advance_to(phys.tau((k + 1) * H))
-        rows[k] = st.f
-    return rows, st, CLOCK() - t0
+        span.step(k * H, H, 0.0, 0.0, phys.T0)
+        rows[k] = span.f
+    return rows, span, CLOCK() - t0
 
 
 def _fig4():
@@ -107,8 +102,8 @@ def _fig4():
 
 def automatic_step(n: int, material: str) -> float:
     from viscostring.core.integrate import default_max_step
-    _, st, _ = core_run(n, material, None, 1)
-    return default_max_step(st.model)
+    _, span, _ = core_run(n, material, None, 1)
+    return default_max_step(span.model)
 
 
 def calibrate(n: int, kind: str) -> dict:
@@ -121,8 +116,8 @@ def calibrate(n: int, kind: str) -> dict:
     scale = np.abs(ref2).max() if kind == "relative" else 1.0
 
     def error(max_step_tau):
-        f, st, _ = core_run(n, "three-parameter", max_step_tau, CALIBRATION_STEPS)
-        return np.abs(f - ref2).max() / scale, st.n_steps / CALIBRATION_STEPS
+        f, span, _ = core_run(n, "three-parameter", max_step_tau, CALIBRATION_STEPS)
+        return np.abs(f - ref2).max() / scale, span.stepper.n_steps / CALIBRATION_STEPS
 
     auto = error(None)
     for k in SUBSTEPS:
@@ -184,19 +179,17 @@ class FmuRunner:
 
 
 class CoreRunner:
-    """The core alone, stepped like the FMU (held inputs, advance to each communication point)."""
+    """The core span alone, stepped like the FMU (held inputs, one Span.step per communication step)."""
 
     def __init__(self, n: int, max_step_tau: float | None):
-        _, self.st, _ = core_run(n, "three-parameter", max_step_tau, 1)
-        self.held, self.phys = self.st.model.excitation, _fig4()
+        _, self.span, _ = core_run(n, "three-parameter", max_step_tau, 1)
         self.k = 1
 
     def round(self, steps: int) -> float:
-        st, held, tau = self.st, self.held, self.phys.tau
+        span, T0 = self.span, self.span.physical.T0
         t0 = CLOCK()
         for k in range(self.k, self.k + steps):
-            held.set(0.0, 0.0, 1.0, st.tau)
-            st.advance_to(tau((k + 1) * H))
+            span.step(k * H, H, 0.0, 0.0, T0)
         self.k += steps
         return (CLOCK() - t0) / steps
 

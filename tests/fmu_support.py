@@ -1,5 +1,5 @@
 """Helpers for the FMU integration tests: drive a built FMU through fmpy's FMU2Slave with the
-log messages captured, and drive the core solver the way MODEL.md section 8 says the FMU should.
+log messages captured, and drive the core span (``core.span.Span``) the way the FMU should.
 
 FMU2Slave raises FMICallException on any status above Warning, so a test sees statuses as
 exceptions (``.status``: 2 Discard, 3 Error, 4 Fatal).
@@ -16,12 +16,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
 
-from viscostring.core.excitation import Held
-from viscostring.fmi.string_table import MATERIAL_KINDS, STRAIN_KINDS, STRING_FMU
-from viscostring.core.integrate import Stepper
-from viscostring.core.materials import make_material
-from viscostring.core.model import StringModel
-from viscostring.core.parameters import PhysicalParameters
+from viscostring.core.span import Span
+from viscostring.fmi.string_table import STRING_FMU
 
 DISCARD, ERROR, FATAL = 2, 3, 4
 OUTPUT_SCALARS = ("w_mid", "dynamic_tension", "top_energy_fraction")
@@ -112,38 +108,26 @@ def default_parameters() -> dict:
 
 
 class CoreDriver:
-    """The core solver driven as MODEL.md section 8 prescribes for a co-simulation step:
-    T and a held, v(t) = v_k + a_k (t - t_k), sub-steps landing on t_k + h."""
+    """The core span (``core.span.Span``) driven directly, with the FMU's default parameters:
+    what the FMU must reproduce bit for bit when given the same inputs."""
 
     def __init__(self, n_modes, start_time=0.0, **overrides):
         p = default_parameters()
         p.update(overrides)
-        self.phys = PhysicalParameters(L=p["L"], rho=p["rho"], A=p["A"], E1=p["E1"], E2=p["E2"],
-                                       eta2=p["eta2"], T0=p["T0"])
-        material = make_material(MATERIAL_KINDS[p["material"]], self.phys.to_nondimensional())
-        self.held = Held()
-        self.model = StringModel(n_modes, material, strain=STRAIN_KINDS[p["strain"]],
-                                 excitation=self.held)
-        f0 = _modal(p["f0"], n_modes)
-        df0 = _modal(p["df0"], n_modes)
-        max_step = None if p["max_step"] == 0.0 else self.phys.tau(p["max_step"])
-        self.stepper = Stepper(self.model, f0, df0, tau0=self.phys.tau(start_time), max_step=max_step)
-        self.time = start_time
+        p["f0"], p["df0"] = _modal(p["f0"], n_modes), _modal(p["df0"], n_modes)
+        self.span = Span.from_parameters(p, n_modes, start_time)
+
+    @property
+    def time(self) -> float:
+        return self.span.time
 
     def step(self, h, speed, acceleration, tension, t=None):
         """One communication step [t, t + h] (t: the master's current time, default own)."""
-        t = self.time if t is None else t
-        st = self.stepper
-        self.held.set(self.phys.speed_to_c(speed), self.phys.acceleration_to_dc(acceleration),
-                      self.phys.tension_ratio(tension), st.tau)
-        st.advance_to(max(st.tau, self.phys.tau(t + h)))
-        self.time = t + h
+        self.span.step(self.span.time if t is None else t, h, speed, acceleration, tension)
 
     def outputs(self) -> np.ndarray:
-        st, n = self.stepper, self.model.n_modes
-        f = st.f
-        w_mid = self.phys.L * float(np.sin(0.5 * np.pi * np.arange(1, n + 1)) @ f)
-        return np.concatenate([f, [w_mid, self.phys.T0 * st.mean_stress(), st.top_energy_fraction()]])
+        s = self.span
+        return np.concatenate([s.f, [s.w_mid, s.dynamic_tension, s.top_energy_fraction]])
 
 
 def _modal(spec, n):

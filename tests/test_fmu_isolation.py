@@ -79,4 +79,23 @@ def test_fmu_uses_its_own_package_copy_next_to_an_installed_one(string_fmu):
         origin = Path(module.__file__).resolve()
         assert installed not in origin.parents, f"{name} comes from the installed package {origin}"
         assert "resources" in origin.parts, f"{name} does not come from an FMU's resources: {origin}"
-    assert slave.TableSlave.__module__.startswith("_viscostring_fmu_"), slave.TableSlave.__module__
+    cls = slave.ViscoelasticString
+    for klass in (cls, cls.__mro__[1]):                  # the slave class and its TableSlave base
+        assert klass.__module__.startswith("_viscostring_fmu_"), klass.__module__
+
+
+def test_repeated_instantiation_keeps_the_slave_namespace_alive(string_fmu):
+    """pythonfmu 0.7 executes the slave script again at every instantiation and then releases one
+    reference to its namespace that it never took; the loader takes one per execution. Measured:
+    without that, the namespace is freed after the first instance (the second one fails); with
+    the stock pythonfmu script layout it grows by 6 references per instance. Each Session removes
+    its extraction folder on close, so later instantiations must need no file of an earlier one."""
+    counts = []
+    for k in range(6):
+        s = Session(string_fmu, instance_name=f"span{k}")
+        try:
+            s.step(1e-4)
+        finally:
+            s.close()
+        counts.append(sys.getrefcount(sys.modules["viscostring_string_slave"].__dict__))
+    assert len(set(counts)) == 1, f"references to the slave namespace drift per instance: {counts}"

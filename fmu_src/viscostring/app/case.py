@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.excitation import Function
-from ..core.materials import MATERIALS, make_material, material_kind
-from ..core.model import STRAINS, StringModel, strain_kind
+from ..core.materials import MATERIALS, material_kind
+from ..core.model import STRAINS, strain_kind
+from ..core.span import Span
 from ..core.parameters import (PhysicalParameters, check_finite, check_mode_count, check_nonnegative, check_positive,
                          fig4_physical)
 
@@ -107,15 +107,14 @@ class Case:
         n = int(round(self.duration / self.output_interval))
         return np.arange(n + 1) * self.output_interval
 
-    def model(self) -> StringModel:
-        """The nondimensional core model with the excitation of this case."""
-        p = self.physical()
-        ts = p.time_scale
-        exc = Function(speed=lambda tau: p.speed_to_c(float(self.speed_at(tau * ts))),
-                       acceleration=lambda tau: p.acceleration_to_dc(float(self.acceleration_at(tau * ts))),
-                       tension=lambda tau: p.tension_ratio(float(self.tension_at(tau * ts))))
-        return StringModel(self.modes, make_material(self.material, p.to_nondimensional()),
-                           strain=self.strain, excitation=exc)
+    def programme(self, t: float) -> tuple[float, float, float]:
+        """(speed [m/s], acceleration [m/s2], tension [N]) at time ``t`` [s]."""
+        return float(self.speed_at(t)), float(self.acceleration_at(t)), float(self.tension_at(t))
+
+    def span(self) -> Span:
+        """The core span of this case, following its speed and tension programme."""
+        return Span(self.physical(), self.modes, material=self.material, strain=self.strain,
+                    f0=self.f0, df0=self.df0, programme=self.programme)
 
     def fmu_start_values(self) -> dict:
         """Start values of the ViscoelasticString FMU parameters for this case."""

@@ -13,7 +13,7 @@ from typing import Callable
 import numpy as np
 
 from .case import Case
-from ..core.integrate import CONVERGENCE_THRESHOLD, Stepper
+from ..core.integrate import CONVERGENCE_THRESHOLD
 
 ENGINES = ("fmu", "core")
 
@@ -50,21 +50,17 @@ class RunResult:
 
 def run_core(case: Case, progress: Callable[[int, int], None] | None = None) -> RunResult:
     """Integrate the case with the core solver (continuous speed and tension programme)."""
-    p = case.physical()
-    model = case.model()
-    st = Stepper(model, case.f0, case.df0)
+    span = case.span()
     t = case.times()
-    N = case.modes
-    f = np.empty((t.size, N))
+    f = np.empty((t.size, case.modes))
+    w_mid = np.empty(t.size)
     frac = np.empty(t.size)
-    mid = np.sin(np.arange(1, N + 1) * np.pi / 2)
     for k, tk in enumerate(t):
-        st.advance_to(p.tau(tk))
-        f[k] = st.y[:N]
-        frac[k] = st.top_energy_fraction()
+        span.advance_to(float(tk))
+        f[k], w_mid[k], frac[k] = span.f, span.w_mid, span.top_energy_fraction
         if progress is not None:
             progress(k + 1, t.size)
-    return RunResult(t, f, p.L * (f @ mid), frac, "core")
+    return RunResult(t, f, w_mid, frac, "core")
 
 
 def input_signals(case: Case) -> np.ndarray:

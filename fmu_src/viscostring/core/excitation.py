@@ -1,6 +1,6 @@
 """Time-varying excitation: transport speed c(tau), its derivative c'(tau) and tension ratio T(tau)/T0.
 
-Every excitation answers ``at(tau) -> (c, dc, T_hat)`` in nondimensional units (MODEL.md section 1).
+Every excitation answers ``at(tau) -> (c, dc, T_hat)`` in nondimensional units (docs/model.md section 1).
 """
 
 from __future__ import annotations
@@ -130,3 +130,24 @@ class Held(Excitation):
 
     def set_state(self, state) -> None:
         self.c, self.dc, self.tension, self.tau_k = (float(v) for v in state)
+
+
+class Programme(Excitation):
+    """Speed, acceleration and tension given in SI units by one callable of physical time.
+
+    ``programme(t) -> (v [m/s], a [m/s2], T [N])`` at time ``t`` [s]; seen through ``physical``
+    as at(tau) = (v / c2, a L / c2^2, T / T0) at t = tau L / c2 (docs/model.md section 1). The
+    acceleration must be the derivative of the speed (the equations use both).
+    """
+
+    def __init__(self, physical, programme):
+        if not callable(programme):
+            raise ValueError(f"programme must be a callable t -> (speed, acceleration, tension), "
+                             f"got {programme!r}")
+        self.physical = physical
+        self.programme = programme
+
+    def at(self, tau):
+        p = self.physical
+        v, a, T = self.programme(p.t(tau))
+        return p.speed_to_c(float(v)), p.acceleration_to_dc(float(a)), p.tension_ratio(float(T))

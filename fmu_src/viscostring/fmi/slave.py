@@ -158,6 +158,11 @@ class TableSlave(Fmi2Slave):
         n = self.config[v.size]
         return np.array([self.values[self._index[f"{base}[{i}]"]] for i in range(1, n + 1)], float)
 
+    def parameter_values(self) -> dict:
+        """Every parameter by table name: scalars as values, arrays as float64 arrays."""
+        return {v.name: self.array(v.name) if v.is_array else self.value(v.name)
+                for v in self.info.variables if v.causality == "parameter"}
+
     def warn_once(self, key: str, message: str) -> None:
         """Log a Warning the first time ``key`` is raised (until ``clear_warning(key)``)."""
         if key not in self._warned:
@@ -327,7 +332,7 @@ class TableSlave(Fmi2Slave):
                 out.append(cast(self.values[vr]))
             else:
                 self._error(f"fmi2Get{kind}: valueReference {vr} is not of type {kind} in "
-                            f"of {self.info.model_name}")
+                            f"{self.info.model_name}")
                 out.append(fallback)
         return out
 
@@ -336,7 +341,7 @@ class TableSlave(Fmi2Slave):
             for vr, value in zip(vrs, values):
                 if vr not in allowed:
                     self._error(f"fmi2Set{kind}: valueReference {vr} is not of type {kind} in "
-                                f"of {self.info.model_name}; ignored")
+                                f"{self.info.model_name}; ignored")
                     continue
                 if vr in self._input_refs:
                     self.values[vr] = cast(value)

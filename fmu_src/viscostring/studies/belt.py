@@ -31,9 +31,12 @@ from typing import Sequence
 
 import numpy as np
 
-from ..core.belt_drive import (DriveParameters, PeriodicSteadyState, parametric_band, span_length)
-from ..cosim import ComponentSpec, ConnectionSpec, CosimResult, SystemSpec, read_ssp, simulate, write_ssp
+from ..core.belt_drive import DriveParameters, PeriodicSteadyState, parametric_band, span_length
+from ..core.excitation import Programme
 from ..core.parameters import PhysicalParameters, check_positive, check_range
+from ..core.span import Span
+from ..cosim import ComponentSpec, ConnectionSpec, CosimResult, SystemSpec, read_ssp, simulate, write_ssp
+from ..stability import floquet
 
 SPANS = ("tight", "slack")
 DRIVE = "drive"
@@ -430,71 +433,51 @@ def predicted_bands(config: BeltStudyConfig, modes: Sequence[int] = (1, 2),
     return out
 
 
-# -- monolithic reference --------------------------------------------------------------------------
+# -- monolithic reference and exact linear theory ----------------------------------------------------
+def span_programme(config: BeltStudyConfig, span: str):
+    """``programme(t) -> (speed [m/s], acceleration [m/s2], tension [N])`` of ``span`` in the
+    drive's exact periodic steady state (one-way: no span feedback), continuous in time."""
+    pss = PeriodicSteadyState(config.drive)
+    col = 2 if span == "tight" else 3
+
+    def programme(t: float) -> tuple[float, float, float]:
+        signals = pss.at(t)
+        return signals[0], signals[1], signals[col]
+
+    return programme
+
+
 def monolithic_run(config: BeltStudyConfig, rpm: float, span: str, t_eval: np.ndarray,
                    n_modes: int = 4, max_step: float | None = None) -> np.ndarray:
     """Modal amplitudes L f_n(t) of ``span`` (shape (K, N)) from the drive's exact periodic
-    solution and the core string solver in one process: the inputs are continuous functions of
-    time (no communication step), so this is the limit h -> 0 of the one-way co-simulation.
+    solution and the core span in one process: the inputs are continuous functions of time (no
+    communication step), so this is the limit h -> 0 of the one-way co-simulation.
 
-    ``max_step`` [s] bounds the string solver's RK4 step (default: its automatic step).
+    ``max_step`` [s] bounds the span's RK4 step (default: its automatic step).
     """
-    from ..core.excitation import Function
-    from ..core.integrate import Stepper
-    from ..core.materials import make_material
-    from ..core.model import StringModel
-    from ..fmi.string_table import MATERIAL_KINDS, STRAIN_KINDS
-
     cfg = config.at_rpm(rpm)
     phys = cfg.span_parameters(span)
-    pss = PeriodicSteadyState(cfg.drive)
-    col = 2 if span == "tight" else 3
-    exc = Function(speed=lambda tau: phys.speed_to_c(pss.at(phys.t(tau))[0]),
-                   acceleration=lambda tau: phys.acceleration_to_dc(pss.at(phys.t(tau))[1]),
-                   tension=lambda tau: phys.tension_ratio(pss.at(phys.t(tau))[col]))
-    material = make_material(MATERIAL_KINDS[cfg.span.material], phys.to_nondimensional())
-    model = StringModel(n_modes, material, strain=STRAIN_KINDS[cfg.span.strain], excitation=exc)
-    st = Stepper(model, [cfg.seed], tau0=0.0, max_step=None if max_step is None else phys.tau(max_step))
+    model = Span(phys, n_modes, material=cfg.span.material, strain=cfg.span.strain, f0=[cfg.seed],
+                 max_step=max_step, programme=span_programme(cfg, span))
     out = np.empty((len(t_eval), n_modes))
     for k, t in enumerate(t_eval):
-        st.advance_to(phys.tau(float(t)))
-        out[k] = phys.L * st.f
+        model.advance_to(float(t))
+        out[k] = phys.L * model.f
     return out
 
 
-def floquet_growth(config: BeltStudyConfig, rpm: float, span: str = "tight", n_modes: int = 4,
-                   rtol: float = 1e-10) -> float:
+def floquet_growth(config: BeltStudyConfig, rpm: float, span: str = "tight", n_modes: int = 4) -> float:
     """Largest Floquet growth rate [1/s] of the linearized span under the drive's exact periodic
-    speed, acceleration and tension (one-way): the linear Galerkin system
-    f'' + 2 c G f' + c' G f + (T^ - c^2) K f = 0 over one drive period (scipy DOP853, ``rtol``).
+    speed, acceleration and tension (one-way), from ``stability.floquet`` over one drive period.
 
     This is the exact linear theory of the co-simulated system (both the tension and the speed
     fluctuation, all N modes); its band centre is what 2 f1 (1 - c^2) approximates.
     """
-    from scipy.integrate import solve_ivp
-    from ..core.basis import SineBasis
-
     cfg = config.at_rpm(rpm)
     phys = cfg.span_parameters(span)
-    pss = PeriodicSteadyState(cfg.drive)
-    col = 2 if span == "tight" else 3
-    basis = SineBasis(n_modes)
-    G, K = basis.G, np.diag(basis.K)
-    n = n_modes
-    eye = np.eye(n)
-
-    def rhs(tau, y):
-        sig = pss.at(phys.t(tau))
-        c = phys.speed_to_c(sig[0])
-        dc = phys.acceleration_to_dc(sig[1])
-        T = phys.tension_ratio(sig[col])
-        A = np.block([[np.zeros((n, n)), eye], [-(T - c * c) * K - dc * G, -2.0 * c * G]])
-        return (A @ y.reshape(2 * n, 2 * n)).ravel()
-
     period = phys.tau(2.0 * math.pi / cfg.drive.excitation_frequency)
-    sol = solve_ivp(rhs, (0.0, period), np.eye(2 * n).ravel(), method="DOP853", rtol=rtol, atol=rtol * 1e-2)
-    mu = np.linalg.eigvals(sol.y[:, -1].reshape(2 * n, 2 * n))
-    return float(np.log(np.max(np.abs(mu))) / period / phys.time_scale)
+    result = floquet(Programme(phys, span_programme(cfg, span)), n_modes, period=period)
+    return result.growth_rate / phys.time_scale
 
 
 # -- plots and tables ---------------------------------------------------------------------------------

@@ -1,0 +1,232 @@
+"""One span built and stepped from SI inputs: the single place where a physical span meets the solver.
+
+A :class:`Span` holds the physical parameters, the mode count, the constitutive law and the
+strain measure (by registry name or code), the initial modal state and the internal step bound,
+and steps the Galerkin model in one of two ways:
+
+- held inputs (the FMU, the test driver): :meth:`Span.step` takes the speed, acceleration and
+  tension at the start of a communication step [t_k, t_k + h] and holds them as docs/model.md
+  section 8 says: T = T_k, v(t) = v_k + a_k (t - t_k);
+- a continuous programme (the case runner, the monolithic belt model): ``programme(t) -> (v, a,
+  T)`` in SI units, evaluated at every Runge-Kutta stage; :meth:`Span.advance_to` integrates to
+  any time.
+
+The outputs are SI (or the paper's nondimensional f_n): ``f``, ``w_mid``, ``dynamic_tension``,
+``top_energy_fraction`` (the convergence indicator) and ``time``. The state round-trips through
+bytes (:meth:`get_state` / :meth:`set_state`), also into another process.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import fields
+from typing import Callable, Mapping
+
+import numpy as np
+
+from .excitation import Held, Programme
+from .integrate import CONVERGENCE_THRESHOLD, Stepper, StepperState, default_max_step
+from .materials import make_material, material_kind
+from .model import StringModel, strain_kind
+from .parameters import PhysicalParameters, check_finite, check_nonnegative, check_positive
+
+#: Names of the physical parameters (SI) of a span, as PhysicalParameters fields.
+PHYSICAL_PARAMETERS = tuple(f.name for f in fields(PhysicalParameters))
+#: Every parameter :meth:`Span.from_parameters` reads; the string FMU's parameters have these names.
+PARAMETERS = PHYSICAL_PARAMETERS + ("material", "strain", "max_step", "f0", "df0")
+
+#: Header of a serialized Span state (followed by the time [s] and the stepper's own bytes).
+_STATE_MAGIC = b"VSSPAN01"
+
+
+class Span:
+    """One span of an axially moving viscoelastic string in SI units.
+
+    Parameters
+    ----------
+    physical : PhysicalParameters
+        L [m], rho [kg/m3], A [m2], E1, E2 [Pa], eta2 [Pa s], T0 [N].
+    n_modes : int
+        Number of sine modes N.
+    material : str or int
+        Constitutive law by registry name or code (``core.materials.REGISTRY``).
+    strain : str or int
+        Strain measure by name or code (``core.model.STRAIN_REGISTRY``).
+    f0, df0 : array_like, shape (<= N,), or float
+        Initial nondimensional amplitudes f_n(0) and rates df_n/dtau (a scalar is mode 1; missing
+        entries are zero).
+    max_step : float
+        Upper bound on the internal RK4 step [s]; 0 (or None) is the automatic step.
+    start_time : float
+        Time [s] of the initial state.
+    programme : callable, optional
+        ``programme(t) -> (speed [m/s], acceleration [m/s2], tension [N])``, the acceleration the
+        derivative of the speed. Without it the span takes held inputs through :meth:`step`.
+    scheme : {"linear", "lee-rogers"}
+        Hereditary step rule of the integral law.
+    **stepper_options
+        Passed unchanged to :class:`core.integrate.Stepper` (``method``, ``rtol``, ``atol``, ...).
+    """
+
+    def __init__(self, physical: PhysicalParameters, n_modes: int, *, material="three-parameter",
+                 strain="local", f0=None, df0=None, max_step: float | None = 0.0,
+                 start_time: float = 0.0, programme: Callable[[float], tuple] | None = None,
+                 scheme: str = "linear", **stepper_options):
+        if not isinstance(physical, PhysicalParameters):
+            raise ValueError(f"physical must be a PhysicalParameters, got {physical!r}")
+        self.physical = physical
+        self.material = material_kind(material)
+        self.strain = strain_kind(strain)
+        max_step = check_nonnegative("max_step", 0.0 if max_step is None else max_step)
+        start_time = check_finite("start_time", start_time)
+        if programme is None:
+            self._held = excitation = Held()
+        else:
+            self._held = None
+            excitation = Programme(physical, programme)
+        self.programme = programme
+        law = make_material(self.material.code, physical.to_nondimensional(), scheme)
+        model = StringModel(n_modes, law, strain=self.strain.name, excitation=excitation)
+        self.model = model
+        self._automatic = default_max_step(model)
+        self.stepper = Stepper(model, f0, df0, tau0=physical.tau(start_time),
+                               max_step=None if max_step == 0.0 else physical.tau(max_step),
+                               **stepper_options)
+        self.time = start_time
+        self._midspan = model.basis.displacement(np.eye(model.n_modes), (0.5,))[0]
+
+    @classmethod
+    def from_parameters(cls, values: Mapping, n_modes: int, start_time: float = 0.0,
+                        **options) -> "Span":
+        """Span from a mapping keyed by :data:`PARAMETERS` (the physical ones required).
+
+        The string FMU's parameters carry exactly these names, so its slave passes its parameter
+        values as they are; unknown keys are an error naming them.
+        """
+        unknown = sorted(set(values) - set(PARAMETERS))
+        if unknown:
+            raise ValueError(f"unknown span parameter(s) {unknown}; allowed: {list(PARAMETERS)}")
+        missing = [k for k in PHYSICAL_PARAMETERS if k not in values]
+        if missing:
+            raise ValueError(f"missing span parameter(s) {missing}")
+        physical = PhysicalParameters(**{k: values[k] for k in PHYSICAL_PARAMETERS})
+        rest = {k: values[k] for k in PARAMETERS[len(PHYSICAL_PARAMETERS):] if k in values}
+        return cls(physical, n_modes, start_time=start_time, **rest, **options)
+
+    # -- properties ------------------------------------------------------------------------------
+    @property
+    def n_modes(self) -> int:
+        return self.model.n_modes
+
+    @property
+    def automatic_step(self) -> float:
+        """The automatic internal step [s] for this mode count and law."""
+        return self.physical.t(self._automatic)
+
+    @property
+    def max_step(self) -> float:
+        """The internal step bound in use [s]."""
+        return self.physical.t(self.stepper.max_step)
+
+    @property
+    def max_step_exceeds_automatic(self) -> bool:
+        """True when a user bound is larger than the automatic step (accuracy not assured)."""
+        return self.stepper.max_step > self._automatic
+
+    def critical_speed(self, tension: float | None = None) -> float:
+        """sqrt(T / (rho A)) [m/s] at ``tension`` [N] (default T0): the linear string diverges at
+        or above it."""
+        tension = self.physical.T0 if tension is None else check_positive("tension", tension)
+        return math.sqrt(tension / self.physical.mass_per_length)
+
+    # -- stepping --------------------------------------------------------------------------------
+    def step(self, t: float, h: float, speed: float, acceleration: float, tension: float) -> None:
+        """One communication step [t, t + h] [s] with inputs held as in docs/model.md section 8.
+
+        ``speed`` [m/s], ``acceleration`` [m/s2] and ``tension`` [N] are the values at t; over the
+        step T = tension and v = speed + acceleration (t' - t). Sub-steps land exactly on t + h.
+
+        Raises
+        ------
+        ValueError
+            An input is not finite, the tension is not > 0, the step is not > 0, or the
+            nondimensional inputs overflow (the message names the inputs).
+        NonFiniteStateError
+            The state became non-finite (the span keeps its last finite state).
+        """
+        if self._held is None:
+            raise RuntimeError("this span follows a programme: use advance_to(t), not step()")
+        t = check_finite("t", t)
+        h = check_positive("h", h)
+        speed = check_finite("speed", speed)
+        acceleration = check_finite("acceleration", acceleration)
+        tension = check_positive("tension", tension)
+        phys, st = self.physical, self.stepper
+        c = phys.speed_to_c(speed)
+        dc = phys.acceleration_to_dc(acceleration)
+        t_hat = phys.tension_ratio(tension)
+        if not (math.isfinite(c) and math.isfinite(dc) and 0.0 < t_hat < math.inf):
+            raise ValueError(f"speed = {speed!r} m/s, acceleration = {acceleration!r} m/s2, "
+                             f"tension = {tension!r} N overflow in nondimensional form "
+                             f"(c = {c!r}, dc/dtau = {dc!r}, T/T0 = {t_hat!r})")
+        tau_end = max(st.tau, phys.tau(t + h))
+        self._held.set_state((c, dc, t_hat, st.tau))
+        with np.errstate(all="ignore"):     # overflow surfaces as NonFiniteStateError
+            st.advance_to(tau_end)
+        self.time = t + h
+
+    def advance_to(self, t: float) -> None:
+        """Integrate the programme to time ``t`` [s] (>= the current time)."""
+        if self._held is not None:
+            raise RuntimeError("this span takes held inputs: use step(t, h, speed, acceleration, "
+                               "tension), or build it with a programme")
+        t = check_finite("t", t)
+        self.stepper.advance_to(self.physical.tau(t))
+        self.time = t
+
+    # -- outputs ---------------------------------------------------------------------------------
+    @property
+    def f(self) -> np.ndarray:
+        """Nondimensional modal amplitudes f_n, shape (N,) (the physical amplitude is L f_n)."""
+        return self.stepper.f
+
+    @property
+    def df(self) -> np.ndarray:
+        """Nondimensional modal rates df_n/dtau, shape (N,)."""
+        return self.stepper.df
+
+    @property
+    def w_mid(self) -> float:
+        """Transverse displacement at midspan [m]."""
+        return self.physical.L * float(self._midspan @ self.stepper.f)
+
+    @property
+    def dynamic_tension(self) -> float:
+        """Span-averaged perturbed tension A sigma [N]."""
+        return self.physical.T0 * self.stepper.mean_stress()
+
+    @property
+    def top_energy_fraction(self) -> float:
+        """Convergence indicator: energy share of the top modes (NaN for N < 4 or no energy)."""
+        return self.stepper.top_energy_fraction()
+
+    @property
+    def converged(self) -> bool:
+        """False when the indicator exceeds integrate.CONVERGENCE_THRESHOLD (more modes needed)."""
+        return not self.top_energy_fraction > CONVERGENCE_THRESHOLD
+
+    # -- state -----------------------------------------------------------------------------------
+    def get_state(self) -> bytes:
+        """The full state (time, modal state, hereditary memory, held inputs) as bytes."""
+        return _STATE_MAGIC + struct.pack("<d", self.time) + self.stepper.get_state().to_bytes()
+
+    def set_state(self, blob: bytes) -> None:
+        """Restore a state from :meth:`get_state` (of a span built with the same parameters)."""
+        blob = bytes(blob)
+        head = len(_STATE_MAGIC)
+        if not blob.startswith(_STATE_MAGIC) or len(blob) < head + 8:
+            raise ValueError("not a span state (bad header)")
+        (time,) = struct.unpack_from("<d", blob, head)
+        self.stepper.set_state(StepperState.from_bytes(blob[head + 8:]))
+        self.time = time
