@@ -195,3 +195,20 @@ def test_readme_belt_example_runs(belt_ssp):
     res = namespace["res"]
     assert res["tight.f[1]"].shape == (501,), f"0.1 s / 2e-4 s + 1 samples, got {res['tight.f[1]'].shape}"
     assert 500.0 < res["drive.tight_tension"].mean() < 550.0, "tight span tension ~527 N"
+
+
+def test_master_step_by_step_advances_time_and_matches_run(pair_fmu):
+    """Master.step advances the master's time: repeated calls continue the run (the FMU refuses
+    a repeated communication point) and give the same numbers as run()."""
+    from viscostring.cosim import Master
+    h, n = 0.01, 20
+    with Master(oscillator(pair_fmu)) as master:
+        master.record(["x.y"])
+        master.initialize()
+        xs = [master.values["x.y"]]
+        for k in range(n):
+            master.step(h)
+            assert master.time == pytest.approx((k + 1) * h, abs=1e-15), f"time after step {k + 1}: {master.time}"
+            xs.append(master.values["x.y"])
+    ref = reference_map("gauss-seidel", h, n)
+    assert np.max(np.abs(np.array(xs) - ref)) < 1e-13, "step-by-step run differs from the known map"
