@@ -51,7 +51,7 @@ def _warm_up(ssp_bytes: bytes, config: dict) -> float:
 
 
 def _timed_dask_sweep(args, cfg, rpms, path):
-    """The sweep on a fresh LocalCluster configured as run_sweep configures its own (no Dask
+    """The sweep on a fresh LocalCluster configured as the studies' TaskRunner configures its own (no Dask
     profiler): start-up and worker warm-up timed separately, and the workers' CPU time."""
     import dask
     from distributed import Client, LocalCluster

@@ -4,7 +4,6 @@ tables and plots, nonlinear saturation against the Floquet growth rate, the pape
 import math
 import os
 import sys
-from pathlib import Path
 
 import cloudpickle
 import numpy as np
@@ -47,8 +46,8 @@ def test_dask_chart_equals_serial(client):
 def test_local_cluster_started_by_run_chart():
     spec = st.ChartSpec(x="Omega_f", x_values=np.linspace(5.6, 5.8, 4), y="nu",
                         y_values=[0.0, 0.02, 0.04], fixed={"b0": 0.3}, n_modes=3)
-    run = ss.run_chart(spec)                       # its own LocalCluster(2 workers)
-    assert run.n_workers == 2, f"default cluster has 2 workers, got {run.n_workers}"
+    run = ss.run_chart(spec)                       # its own LocalCluster, one worker per core
+    assert run.n_workers == (os.cpu_count() or 1), f"default cluster: one worker per core, got {run.n_workers}"
     assert _equal(run.chart, st.stability_chart(spec)), "own-cluster chart differs from serial"
 
 
@@ -93,8 +92,7 @@ def test_transient_failures_are_retried(client, tmp_path):
     run = ss.run_chart(SPEC, scheduler=client, rows_per_task=3, retries=2, task=FlakyOnce(tmp_path))
     assert _equal(run.chart, st.stability_chart(SPEC)), "retried chart differs from serial"
     assert sorted(run.attempts) == [0, 3], f"chunks {sorted(run.attempts)}"
-    if all(v is not None for v in run.attempts.values()):
-        assert run.retried == {0: 2, 3: 2}, f"each chunk needed exactly two attempts: {run.attempts}"
+    assert run.retried == {0: 2, 3: 2}, f"each chunk needed exactly two attempts: {run.attempts}"
 
 
 def test_chart_csv_round_trip_and_plot(tmp_path):

@@ -57,27 +57,31 @@ def test_local_cluster_gives_the_serial_table(belt_ssp, serial, tmp_path):
         "both workers should have computed points"
 
 
-def test_killing_a_worker_mid_sweep_loses_no_point(belt_ssp, serial, tmp_path):
+def test_killing_a_worker_that_holds_a_task_loses_no_point(belt_ssp, serial, tmp_path):
+    """After the first result, ask the scheduler which worker is processing a point, kill that
+    worker's process (SIGKILL) and check that the table still holds every point, as serial."""
     from distributed import Client, LocalCluster
 
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
                       silence_logs=50) as cluster, Client(cluster) as client:
-        pids = set(client.run(os.getpid).values())
+        pids = client.run(os.getpid)                  # worker address -> process id
         killed = []
 
-        def kill_the_other_worker(row):
+        def kill_a_busy_worker(row):
             if killed:
                 return
-            finished_on = int(row["worker"].rsplit(":", 1)[1])
-            victim = next(iter(pids - {finished_on}))   # busy with the next point right now
-            os.kill(victim, signal.SIGKILL)
-            killed.append(victim)
+            processing = client.processing()          # worker address -> keys it holds
+            busy = [addr for addr, keys in processing.items() if keys]
+            assert busy, f"after the first result no worker holds a point: {processing}"
+            victim = busy[0]
+            os.kill(pids[victim], signal.SIGKILL)
+            killed.append((victim, list(processing[victim])))
 
         # an existing cluster, reached by its scheduler address (as a remote one would be)
         report = resonance_sweep(belt_ssp, CONFIG, RPMS, tmp_path / "killed.csv",
                                  scheduler=cluster.scheduler_address, retries=1, progress=False,
-                                 on_result=kill_the_other_worker)
-    assert killed, "no worker was killed"
+                                 on_result=kill_a_busy_worker)
+    assert killed and killed[0][1], f"no worker holding a task was killed: {killed}"
     assert comparable(report.rows) == comparable(serial.rows), \
         "after a worker was killed the table must still hold every point with the serial values"
 

@@ -18,7 +18,6 @@ import json
 import math
 import sys
 import time
-import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,6 +25,7 @@ import numpy as np
 
 from .. import stability as st
 from ..core.excitation import Harmonic
+from .tasks import TaskRunner, check_retries
 
 # --------------------------------------------------------------------------------------------
 # Charts on Dask
@@ -55,10 +55,11 @@ class ChartRun:
         Seconds from the first submission to the last result.
     n_tasks, n_workers : int
     task_cpu_time : float or None
-        CPU seconds summed over the tasks (None for custom tasks): against compute_time it gives
-        the parallelism actually obtained, which other load on the machine limits.
+        CPU seconds summed over the successful tasks (None if none succeeded): against
+        compute_time it gives the parallelism actually obtained, which other load on the
+        machine limits.
     attempts : dict
-        Row chunk (first row) -> attempts the scheduler made (> 1 means retried), where known.
+        Row chunk (first row) -> attempts made (> 1 means retried).
     failures : list of dict
         Chunks that failed after the retries (empty unless ``allow_partial``).
     """
@@ -75,7 +76,7 @@ class ChartRun:
     @property
     def retried(self) -> dict:
         """Chunks that needed more than one attempt."""
-        return {k: v for k, v in self.attempts.items() if v and v > 1}
+        return {k: v for k, v in self.attempts.items() if v > 1}
 
 
 def chart_chunks(spec: st.ChartSpec, rows_per_task: int | None = None, n_workers: int = 2) -> list:
@@ -89,38 +90,36 @@ def chart_chunks(spec: st.ChartSpec, rows_per_task: int | None = None, n_workers
     return [np.arange(i, min(i + rows_per_task, ny)) for i in range(0, ny, rows_per_task)]
 
 
-def _chart_task(spec: st.ChartSpec, rows: np.ndarray):
-    """The unit of work on a worker: one chunk of grid rows; returns (fields, CPU seconds)."""
-    c0 = time.process_time()
-    fields = st.chart_rows(spec, rows)
-    return fields, time.process_time() - c0
+class _ChunkTask:
+    """TaskRunner task of a chart: ``rows`` -> ``task(spec, rows)`` (picklable; the spec is shared)."""
+
+    def __init__(self, task):
+        self.task = task
+
+    def __call__(self, rows, spec):
+        return self.task(spec, rows)
 
 
-def _unpack(out):
-    """(fields, cpu seconds or None) from a task result (custom tasks may return fields only)."""
-    if isinstance(out, tuple):
-        return out
-    return out, None
-
-
-def run_chart(spec: st.ChartSpec, *, scheduler=None, n_workers: int = 2, threads_per_worker: int = 1,
-              rows_per_task: int | None = None, retries: int = 2, allow_partial: bool = False,
-              progress: bool = False, task=None) -> ChartRun:
-    """Compute a stability chart on Dask, one task per chunk of grid rows.
+def run_chart(spec: st.ChartSpec, *, scheduler=None, n_workers: int | None = None,
+              threads_per_worker: int = 1, rows_per_task: int | None = None, retries: int = 2,
+              allow_partial: bool = False, progress: bool = False, task=None) -> ChartRun:
+    """Compute a stability chart with the studies' TaskRunner, one task per chunk of grid rows.
 
     Parameters
     ----------
     spec : stability.ChartSpec
-    scheduler : None, "serial", a scheduler address ("tcp://...") or a distributed.Client
-        None starts a LocalCluster(n_workers, threads_per_worker) for this call; "serial" runs
-        the same chunks in this process (the reference: the result is bitwise identical).
+    scheduler, n_workers, threads_per_worker
+        See :class:`tasks.TaskRunner` (None: a local cluster, one worker per core; "serial":
+        this process, the reference: the result is bitwise identical).
+    rows_per_task : int, optional
+        Grid rows per task (default about four tasks per worker).
     retries : int
-        Extra attempts per failing task (dask's ``retries=``).
+        Extra attempts per failing task.
     allow_partial : bool
         Return a chart with NaN rows for chunks that still fail (listed in ``failures``) instead of
         raising ChartTaskError.
     progress : bool
-        tqdm bar over the tasks.
+        Progress bar over the tasks.
     task : callable, optional
         Replacement for the per-chunk function ``(spec, rows) -> fields`` (fault injection in tests).
 
@@ -128,76 +127,23 @@ def run_chart(spec: st.ChartSpec, *, scheduler=None, n_workers: int = 2, threads
     -------
     ChartRun
     """
-    if not (isinstance(retries, int) and retries >= 0):
-        raise ValueError(f"retries must be an integer >= 0, got {retries!r}")
-    task = _chart_task if task is None else task
+    check_retries(retries)
     t_start = time.perf_counter()
-    if scheduler == "serial":
-        chunks = chart_chunks(spec, rows_per_task, 1)
+    with TaskRunner(scheduler, n_workers, threads_per_worker) as runner:
+        chunks = chart_chunks(spec, rows_per_task, runner.n_workers)
         t0 = time.perf_counter()
-        pieces, failures, cpu = [], [], []
-        for rows in _bar(chunks, progress, "chart"):
-            for attempt in range(retries + 1):
-                try:
-                    fields, seconds = _unpack(task(spec, rows))
-                    pieces.append((rows, fields))
-                    cpu.append(seconds)
-                    break
-                except Exception as exc:        # noqa: BLE001 - reported, never dropped
-                    if attempt == retries:
-                        failures.append({"rows": rows.tolist(), "error": _error_text(exc)})
+        outcomes = runner.run(_ChunkTask(st.chart_rows if task is None else task), chunks,
+                              shared={"spec": spec}, retries=retries, progress=progress,
+                              desc="chart", unit="task")
         compute = time.perf_counter() - t0
-        chart = _finish(spec, pieces, failures, allow_partial)
-        return ChartRun(chart, time.perf_counter() - t_start, compute, len(chunks), 1, _total(cpu), {},
-                        failures)
-
-    from distributed import Client, LocalCluster, as_completed
-
-    own_cluster = own_client = None
-    if scheduler is None:
-        own_cluster = LocalCluster(n_workers=n_workers, threads_per_worker=threads_per_worker,
-                                   processes=True, dashboard_address=":0")
-        client = own_client = Client(own_cluster)
-    elif isinstance(scheduler, str):
-        client = own_client = Client(scheduler)
-    elif isinstance(scheduler, Client):
-        client = scheduler
-    else:
-        raise ValueError(f"scheduler must be None, 'serial', an address or a distributed.Client, "
-                         f"got {scheduler!r}")
-    try:
-        workers = max(1, len(client.scheduler_info().get("workers", {})))
-        chunks = chart_chunks(spec, rows_per_task, workers)
-        spec_future = client.scatter(spec, broadcast=True)
-        t0 = time.perf_counter()
-        futures = {}
-        for rows in chunks:
-            fut = client.submit(task, spec_future, rows, retries=retries, pure=False,
-                                key=f"stability-chart-rows-{rows[0]}-{rows[-1]}-{id(spec):x}-{time.time_ns()}")
-            futures[fut] = rows
-        pieces, failures, cpu = [], [], []
-        for fut in _bar(as_completed(futures), progress, "chart", total=len(futures)):
-            rows = futures[fut]
-            if fut.status == "finished":
-                fields, seconds = _unpack(fut.result())
-                pieces.append((rows, fields))
-                cpu.append(seconds)
-            else:
-                failures.append({"rows": rows.tolist(), "error": _error_text(fut.exception())})
-        compute = time.perf_counter() - t0
-        attempts = _attempts(client, {int(r[0]): f.key for f, r in futures.items()})
-    finally:
-        if own_client is not None:
-            own_client.close()
-        if own_cluster is not None:
-            own_cluster.close()
+        workers = runner.n_workers
+    pieces = [(chunks[o.index], o.value) for o in outcomes if o.ok]
+    failures = [{"rows": chunks[o.index].tolist(), "error": o.error} for o in outcomes if not o.ok]
+    cpu = [o.cpu_s for o in outcomes if o.ok]
     chart = _finish(spec, pieces, failures, allow_partial)
-    return ChartRun(chart, time.perf_counter() - t_start, compute, len(chunks), workers, _total(cpu),
-                    attempts, failures)
-
-
-def _total(values):
-    return None if not values or any(v is None for v in values) else float(sum(values))
+    return ChartRun(chart, time.perf_counter() - t_start, compute, len(chunks), workers,
+                    float(sum(cpu)) if cpu else None,
+                    {int(chunks[o.index][0]): o.attempts for o in outcomes}, failures)
 
 
 def _finish(spec, pieces, failures, allow_partial):
@@ -215,37 +161,6 @@ def _finish(spec, pieces, failures, allow_partial):
             raise ChartTaskError(failures, partial)
         return partial
     return st.assemble_chart(spec, pieces)
-
-
-def _attempts(client, keys: dict) -> dict:
-    """Attempts per task from the scheduler's transition log (None where the log is unavailable)."""
-    def count(dask_scheduler, keys):
-        out = {}
-        for name, key in keys.items():
-            try:
-                story = dask_scheduler.story(key)
-                out[name] = sum(1 for e in story if len(e) > 2 and e[1] == "waiting" and e[2] == "processing")
-            except Exception:                     # noqa: BLE001 - diagnostics only
-                out[name] = None
-        return out
-    try:
-        return client.run_on_scheduler(count, keys=keys)
-    except Exception:                             # noqa: BLE001 - diagnostics only
-        return {name: None for name in keys}
-
-
-def _error_text(exc) -> str:
-    return "".join(traceback.format_exception_only(type(exc), exc)).strip()[:2000]
-
-
-def _bar(iterable, enabled, desc, total=None):
-    if not enabled:
-        return iterable
-    try:
-        from tqdm import tqdm
-    except ImportError:
-        return iterable
-    return tqdm(iterable, desc=desc, total=total, unit="task", file=sys.stderr)
 
 
 # --------------------------------------------------------------------------------------------
@@ -532,7 +447,7 @@ def saturation_point(point: dict, n_modes: int, material: dict, strain: str, a0:
 
 def saturation_map(spec: st.ChartSpec, path, *, material: dict | None = None, strain: str = "local",
                    a0: float = 1e-7, max_step: float = 0.01, method: str = "rk4", tau_end=None,
-                   scheduler=None, n_workers: int = 2, retries: int = 1, progress: bool = False):
+                   scheduler=None, n_workers: int | None = None, retries: int = 1, progress: bool = False):
     """Saturated amplitude over a (small) grid: one nonlinear run per unstable point via sweep.run_sweep.
 
     The table at ``path`` is written incrementally and resumed if the call is repeated; failed
@@ -729,7 +644,7 @@ def build_parser(prog: str = "python -m viscostring.studies.stability_maps",
                        metavar=("NX", "NY"), help="grid points per axis")
         q.add_argument("--scheduler", default=None,
                        help="'serial', a Dask scheduler address tcp://host:port, or omit for a local cluster")
-        q.add_argument("--workers", type=int, default=2, help="local cluster workers (default 2)")
+        q.add_argument("--workers", type=int, default=None, help="local cluster workers (default: one per core)")
         q.add_argument("--out", default="out/stability", help="output folder (default out/stability)")
         if name == "chart":
             q.add_argument("--continuum", action="store_true",

@@ -1,26 +1,12 @@
-"""Parameter sweeps on Dask with an incremental, resumable results table (CSV).
+"""Parameter sweeps with an incremental, resumable results table (CSV), run by the studies' TaskRunner.
 
 :func:`run_sweep` evaluates ``func(point, **shared)`` for every point (a dict of scalars) and
 appends one CSV row per finished point as it arrives (flushed and fsync'ed), so an interrupted
 sweep loses at most the points that were running. Called again on the same file it computes only
-the points that are missing or failed before. A point whose function raises is retried
-``retries`` times, then written with ``status = failed``, the number of attempts and the error
-text: never dropped. A worker that dies mid-task is replaced by the cluster and Dask reschedules
-its task (after repeated losses Dask gives up with KilledWorker, which counts as a failed attempt).
-
-Where the work runs (``scheduler``):
-
-- ``None`` or ``"local"``: a fresh ``distributed.LocalCluster`` with ``n_workers`` single-threaded
-  worker processes (default: one per core), closed afterwards;
-- ``"tcp://host:port"`` (any scheduler address): an existing cluster, so a study grows from a
-  laptop to a cluster without code changes (workers need ``viscostring`` installed; start them
-  with ``distributed.worker.profile.enabled: false``, Dask's profiler costs these pure-Python
-  tasks ~30 % CPU);
-- a ``distributed.Client``: used as is;
-- ``"serial"``: a plain loop in this process (the reference for the parallel runs).
-
-Large read-only inputs (``shared``, e.g. the bytes of an SSP file) are scattered to the workers
-once instead of travelling with every task.
+the points that are missing or failed before. Where the points run (serial, a local Dask cluster,
+an existing one), retries, progress and failure reports are those of :class:`tasks.TaskRunner`: a
+point whose function raises is retried ``retries`` times, then written with ``status = failed``,
+the number of attempts and the error text, never dropped.
 """
 
 from __future__ import annotations
@@ -30,17 +16,16 @@ import json
 import math
 import os
 import time
-import traceback
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable, Mapping, Sequence
+
+from .tasks import TaskOutcome, TaskRunner, check_retries
 
 STATUS_OK = "ok"
 STATUS_FAILED = "failed"
 #: Bookkeeping columns written after the point fields and before the result columns.
 META_COLUMNS = ("status", "attempts", "error", "wall_s", "worker")
-#: Longest error text kept in the table (the full traceback goes to the log).
-MAX_ERROR_CHARS = 2000
 
 
 @dataclass
@@ -206,20 +191,6 @@ def _sync(fh) -> None:
     os.fsync(fh.fileno())
 
 
-def _evaluate(func: Callable, point: Mapping, shared: Mapping) -> dict:
-    """Run one point; returns the result columns plus wall time and worker identity."""
-    t0 = time.perf_counter()
-    out = dict(func(dict(point), **shared))
-    out["wall_s"] = time.perf_counter() - t0
-    out["worker"] = f"{os.uname().nodename}:{os.getpid()}"
-    return out
-
-
-def _error_text(exc: BaseException) -> str:
-    text = "".join(traceback.format_exception_only(type(exc), exc)).strip()
-    return text[:MAX_ERROR_CHARS]
-
-
 def run_sweep(func: Callable, points: Sequence[Mapping], path, *, columns: Sequence[str],
               meta: Mapping | None = None, shared: Mapping | None = None, scheduler=None,
               n_workers: int | None = None, retries: int = 1, resume: bool = True,
@@ -243,18 +214,14 @@ def run_sweep(func: Callable, points: Sequence[Mapping], path, *, columns: Seque
         is refused, so a table never mixes two configurations.
     shared : mapping, optional
         Keyword arguments passed to every call (scattered once to the workers).
-    scheduler : None, "local", "serial", address string or distributed.Client
-        Where to run (see the module docstring).
-    n_workers : int, optional
-        Workers of the local cluster (default: os.cpu_count()).
-    retries : int
-        Extra attempts for a point whose function raises (>= 0).
+    scheduler, n_workers, retries
+        See :class:`tasks.TaskRunner`.
     resume : bool
         Reuse the rows already in ``path`` (points with status ok); failed points are recomputed.
     overwrite : bool
         Start a fresh file (discarding existing rows).
     progress : bool
-        Show a tqdm progress bar.
+        Show a progress bar.
     on_result : callable, optional
         Called with each new row after it has been written (in this process).
 
@@ -270,12 +237,11 @@ def run_sweep(func: Callable, points: Sequence[Mapping], path, *, columns: Seque
     for p in points:
         if tuple(p) != fields:
             raise ValueError(f"every point needs the fields {fields}, got {tuple(p)}")
-    if not (isinstance(retries, int) and retries >= 0):
-        raise ValueError(f"retries must be an integer >= 0, got {retries!r}")
+    check_retries(retries)
     keys = [point_key(p, fields) for p in points]
     if len(set(keys)) != len(keys):
         raise ValueError("points must be distinct")
-    shared = dict(shared or {})
+    runner = TaskRunner(scheduler, n_workers)       # validates scheduler and n_workers first
     results = ResultsFile(path, fields, columns, meta)
     if overwrite:
         existing = {}
@@ -284,17 +250,19 @@ def run_sweep(func: Callable, points: Sequence[Mapping], path, *, columns: Seque
         existing = results.read()
         if existing and not resume:
             raise ValueError(f"{path} already holds results; pass resume=True or overwrite=True")
-    results.start(overwrite=overwrite)
     done = {k: r for k, r in existing.items() if r["status"] == STATUS_OK}
-    todo = [(k, p) for k, p in zip(keys, points) if k not in done]
+    todo = [p for k, p in zip(keys, points) if k not in done]
     rows = dict(existing)
     computed: list[dict] = []
 
-    def record(point, outcome: dict | None, error: str | None, attempts: int):
-        row = {**point, **(outcome or {})}
-        row["status"] = STATUS_OK if error is None else STATUS_FAILED
-        row["attempts"] = attempts
-        row["error"] = "" if error is None else error
+    def record(outcome: TaskOutcome) -> None:
+        point = todo[outcome.index]
+        row = {**point, **(outcome.value or {})}
+        row["status"] = STATUS_OK if outcome.ok else STATUS_FAILED
+        row["attempts"] = outcome.attempts
+        row["error"] = "" if outcome.ok else outcome.error
+        if outcome.ok:
+            row["wall_s"], row["worker"] = outcome.wall_s, outcome.worker
         results.append(row)
         text_row = {c: _fmt(row.get(c, "")) for c in results.header}
         rows[point_key(point, fields)] = text_row
@@ -302,19 +270,15 @@ def run_sweep(func: Callable, points: Sequence[Mapping], path, *, columns: Seque
         if on_result is not None:
             on_result(text_row)
 
-    bar = _bar(len(todo), desc) if progress else None
     n_used = 1
     t_compute = time.perf_counter()
-    try:
+    with runner:
+        results.start(overwrite=overwrite)
+        n_used = runner.n_workers
+        t_compute = time.perf_counter()
         if todo:
-            if scheduler == "serial":
-                t_compute = time.perf_counter()
-                _run_serial(func, todo, shared, retries, record, bar)
-            else:
-                n_used, t_compute = _run_dask(func, todo, shared, retries, record, bar, scheduler, n_workers)
-    finally:
-        if bar is not None:
-            bar.close()
+            runner.run(func, todo, shared=shared, retries=retries, on_outcome=record,
+                       progress=progress, desc=desc, unit="point")
     compute_time = time.perf_counter() - t_compute
     results.compact(keys, rows)
     table = [{c: (_parse(v) if v != "" else math.nan) if c in results.columns or c in fields or c in ("wall_s", "attempts") else v
@@ -323,81 +287,3 @@ def run_sweep(func: Callable, points: Sequence[Mapping], path, *, columns: Seque
     reused = [p for k, p in zip(keys, points) if k in done]
     return SweepReport(table, computed, reused, failed, results.path, time.perf_counter() - t_start,
                        compute_time, n_used)
-
-
-def _bar(total: int, desc: str):
-    from tqdm.auto import tqdm
-    return tqdm(total=total, desc=desc, unit="point", mininterval=0.5)
-
-
-def _run_serial(func, todo, shared, retries, record, bar) -> None:
-    for _, point in todo:
-        error = None
-        for attempt in range(1, retries + 2):
-            try:
-                outcome = _evaluate(func, point, shared)
-                error = None
-                break
-            except Exception as exc:   # a failed point is recorded, never dropped
-                error = _error_text(exc)
-        record(point, None if error else outcome, error, attempt)
-        if bar is not None:
-            bar.update(1)
-
-
-def _run_dask(func, todo, shared, retries, record, bar, scheduler, n_workers):
-    from distributed import Client, LocalCluster, as_completed
-
-    cluster = None
-    own_client = False
-    if scheduler is None or scheduler == "local":
-        n = n_workers or os.cpu_count() or 1
-        if not (isinstance(n, int) and n >= 1):
-            raise ValueError(f"n_workers must be an integer >= 1, got {n_workers!r}")
-        import dask
-        # Dask's statistical profiler samples every worker thread each 10 ms; for these pure-Python
-        # tasks it cost 30 % CPU (measured: 7.3 s against 5.6 s for the same points), so the
-        # cluster this function starts runs without it. Clusters passed in keep their settings.
-        with dask.config.set({"distributed.worker.profile.enabled": False}):
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=50)
-        client = Client(cluster)
-        own_client = True
-    elif isinstance(scheduler, str):
-        client = Client(scheduler)
-        own_client = True
-    elif isinstance(scheduler, Client):
-        client = scheduler
-    else:
-        raise ValueError(f"scheduler must be None, 'local', 'serial', a scheduler address or a "
-                         f"distributed.Client, got {scheduler!r}")
-    try:
-        n_used = max(1, len(client.scheduler_info().get("workers", {})))
-        t_compute = time.perf_counter()
-        shared_f = {k: client.scatter(v, broadcast=True, hash=False) for k, v in shared.items()}
-        futures = {}
-        for _, point in todo:
-            fut = client.submit(_evaluate, func, point, shared_f, pure=False)
-            futures[fut] = (point, 1)
-        pending = as_completed(list(futures))
-        for fut in pending:
-            point, attempt = futures.pop(fut)
-            try:
-                outcome = fut.result()
-            except Exception as exc:   # includes KilledWorker after repeated worker loss
-                if attempt <= retries:     # retry: resubmit and keep waiting for it
-                    again = client.submit(_evaluate, func, point, shared_f, pure=False)
-                    futures[again] = (point, attempt + 1)
-                    pending.add(again)
-                    continue
-                record(point, None, _error_text(exc), attempt)
-            else:
-                record(point, outcome, None, attempt)
-            if bar is not None:
-                bar.update(1)
-        return n_used, t_compute
-    finally:
-        if own_client:
-            client.close()
-        if cluster is not None:
-            cluster.close()
