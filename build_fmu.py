@@ -36,6 +36,11 @@ class Target:
     info: Callable[[], object]                    # lazy: imports the table only when needed
     options: Callable[[argparse.Namespace], dict]
 
+    def describe(self, options: dict) -> str:
+        """What a build is, in words (``ViscoelasticString, 4 modes``)."""
+        return ", ".join([self.name] + [f"{v} modes" if k == "n_modes" else f"{k} = {v}"
+                                        for k, v in options.items()])
+
 
 def _string_info():
     from viscostring.fmi.string_table import STRING_FMU
@@ -55,11 +60,11 @@ TARGETS = {
 }
 
 
-def build(name: str, output: Path | None = None, **options) -> Path:
+def build(name: str, output: Path | None = None, folder: Path = MODELS, **options) -> Path:
     """Build the FMU ``name`` (a key of TARGETS) with build options; returns its path."""
     from viscostring.fmi.build import build_fmu
     target = TARGETS[name]
-    output = Path(output) if output is not None else MODELS / f"{name}.fmu"
+    output = Path(output) if output is not None else Path(folder) / f"{name}.fmu"
     return build_fmu(target.script, output, target.info(), options)
 
 
@@ -75,6 +80,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--output", type=Path,
                    help="path of the .fmu to write (only with a single model, default "
                         "ViscoelasticString; default path models/<ModelName>.fmu)")
+    p.add_argument("--dir", type=Path, default=MODELS,
+                   help="folder of the FMUs and of belt_drive.ssp when building all (default models/)")
     return p
 
 
@@ -84,21 +91,28 @@ def main(argv=None) -> int:
     names = args.model or (["ViscoelasticString"] if args.output is not None else sorted(TARGETS))
     if args.output is not None and len(names) != 1:
         parser.error("--output needs exactly one --model")
+    options = {}
+    for name in names:              # every option checked before anything is written
+        options[name] = TARGETS[name].options(args)
+        try:
+            TARGETS[name].info().resolve_config(options[name])
+        except ValueError as exc:
+            parser.error(f"--modes: {exc}" if "n_modes" in options[name] else str(exc))
     from viscostring.fmi.build import BuildError
     status = 0
     for name in names:
         try:
-            path = build(name, args.output, **TARGETS[name].options(args))
+            path = build(name, args.output, args.dir, **options[name])
         except (BuildError, ValueError) as exc:
             print(f"build_fmu: {name}: {exc}", file=sys.stderr)
             status = 1
             continue
-        print(f"wrote {path}")
+        print(f"wrote {path} ({TARGETS[name].describe(options[name])})")
     if status == 0 and args.output is None and {"ViscoelasticString", "BeltDrive"} <= set(names):
         from viscostring.studies.belt import write_belt_ssp
-        ssp = write_belt_ssp(MODELS / "belt_drive.ssp", MODELS / "ViscoelasticString.fmu",
-                             MODELS / "BeltDrive.fmu")
-        print(f"wrote {ssp}")
+        ssp = write_belt_ssp(args.dir / "belt_drive.ssp", args.dir / "ViscoelasticString.fmu",
+                             args.dir / "BeltDrive.fmu")
+        print(f"wrote {ssp} (the belt-drive system: BeltDrive and two ViscoelasticString spans)")
     return status
 
 

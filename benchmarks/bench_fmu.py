@@ -6,7 +6,7 @@ parameters (Fig. 4 material k1 = 20, k2 = 0.5, k3 = 1000, f1(0) = 0.01, at rest,
 
 Internal error: the max-norm error of f over a calibration run (CALIBRATION_STEPS communication
 steps from t = 0, which includes the initial relaxation layer) against a converged reference
-(the differential form of the same law at a much smaller step; MODEL.md 4: both forms converge
+(the differential form of the same law at a much smaller step; docs/model.md 4: both forms converge
 to the same solution), relative to max |f| (``--error relative``, the default and the stricter
 reading: 1e-6 of the amplitude) or absolute (``--error absolute``: 1e-6 in f, i.e. 1e-4 of
 f1 = 0.01). Two settings per N: the automatic step (max_step = 0), and the cheapest

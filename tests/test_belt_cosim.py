@@ -3,7 +3,7 @@
 Monolithic reference: the drive's exact periodic solution and the core string solver in one
 process, inputs evaluated continuously at every RK4 stage (belt_study.monolithic_run). The
 co-simulation holds the tension over each communication step (zero-order hold; speed and
-acceleration enter as v_k + a_k (t - t_k), MODEL.md 8), which shifts the parametric excitation by
+acceleration enter as v_k + a_k (t - t_k), docs/model.md 8), which shifts the parametric excitation by
 h/2: the coupling error is first order in h, for Gauss-Seidel and Jacobi alike.
 """
 

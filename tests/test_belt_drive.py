@@ -52,7 +52,7 @@ def test_mean_tensions_balance_the_load_torque():
         f"r2 (T_t - T_s) = {p.r2 * (Tt - Ts)!r} N m, expected the load torque M2 = {p.M2} N m"
     expected = p.T_pre + p.k_tight * p.M2 / (p.r2 * (p.k_tight + p.k_slack))
     assert Tt == pytest.approx(expected, rel=1e-12), f"tight mean tension {Tt} N, expected {expected} N"
-    # SCENARIO.md values give ~527 N on the tight side (not the 400 N installation tension)
+    # docs/belt_drive.md values give ~527 N on the tight side (not the 400 N installation tension)
     assert 520.0 < Tt < 535.0, f"tight mean tension {Tt:.1f} N outside the expected ~527 N"
 
 

@@ -2,7 +2,7 @@
 load, tension and span length as that theory says.
 
 Two levels of linear theory:
-- the formula (MODEL.md 7.5, tension fluctuation only): centre where the order frequency is
+- the formula (docs/model.md 7.5, tension fluctuation only): centre where the order frequency is
   2 f1 (1 - c^2), half-width nu |sin(pi c)| / (2 c), growth nu |sin(pi c)| / (4 c) (c2 / L per s);
 - the exact linear theory of the co-simulated system: Floquet multipliers of the N = 4 linear
   Galerkin span under the drive's exact periodic speed, acceleration and tension
@@ -40,7 +40,7 @@ T_RUN, BLOCK = 0.3, 0.01
 BASE = "default (M2 = 4 N m, tight span 527 N)"
 CASES = {
     BASE: {},
-    "unloaded (M2 = 0: 400 N, SCENARIO's 'near 4000 rpm')": {"M2": 0.0},
+    "unloaded (M2 = 0: 400 N, the unloaded drive's 'near 4000 rpm')": {"M2": 0.0},
     "tension +30 %": {"T_pre": 520.0},
     "tight span +20 % longer": {"L_t": 0.36},
 }
@@ -95,7 +95,7 @@ def test_band_moves_as_the_physics_says(bands):
     centre = {label: b["centre"] for label, b in bands.items()}
     base = centre[BASE]
     unloaded, tense, longer = (centre[k] for k in list(CASES)[1:])
-    assert abs(unloaded - 4000.0) < 100.0, f"unloaded band at {unloaded:.0f} rpm, SCENARIO says ~4000"
+    assert abs(unloaded - 4000.0) < 100.0, f"unloaded band at {unloaded:.0f} rpm, docs/belt_drive.md: ~4030"
     assert unloaded < base - 300.0, f"the load raises the tight tension and the band: {unloaded:.0f} vs {base:.0f}"
     assert tense > base + 300.0, f"more tension must move the band up: {base:.0f} -> {tense:.0f} rpm"
     assert longer < base - 300.0, f"a longer span must move the band down: {base:.0f} -> {longer:.0f} rpm"
@@ -121,7 +121,7 @@ def test_exact_linear_band_is_centred_on_the_formula_at_default_fluctuation():
 
 
 def test_band_at_the_default_fluctuation(belt_ssp):
-    """eps_idle = 0.03 (SCENARIO.md): ~30 rpm wide band at ~4632 rpm growing at ~3 1/s."""
+    """eps_idle = 0.03 (docs/belt_drive.md): ~30 rpm wide band at ~4632 rpm growing at ~3 1/s."""
     cfg = BeltStudyConfig(t_end=1.0, block=0.02)
     lo, c, hi, sigma = formula(cfg.drive, cfg.span.rho_A)
     assert 20.0 < hi - lo < 40.0 and 4550.0 < c < 4700.0, f"default band [{lo:.0f}, {hi:.0f}] rpm"

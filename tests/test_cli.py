@@ -30,7 +30,7 @@ def read_csv(path):
 def test_help_explains_every_simulate_option_with_units():
     out = run_cli("simulate", "--help").stdout
     for option, unit in (("--speed", "[m/s]"), ("--tension", "[N]"), ("--duration", "[s]"),
-                         ("--eta2", "[Pa s]"), ("--output-interval", "[s]"), ("--L", "[m]")):
+                         ("--eta2", "[Pa.s]"), ("--output-interval", "[s]"), ("--L", "[m]")):
         assert option in out and unit in out, f"{option} / {unit} missing from --help"
     top = run_cli("--help")
     assert top.returncode == 0 and "simulate" in top.stdout and "build" in top.stdout
@@ -72,52 +72,67 @@ def test_case_file_round_trip_and_override(tmp_path):
     assert header[1:4] == ["f1", "f2", "f3"]
 
 
-def test_readme_case_file_example_is_valid(tmp_path):
+def test_readme_case_file_example_shows_the_real_defaults(tmp_path):
     text = (ROOT / "README.md").read_text()
     block = re.search(r"```toml\n(.*?)```", text, re.S).group(1)
     path = tmp_path / "readme_case.toml"
     path.write_text(block)
-    case = load_case(path)
-    nd = case.physical().to_nondimensional()
-    # the belt values of SCENARIO.md: EA = 1.2e5 N, k2 = 0.1, relaxation time 1.6 ms
-    assert case.E1 * case.A == pytest.approx(1.2e5) and nd.k2 == pytest.approx(0.1)
-    assert case.eta2 / (case.E1 + case.E2) == pytest.approx(1.6e-3)
+    assert load_case(path) == Case(), "the README's case file must hold exactly the defaults"
+    assert "L = 1.0 " in block and "T0 = 100.0 " in block, "the Fig. 4 string, not another case"
 
 
-def test_readme_fmu_table_is_generated_from_the_fmu_table():
+def test_readme_generated_blocks_are_current():
+    """The FMU table and the case-file example are generated; a stale copy fails here."""
     text = (ROOT / "README.md").read_text()
-    assert render(text) == text, "README FMU table is stale: run python -m viscostring.app.readme README.md"
+    assert render(text) == text, "README blocks are stale: run python -m viscostring.app.readme README.md"
 
 
 @pytest.mark.parametrize("args, message", [
     (["simulate", "--modes", "0"], "modes must be an integer in [1, "),
     (["simulate", "--tension", "-5"], "tension must be > 0"),
-    (["simulate", "--material", "steel"], "material must be one of"),
+    (["simulate", "--material", "steel"], "invalid choice: 'steel'"),
     (["simulate", "--duration", "nan"], "duration must be a finite real number"),
+    (["simulate", "--tension-amplitude", "150"], "tension_amplitude must be < tension"),
     (["simulate", "--case", "/nonexistent/case.toml"], "does not exist"),
     (["simulate", "--engine", "fmu", "--fmu", "/nonexistent.fmu"], "does not exist"),
+    (["simulate", "--modes", "four"], "invalid"),
+    (["simulate", "--no-such"], "unrecognized arguments"),
+    (["frobnicate"], "invalid choice"),
+    ([], "required"),
 ])
-def test_bad_values_give_one_line_and_exit_1(args, message):
-    engine = [] if "--engine" in args else ["--engine", "core"]
-    proc = run_cli(args[0], *SMALL, *engine, *args[1:])      # the options under test come last and win
+def test_usage_errors_give_one_line_and_exit_2(args, message):
+    """argparse's convention for everything wrong on the command line, in one prefix style."""
+    simulate = bool(args) and args[0] == "simulate"
+    engine = ["--engine", "core"] if simulate and "--engine" not in args else []
+    rest = [*SMALL, *engine] if simulate else []
+    proc = run_cli(*args[:1], *rest, *args[1:])      # the options under test come last and win
+    assert proc.returncode == 2, (proc.returncode, proc.stderr)
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0] and "error: " in lines[0], proc.stderr
+    assert lines[0].startswith("viscostring"), f"one prefix style: {lines[0]}"
+
+
+@pytest.mark.parametrize("body, message", [
+    ("[model]\nmodes = 0\n", "modes must be an integer in [1, "),
+    ("[excitation]\nspeeed = 3.0\n", "excitation.speeed is unknown"),
+    ("[initial]\nf0 = \"0.01\"\n", "f0 must be a number (mode 1) or a list of numbers, got the string '0.01'"),
+])
+def test_bad_case_files_are_runtime_failures_naming_the_key(tmp_path, body, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(body)
+    proc = run_cli("simulate", "--engine", "core", "--case", path, *SMALL)
     assert proc.returncode == 1, (proc.returncode, proc.stderr)
     lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and message in lines[0], proc.stderr
-    assert "Traceback" not in proc.stderr
+    assert len(lines) == 1 and lines[0].startswith("viscostring simulate: error: ") and message in lines[0], proc.stderr
 
 
-@pytest.mark.parametrize("args", [["simulate", "--modes", "four"], ["simulate", "--no-such"], ["frobnicate"], []])
-def test_bad_options_give_one_line_and_exit_2(args):
-    proc = run_cli(*args)
-    assert proc.returncode == 2, (proc.returncode, proc.stderr)
-    assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
-
-
-def test_bad_case_file_key_is_named(tmp_path):
-    path = tmp_path / "bad.toml"
-    path.write_text("[excitation]\nspeeed = 3.0\n")
-    proc = run_cli("simulate", "--engine", "core", "--case", path, *SMALL)
-    assert proc.returncode == 1 and "excitation.speeed is unknown" in proc.stderr, proc.stderr
+@pytest.mark.parametrize("key, value, expected", [("f0", "0.02", [0.02]), ("df0", "1", [1.0]),
+                                                  ("f0", "[0.01, 0.002]", [0.01, 0.002])])
+def test_case_file_scalar_amplitude_means_mode_1(tmp_path, key, value, expected):
+    path = tmp_path / "scalar.toml"
+    path.write_text(f"[initial]\n{key} = {value}\n")
+    case = load_case(path)
+    assert getattr(case, key) == expected, f"{key} = {value} read as {getattr(case, key)}"
 
 
 def test_simulate_warns_of_supercritical_speed(tmp_path):
@@ -135,6 +150,10 @@ def test_readme_python_example_runs():
         exec(compile(block, "README.md", "exec"), namespace)
     res = namespace["res"]
     assert res.f.shape == (1001, 16) and abs(res.f[0, 0] - 0.01) < 1e-15
+    span = namespace["span"]
+    assert span.time == pytest.approx(0.01) and span.converged, (span.time, span.top_energy_fraction)
+    imports = re.findall(r"^\s*(?:from|import)\s+([\w.]+)", block, re.M)
+    assert all(m in ("numpy", "viscostring") for m in imports), f"only top-level imports: {imports}"
 
 
 def test_figures_subcommand_writes_readable_png_and_csv(tmp_path):
@@ -154,7 +173,7 @@ def test_validate_subcommand_writes_the_report_and_its_figures(tmp_path):
     proc = run_cli("validate", "--quick", "--output", page)
     assert proc.returncode == 0, proc.stderr
     text = page.read_text()
-    for needle in ("Conclusion", "MODEL.md", "misprint"):
+    for needle in ("Conclusion", "docs/model.md", "misprint"):
         assert needle.lower() in text.lower(), needle
     links = re.findall(r"\]\(([^)]+\.png)\)", text)
     assert links and all((tmp_path / link).is_file() for link in links), links[:3]
@@ -163,15 +182,18 @@ def test_validate_subcommand_writes_the_report_and_its_figures(tmp_path):
 def test_stability_subcommand_chart_and_errors(tmp_path):
     proc = run_cli("stability", "chart", "--grid", "4", "3", "--scheduler", "serial", "--out", tmp_path)
     assert proc.returncode == 0, proc.stderr
-    lines = (tmp_path / "chart.csv").read_text().splitlines()
-    assert lines[0].startswith("#") and lines[1].startswith("b1,Omega0,growth_rate"), lines[:2]
-    rows = [ln.split(",") for ln in lines[2:]]
+    with open(tmp_path / "chart.csv", newline="") as fh:       # an ordinary CSV: header, then rows
+        rows = list(csv.reader(fh))
+    assert rows[0][:3] == ["b1", "Omega0", "growth_rate"], rows[0]
+    rows = rows[1:]
     assert len(rows) == 12 and all(abs(float(r[2])) < 1e-12 for r in rows if float(r[0]) == 0.0)
+    assert (tmp_path / "chart.csv.meta.json").is_file(), "the chart's description goes to a sidecar"
     assert (tmp_path / "chart.png").stat().st_size > 1000
     usage = run_cli("stability", "chart", "--grid", "4")
     assert usage.returncode == 2 and len(usage.stderr.strip().splitlines()) == 1, usage.stderr
     bad = run_cli("stability", "chart", "--fixed", "b9=1", "--scheduler", "serial", "--out", tmp_path)
-    assert bad.returncode == 1 and "--fixed expects NAME=VALUE" in bad.stderr and "Traceback" not in bad.stderr
+    assert bad.returncode == 2 and "--fixed expects NAME=VALUE" in bad.stderr and "Traceback" not in bad.stderr
+    assert bad.stderr.startswith("viscostring stability chart: error: "), bad.stderr
     assert "units of the wave speed" in run_cli("stability", "chart", "--help").stdout
 
 
@@ -197,4 +219,15 @@ def test_build_subcommand_builds_a_valid_fmu(tmp_path):
     names = [v.name for v in read_model_description(str(out)).modelVariables]
     assert "f[2]" in names and "f[3]" not in names
     bad = run_cli("build", "--model", "ViscoelasticString", "--modes", "0", "--output", out)
-    assert bad.returncode == 1 and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
+    plain = run_cli("build", "--modes", "3", "--output", tmp_path / "plain.fmu")   # no --model
+    assert plain.returncode == 0 and "(ViscoelasticString, 3 modes)" in plain.stdout, plain.stdout
+
+
+def test_build_checks_its_options_before_writing_anything(tmp_path):
+    """Building all models with a bad mode count used to write BeltDrive.fmu first."""
+    folder = tmp_path / "models"
+    proc = run_cli("build", "--modes", "0", "--dir", folder)
+    assert proc.returncode == 2 and "modes" in proc.stderr, proc.stderr
+    written = sorted(p.name for p in folder.rglob("*")) if folder.exists() else []
+    assert not written, f"a refused build wrote {written}"

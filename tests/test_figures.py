@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from viscostring.studies import figure_output
 from viscostring.studies import figures as F
 from viscostring.core.model import linear_frequencies
 
@@ -21,7 +22,7 @@ def data():
 @pytest.fixture(scope="module")
 def files(tmp_path_factory, data):
     out = tmp_path_factory.mktemp("figures")
-    return out, F.reproduce_figures(out, quick=True)
+    return out, figure_output.reproduce_figures(out, quick=True)
 
 
 def _freq(fig, key):

@@ -137,9 +137,9 @@ def test_build_cli_rejects_bad_mode_count(tmp_path):
     out = tmp_path / "bad.fmu"
     proc = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--modes", "0", "--output", str(out)],
                           capture_output=True, text=True)
-    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert proc.returncode == 2, proc.stdout + proc.stderr        # a bad argument (argparse convention)
     assert "n_modes must be an integer in [1, 256], got 0" in proc.stderr, proc.stderr
-    assert not out.exists()
+    assert not out.exists() and not list(tmp_path.iterdir()), "a refused build must write nothing"
 
 
 def test_value_check_messages_name_variable_value_and_range():

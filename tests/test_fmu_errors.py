@@ -186,7 +186,7 @@ def test_calls_against_the_rules_are_refused_without_fatal(string_fmu):
 
 
 def test_non_converged_modal_series_warns_even_if_the_indicator_is_not_read(string_fmu):
-    """f1(0) = 0.05 with the local strain steepens (MODEL.md 6): 4 modes do not converge."""
+    """f1(0) = 0.05 with the local strain steepens (docs/model.md 6): 4 modes do not converge."""
     s = Session(string_fmu, parameters={"f0[1]": 0.05})
     try:
         for _ in range(120):

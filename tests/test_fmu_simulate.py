@@ -1,4 +1,4 @@
-"""The FMU driven through fmpy against the core solver driven by the same inputs (MODEL.md 8),
+"""The FMU driven through fmpy against the core solver driven by the same inputs (docs/model.md 8),
 and against the independent finite-difference reference on the paper's Fig. 4 case."""
 
 from __future__ import annotations

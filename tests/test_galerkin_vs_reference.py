@@ -1,4 +1,4 @@
-"""Galerkin solver against the independent finite-difference reference (MODEL.md sections 2-4).
+"""Galerkin solver against the independent finite-difference reference (docs/model.md sections 2-4).
 
 Tolerance. The reference is Richardson-extrapolated on J = 256 and 512 (grid error ~1e-10, see
 viscostring.reference.solver). For c != 0 the PDE forces V_xx != 0 at the ends, so the sine series

@@ -27,7 +27,7 @@ def test_round_trip_nondimensional_physical():
     back = p.to_nondimensional()
     for name in ("k1", "k2", "k3"):
         assert getattr(back, name) == pytest.approx(getattr(nd, name), rel=1e-12), name
-    # scales of MODEL.md section 1
+    # scales of docs/model.md section 1
     c2 = math.sqrt(400.0 / (1200.0 * 1e-4))
     assert p.wave_speed == pytest.approx(c2, rel=1e-14)
     assert p.time_scale == pytest.approx(0.3 / c2, rel=1e-14)

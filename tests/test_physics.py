@@ -1,4 +1,4 @@
-"""Physics of the Galerkin model against analytic results and invariants (MODEL.md section 7)."""
+"""Physics of the Galerkin model against analytic results and invariants (docs/model.md section 7)."""
 
 import math
 import warnings
@@ -144,7 +144,7 @@ def test_one_mode_elastic_period_against_elliptic_integral(strain, coeff, a):
 
 
 def test_two_mode_elastic_forces_match_the_corrected_paper_coefficients():
-    """MODEL.md 3: Q1 = -k1^2 pi^4 (3/8 f1^3 + 3 f1 f2^2), Q2 = -k1^2 pi^4 (3 f1^2 f2 + 6 f2^3)."""
+    """docs/model.md 3: Q1 = -k1^2 pi^4 (3/8 f1^3 + 3 f1 f2^2), Q2 = -k1^2 pi^4 (3 f1^2 f2 + 6 f2^3)."""
     k1, f1, f2 = 3.0, 0.013, -0.007
     model = StringModel(2, Elastic(k1))
     f = np.array([f1, f2])

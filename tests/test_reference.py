@@ -1,4 +1,4 @@
-"""Checks of the finite-difference reference solver against analytic answers (MODEL.md section 7)."""
+"""Checks of the finite-difference reference solver against analytic answers (docs/model.md section 7)."""
 
 from __future__ import annotations
 
@@ -47,7 +47,7 @@ def measured_period(tau, f, df):
 
 
 def duffing_period(w0, alpha, a):
-    """Exact period of f'' + w0^2 f + alpha f^3 = 0, f(0) = a, f'(0) = 0 (MODEL.md 7.4)."""
+    """Exact period of f'' + w0^2 f + alpha f^3 = 0, f(0) = a, f'(0) = 0 (docs/model.md 7.4)."""
     lam = math.sqrt(w0 ** 2 + alpha * a ** 2)
     m = alpha * a ** 2 / (2.0 * lam ** 2)
     return 4.0 * ellipk(m) / lam
@@ -80,7 +80,7 @@ def test_projection_fourth_order_for_a_non_sine_function():
 
 
 # ---------------------------------------------------------------------------------------------
-# Linear string: MODEL.md 7.1
+# Linear string: docs/model.md 7.1
 # ---------------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("c", [0.0, 0.2, 0.5])
@@ -157,7 +157,7 @@ def test_extrapolation_is_fourth_order():
 
 
 # ---------------------------------------------------------------------------------------------
-# Invariants: MODEL.md 7.2 and 7.3
+# Invariants: docs/model.md 7.2 and 7.3
 # ---------------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("strain", ["local", "averaged"])
@@ -228,7 +228,7 @@ def test_energy_balance_with_time_varying_speed_and_tension():
 
 
 # ---------------------------------------------------------------------------------------------
-# Nonlinear periods: MODEL.md 7.4
+# Nonlinear periods: docs/model.md 7.4
 # ---------------------------------------------------------------------------------------------
 
 def test_small_amplitude_elastic_period_is_linear():

@@ -8,6 +8,7 @@ import pytest
 
 from viscostring.studies import figures as F
 from viscostring.studies import report as R
+from viscostring.studies import report_page as P
 
 SECTIONS = ["conclusion-1", "conclusion-2", "conclusion-3", "conclusion-4", "trend-fig4", "trend-fig5",
             "trend-speed", "check-7.1", "check-7.2-7.3", "check-7.4", "check-7.5", "check-7.6", "check-7.7",
@@ -22,7 +23,7 @@ def results():
 @pytest.fixture(scope="module")
 def page(tmp_path_factory, results):
     out = tmp_path_factory.mktemp("report")
-    path = R.write_validation_report(out / "VALIDATION.md", quick=True, results=results)
+    path = P.write_validation_report(out / "VALIDATION.md", quick=True, results=results)
     return path, path.read_text(encoding="utf-8")
 
 
@@ -36,7 +37,7 @@ def test_page_has_every_claim_section(page):
         assert f'<a id="{ident}"></a>' in text, f"section {ident} missing"
     assert "QUICK settings" in text, "a quick page must say that its numbers are not representative"
     for heading in ("## Summary", "## The paper's conclusions", "## Trends stated in section 6",
-                    "## Analytic checks (MODEL.md 7)", "## Misprints in the paper"):
+                    "## Analytic checks (docs/model.md 7)", "## Misprints in the paper"):
         assert heading in text, f"heading {heading!r} missing"
 
 
@@ -47,7 +48,7 @@ def test_figure_links_resolve(page):
     for link in links:
         assert (path.parent / link).is_file(), f"broken link {link}"
     for name in F.FIGURES:
-        assert (path.parent / R.DEFAULT_FIGURES_DIR / f"{name}.png").is_file(), f"{name}.png not written"
+        assert (path.parent / P.DEFAULT_FIGURES_DIR / f"{name}.png").is_file(), f"{name}.png not written"
 
 
 def test_no_check_fails_and_every_item_has_a_measured_headline(results):
@@ -55,7 +56,7 @@ def test_no_check_fails_and_every_item_has_a_measured_headline(results):
     assert set(SECTIONS) - {"regime"} <= set(items), f"items missing: {set(SECTIONS) - set(items)}"
     for ident, it in items.items():
         assert "FAIL" not in it.verdict and "NOT confirmed" not in it.verdict, f"{ident}: {it.verdict}"
-        assert R._headline(it) not in ("", "-") or ident == "erratum-tension", f"{ident}: no headline"
+        assert P.headline(it) not in ("", "-") or ident == "erratum-tension", f"{ident}: no headline"
 
 
 def test_misprint_verifications_measure_the_corrected_forms(results):
@@ -76,13 +77,13 @@ def test_claims_carry_the_measured_trends(results):
     assert items["conclusion-3"].numbers["rises"], "conclusion 3: frequency rises with k1"
     assert items["trend-speed"].numbers["falls"], "frequency falls with speed"
     par = items["conclusion-4"].numbers
-    assert par["floquet_available"], "the stability module is in the tree; the report must use it"
+    assert par["scan_N2"] and par["tongue_scaling"], "the report's parametric claims come from Floquet multipliers"
     assert par["both_frequencies_resonate"], f"tongue scaling {par['tongue_scaling']}"
     assert items["check-7.5"].numbers["growth"] == pytest.approx(items["check-7.5"].numbers["theory"], rel=0.05)
 
 
 def test_regime_table_lists_every_converged_case(results):
     rows, outside = results["regime"]
-    n_cases = sum(len(R._cases(d)) for d in results["figures"].values() if d.converged_variant)
+    n_cases = sum(len(R.cases(d)) for d in results["figures"].values() if d.converged_variant)
     assert len(rows) == n_cases
     assert any(case == "k1 = 20" for _, case, _, _ in outside), "Fig. 8 k1 = 20 (f1(0) = 0.05) must be outside"

@@ -2,7 +2,7 @@
 
 Known answers used: scipy's DOP853 at tight tolerance (integrator), symplectic structure
 (reciprocal multiplier pairs, unit circle when unexcited, Galerkin eigenfrequencies), the
-principal tension tongue of MODEL.md 7.5 (one-mode formula) and its multi-rung continuum
+principal tension tongue of docs/model.md 7.5 (one-mode formula) and its multi-rung continuum
 version, exact Mathieu characteristic values at zero speed, a linear transient run, and the
 exact round-trip map of the continuum under speed fluctuation.
 """
@@ -88,7 +88,7 @@ def test_unexcited_multipliers_on_unit_circle(b0):
     if b0 == 0.0:
         assert np.allclose(omega, np.arange(1, n + 1) * math.pi, rtol=1e-13), \
             f"at rest omega_n must be n pi, got {omega}"
-    else:   # Galerkin converges from above to n pi (1 - c^2) (MODEL.md 7.1)
+    else:   # Galerkin converges from above to n pi (1 - c^2) (docs/model.md 7.1)
         exact = math.pi * (1 - b0 ** 2)
         assert exact < omega[0] < exact * 1.01, f"omega_1 = {omega[0]} vs continuum {exact}"
 
@@ -105,10 +105,10 @@ def test_excited_multipliers_in_reciprocal_pairs():
 
 
 def test_model_md_numbers_12_modes():
-    """MODEL.md 7.5: 12 modes, b0 = 0.3, nu = 0.01: growth 0.00665; stable at 1.2, unstable at 0.8 half-widths."""
+    """docs/model.md 7.5: 12 modes, b0 = 0.3, nu = 0.01: growth 0.00665; stable at 1.2, unstable at 0.8 half-widths."""
     th = st.tension_tongue_theory(1, 0.3, 0.01)
     g = st.floquet(Harmonic(b0=0.3, nu=0.01, Omega_f=th.centre), 12).growth_rate
-    assert abs(g - 0.00665) < 5e-6, f"growth at the centre {g:.6f}, MODEL.md measured 0.00665"
+    assert abs(g - 0.00665) < 5e-6, f"growth at the centre {g:.6f}, docs/model.md measured 0.00665"
     offsets = np.array([-1.2, -0.8, 0.8, 1.2])
     batch = st.monodromy_batch(12, b0=0.3, nu=0.01, Omega_f=th.centre + offsets * th.half_width)
     flags = st.summarize(batch, modes=False).unstable

@@ -11,6 +11,7 @@ import pytest
 
 from viscostring import stability as st
 from viscostring.studies import stability_maps as ss
+from viscostring.studies import stability_output as so
 from viscostring.core.excitation import Harmonic
 
 # worker processes cannot import this test module: ship its task functions by value
@@ -97,12 +98,12 @@ def test_transient_failures_are_retried(client, tmp_path):
 
 def test_chart_csv_round_trip_and_plot(tmp_path):
     chart = st.stability_chart(SPEC)
-    path = ss.save_chart_csv(chart, tmp_path / "chart.csv")
-    back = ss.load_chart_csv(path)
+    path = so.save_chart_csv(chart, tmp_path / "chart.csv")
+    back = so.load_chart_csv(path)
     assert back.spec == chart.spec, f"spec lost in the table: {back.spec} vs {chart.spec}"
     for k in st.CHART_FIELDS:
         assert np.array_equal(back[k], chart[k], equal_nan=True), f"field {k} does not round-trip"
-    png = ss.plot_chart(chart, tmp_path / "chart.png")
+    png = so.plot_chart(chart, tmp_path / "chart.png")
     head = png.read_bytes()[:8]
     assert head == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000, \
         f"plot is not a PNG with content ({png.stat().st_size} bytes)"
@@ -143,7 +144,7 @@ def test_saturation_map_serial(tmp_path):
     assert 2e-3 < arrays["peak_displacement"][0, 1] < 5e-2, f"peak at the tongue point {arrays['peak_displacement']}"
     again, _ = ss.saturation_map(spec, tmp_path / "sat.csv", scheduler="serial", tau_end=400.0, progress=False)
     assert len(again.reused) == 2 and not again.computed, "a repeated call must reuse the table"
-    png = ss.plot_saturation(spec, arrays, tmp_path / "sat.png")
+    png = so.plot_saturation(spec, arrays, tmp_path / "sat.png")
     assert png.stat().st_size > 5_000, "saturation plot missing"
 
 
@@ -165,5 +166,5 @@ def test_paper_figs_9_10_verdicts(tmp_path):
         f"Fig. 10 b1=0.3 is linearly stable for every N: {r['verdict']}"
     assert abs(r["continuum_rotation"] - round(r["continuum_rotation"])) > 0.1, \
         f"Fig. 10 b1=0.3: round trip {r['continuum_rotation']} periods must not be locked"
-    path = ss.write_paper_verdicts(rows, tmp_path / "paper.csv")
+    path = so.write_paper_verdicts(rows, tmp_path / "paper.csv")
     assert len(path.read_text().splitlines()) == 7, "header + 6 rows"

@@ -1,8 +1,11 @@
 """Transverse vibration of the axially moving viscoelastic string (Fung, Huang & Chen 1997).
 
-The stable public API: import these names from ``viscostring`` itself; the subpackages
-(``core``, ``reference``, ``stability``, ``fmi``, ``cosim``, ``studies``, ``app``) may be
-reorganised, these names stay.
+The stable public API: import these names from ``viscostring`` itself; the modules inside the
+subpackages may be reorganised, these names stay. The subpackages ``viscostring.stability``
+(Floquet analysis) and ``viscostring.cosim`` (co-simulation master, SSP files) re-export their
+own public names and are stable at that level too. Only the physics layer (core) is imported
+here: every FMU loads this package, and needs none of the rest. Case files and the command line
+(``viscostring.app``) are the user layer, not part of this API.
 
     >>> import numpy as np
     >>> from viscostring import (StringModel, simulate, make_material,
@@ -14,25 +17,30 @@ reorganised, these names stay.
 
 __version__ = "0.1.0"
 
-from .core.excitation import Constant, Excitation, Function, Harmonic, Held
-from .core.integrate import (ConvergenceWarning, NonFiniteStateError, SimulationResult, Stepper,
-                             StepperState, default_max_step, simulate)
-from .core.materials import (MATERIALS, Elastic, HereditaryKernel, Material, Prony,
-                             PronyDifferential, ThreeParameter, ThreeParameterDifferential,
-                             make_material)
-from .core.model import STRAINS, StringModel, linear_frequencies
-from .core.parameters import NondimensionalParameters, PhysicalParameters
+from .core.excitation import Constant, Excitation, Function, Harmonic, Held, Programme
+from .core.integrate import (CONVERGENCE_THRESHOLD, ConvergenceWarning, NonFiniteStateError,
+                             SimulationResult, Stepper, StepperState, default_max_step, simulate)
+from .core.materials import (MATERIALS, REGISTRY, Elastic, HereditaryKernel, Material, MaterialKind,
+                             Prony, PronyDifferential, ThreeParameter, ThreeParameterDifferential,
+                             make_material, material_kind, three_parameter_relaxation)
+from .core.model import STRAIN_REGISTRY, STRAINS, StrainKind, StringModel, linear_frequencies, strain_kind
+from .core.parameters import FIG4, NondimensionalParameters, PhysicalParameters, fig4_physical
+from .core.span import Span
 
 __all__ = [
     "__version__",
-    # parameters
-    "NondimensionalParameters", "PhysicalParameters",
+    # parameters (SI <-> nondimensional: PhysicalParameters.to_nondimensional, .tau, .t, ...)
+    "NondimensionalParameters", "PhysicalParameters", "FIG4", "fig4_physical",
     # excitation
-    "Excitation", "Constant", "Harmonic", "Function", "Held",
-    # constitutive laws
-    "MATERIALS", "make_material", "Material", "Elastic", "Prony", "ThreeParameter",
-    "PronyDifferential", "ThreeParameterDifferential", "HereditaryKernel",
+    "Excitation", "Constant", "Harmonic", "Function", "Held", "Programme",
+    # constitutive laws and their registry
+    "MATERIALS", "REGISTRY", "MaterialKind", "material_kind", "make_material", "Material", "Elastic",
+    "Prony", "ThreeParameter", "PronyDifferential", "ThreeParameterDifferential", "HereditaryKernel",
+    "three_parameter_relaxation",
     # model and time integration
-    "STRAINS", "StringModel", "linear_frequencies", "Stepper", "StepperState", "simulate",
-    "SimulationResult", "default_max_step", "ConvergenceWarning", "NonFiniteStateError",
+    "STRAINS", "STRAIN_REGISTRY", "StrainKind", "strain_kind", "StringModel", "linear_frequencies",
+    "Stepper", "StepperState", "simulate", "SimulationResult", "default_max_step",
+    "CONVERGENCE_THRESHOLD", "ConvergenceWarning", "NonFiniteStateError",
+    # one span in SI units
+    "Span",
 ]

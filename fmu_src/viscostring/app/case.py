@@ -3,85 +3,156 @@
 A case is what a user states about one span: geometry and material, mode count and laws, initial
 modal amplitudes, and the speed and tension programme. It reads from a TOML file (sections
 ``[string]``, ``[model]``, ``[initial]``, ``[excitation]``, ``[run]``; every key optional, the
-defaults are the paper's Fig. 4 case) and converts to the nondimensional core model or to FMU
-start values and input signals, so that both engines see the same case.
+defaults are the paper's Fig. 4 case) and converts to the core span or to FMU start values and
+input signals, so that both engines see the same case.
+
+The fields of :class:`Case` are the case schema: each carries its TOML section, unit and help
+text (:func:`schema`), and the fields that are also FMU parameters take their default, unit and
+description from the FMU's variable table. The command line, the case files and the README's
+example are all generated from it.
 """
 
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
 
-from ..core.materials import MATERIALS, material_kind
-from ..core.model import STRAINS, strain_kind
+from ..core.materials import MATERIALS, REGISTRY, material_kind
+from ..core.model import STRAIN_REGISTRY, STRAINS, strain_kind
+from ..core.parameters import (PhysicalParameters, check_finite, check_mode_count, check_nonnegative,
+                               check_positive)
 from ..core.span import Span
-from ..core.parameters import (PhysicalParameters, check_finite, check_mode_count, check_nonnegative, check_positive,
-                         fig4_physical)
+from ..fmi.string_table import DEFAULT_MODES, STRING_FMU
 
-_FIG4 = fig4_physical()
+_TABLE = {v.name: v for v in STRING_FMU.variables}
+
+
+@dataclass(frozen=True)
+class CaseField:
+    """What the schema says about one Case field.
+
+    Attributes
+    ----------
+    name, section : str
+        Field (and TOML key) name; TOML section.
+    unit : str
+        SI unit ("" for counts and names, "1" for nondimensional values).
+    label : str
+        A few words (the comment in the README's case-file example).
+    help : str
+        The full explanation for ``--help``.
+    default : object
+        The default value.
+    kind : type
+        float, int, str or list (of floats).
+    choices : tuple
+        Allowed values of a str field (empty: any).
+    """
+
+    name: str
+    section: str
+    unit: str
+    label: str
+    help: str
+    default: object
+    kind: type
+    choices: tuple = ()
+
+
+def _meta(section: str, label: str, unit: str | None = None, help: str | None = None,
+          fmu: str | None = None, choices: tuple = ()) -> dict:
+    """Field metadata; ``fmu`` names the FMU variable whose unit and description it takes."""
+    if fmu is not None:
+        var = _TABLE[fmu]
+        unit = var.unit if unit is None else unit
+        help = var.description.replace("_{i}", "_n").replace("{i}", "n") if help is None else help
+    return {"case": (section, unit or "", label, help or label[0].upper() + label[1:] + ".", choices)}
+
+
+def _fmu_start(name: str):
+    var = _TABLE[name]
+    return var.start(1) if callable(var.start) else var.start
+
+
+_C2 = math.sqrt(_fmu_start("T0") / (_fmu_start("rho") * _fmu_start("A")))
 #: The Fig. 4 transport speed c = 0.2 in m/s for the default string.
-FIG4_SPEED = 0.2 * _FIG4.wave_speed
+FIG4_SPEED = 0.2 * _C2
+#: Default duration: tau = 10 (the span of the paper's figures) for the default string [s].
+DEFAULT_DURATION = 10.0 * _fmu_start("L") / _C2
 
 
 @dataclass
 class Case:
     """One span, SI units. Speed v(t) = speed + speed_amplitude sin(2 pi speed_frequency t),
-    tension T(t) = tension + tension_amplitude cos(2 pi tension_frequency t) (the paper's forms)."""
+    tension T(t) = tension + tension_amplitude cos(2 pi tension_frequency t) (the paper's forms).
+
+    Every field is optional; the defaults are the paper's Fig. 4 case (the FMU's defaults plus
+    the speed c = 0.2). ``f0`` and ``df0`` accept one number (mode 1) or a list.
+    """
 
     # string (FMU parameters of the same names)
-    L: float = _FIG4.L
-    rho: float = _FIG4.rho
-    A: float = _FIG4.A
-    E1: float = _FIG4.E1
-    E2: float = _FIG4.E2
-    eta2: float = _FIG4.eta2
-    T0: float = _FIG4.T0
+    L: float = field(default=_fmu_start("L"), metadata=_meta("string", "span length", fmu="L"))
+    rho: float = field(default=_fmu_start("rho"), metadata=_meta("string", "density", fmu="rho"))
+    A: float = field(default=_fmu_start("A"), metadata=_meta("string", "cross-section area (k1 = 20)", fmu="A"))
+    E1: float = field(default=_fmu_start("E1"), metadata=_meta("string", "series spring modulus", fmu="E1"))
+    E2: float = field(default=_fmu_start("E2"), metadata=_meta("string", "Voigt spring modulus (k2 = 0.5)", fmu="E2"))
+    eta2: float = field(default=_fmu_start("eta2"), metadata=_meta("string", "Voigt dashpot viscosity (k3 = 1000)", fmu="eta2"))
+    T0: float = field(default=_fmu_start("T0"), metadata=_meta("string", "reference tension", fmu="T0"))
     # model
-    modes: int = 4
-    material: str = "three-parameter"
-    strain: str = "local"
+    modes: int = field(default=DEFAULT_MODES, metadata=_meta(
+        "model", "number of sine modes N", "", "Number of sine modes N (for the FMU engine: its build "
+        "option --modes; taken from the FMU when not given)."))
+    material: str = field(default=material_kind(_fmu_start("material")).name, metadata=_meta(
+        "model", " | ".join(MATERIALS), "", "Constitutive law: " + "; ".join(f"{k.name} = {k.description}" for k in REGISTRY) + ".",
+        choices=MATERIALS))
+    strain: str = field(default=strain_kind(_fmu_start("strain")).name, metadata=_meta(
+        "model", " | ".join(STRAINS), "", "Strain measure: " + "; ".join(f"{k.name} = {k.description}" for k in STRAIN_REGISTRY) + ".",
+        choices=STRAINS))
     # initial nondimensional modal amplitudes and rates d/dtau
-    f0: list = field(default_factory=lambda: [0.01])
-    df0: list = field(default_factory=list)
+    f0: list = field(default_factory=lambda: [_fmu_start("f0")], metadata=_meta(
+        "initial", "f_n(0) of modes 1, 2, ... (one number: mode 1)", "1",
+        "Initial nondimensional amplitudes f_n(0) of modes 1, 2, ... (w = L sum_n f_n sin(n pi x / L); "
+        "one number: mode 1)."))
+    df0: list = field(default_factory=list, metadata=_meta(
+        "initial", "df_n/dtau of modes 1, 2, ...", "1",
+        "Initial nondimensional rates df_n/dtau (tau = c2 t / L) of modes 1, 2, ... (one number: mode 1)."))
     # excitation
-    speed: float = FIG4_SPEED
-    speed_amplitude: float = 0.0
-    speed_frequency: float = 0.0
-    tension: float = _FIG4.T0
-    tension_amplitude: float = 0.0
-    tension_frequency: float = 0.0
+    speed: float = field(default=FIG4_SPEED, metadata=_meta(
+        "excitation", "mean transport speed (0.2 c2)", "m/s",
+        "Mean transport speed (default: 0.2 c2, the paper's Fig. 4)."))
+    speed_amplitude: float = field(default=0.0, metadata=_meta(
+        "excitation", "speed fluctuation amplitude", "m/s", "Amplitude of the speed fluctuation."))
+    speed_frequency: float = field(default=0.0, metadata=_meta(
+        "excitation", "speed fluctuation frequency", "Hz", "Frequency of the speed fluctuation."))
+    tension: float = field(default=_fmu_start("T0"), metadata=_meta(
+        "excitation", "mean span tension", "N", "Mean span tension."))
+    tension_amplitude: float = field(default=0.0, metadata=_meta(
+        "excitation", "tension fluctuation amplitude", "N", "Amplitude of the tension fluctuation (below the mean tension)."))
+    tension_frequency: float = field(default=0.0, metadata=_meta(
+        "excitation", "tension fluctuation frequency", "Hz", "Frequency of the tension fluctuation."))
     # run
-    duration: float = 10.0 * _FIG4.time_scale
-    output_interval: float = 1e-4
+    duration: float = field(default=DEFAULT_DURATION, metadata=_meta(
+        "run", "simulated time (tau = 10)", "s", "Simulated time (default: tau = 10 for the default string)."))
+    output_interval: float = field(default=1e-4, metadata=_meta(
+        "run", "output interval = FMU communication step", "s", "Output interval, also the FMU's communication step."))
 
     def __post_init__(self):
-        self.physical()   # validates the string parameters
-        self.modes = check_mode_count("modes", self.modes)
-        if self.material not in MATERIALS:
-            raise ValueError(f"material must be one of {MATERIALS}, got {self.material!r}")
-        if self.strain not in STRAINS:
-            raise ValueError(f"strain must be one of {STRAINS}, got {self.strain!r}")
-        for name in ("speed", "speed_amplitude"):
-            setattr(self, name, check_finite(name, getattr(self, name)))
-        for name in ("speed_frequency", "tension_amplitude", "tension_frequency"):
-            setattr(self, name, check_nonnegative(name, getattr(self, name)))
-        self.tension = check_positive("tension", self.tension)
+        for f in fields(self):
+            setattr(self, f.name, check_field(f.name, getattr(self, f.name)))
+        self.physical()   # the string parameters together
         if self.tension_amplitude >= self.tension:
             raise ValueError(f"tension_amplitude must be < tension = {self.tension!r} so the tension stays "
                              f"positive, got {self.tension_amplitude!r}")
-        self.duration = check_positive("duration", self.duration)
-        self.output_interval = check_positive("output_interval", self.output_interval)
         if self.output_interval > self.duration:
             raise ValueError(f"output_interval must be <= duration = {self.duration!r}, got "
                              f"{self.output_interval!r}")
         for name in ("f0", "df0"):
-            values = [check_finite(f"{name}[{i + 1}]", v) for i, v in enumerate(getattr(self, name))]
-            if len(values) > self.modes:
-                raise ValueError(f"{name} has {len(values)} values, more than modes = {self.modes}")
-            setattr(self, name, values)
+            if len(getattr(self, name)) > self.modes:
+                raise ValueError(f"{name} has {len(getattr(self, name))} values, more than modes = {self.modes}")
 
     # -- conversions -----------------------------------------------------------------------------
     def physical(self) -> PhysicalParameters:
@@ -134,19 +205,68 @@ class Case:
         return asdict(self)
 
 
-#: TOML section of every Case field (the file layout users write).
-SECTIONS = {
-    "string": ("L", "rho", "A", "E1", "E2", "eta2", "T0"),
-    "model": ("modes", "material", "strain"),
-    "initial": ("f0", "df0"),
-    "excitation": ("speed", "speed_amplitude", "speed_frequency", "tension", "tension_amplitude",
-                   "tension_frequency"),
-    "run": ("duration", "output_interval"),
+def _modal_values(name: str, value) -> list:
+    """Modal amplitudes as a list of floats: one number is mode 1; strings are refused by name."""
+    if isinstance(value, (str, bytes)):
+        raise ValueError(f"{name} must be a number (mode 1) or a list of numbers, got the string {value!r}")
+    if isinstance(value, numbers.Real):
+        value = [value]
+    try:
+        items = list(value)
+    except TypeError:
+        raise ValueError(f"{name} must be a number (mode 1) or a list of numbers, got {value!r}") from None
+    return [check_finite(f"{name}[{i + 1}]", v) for i, v in enumerate(items)]
+
+
+def _one_of(allowed):
+    def check(name, value):
+        if value not in allowed:
+            raise ValueError(f"{name} must be one of {allowed}, got {value!r}")
+        return value
+    return check
+
+
+#: The check of each field on its own (ValueError naming the field, its value and the range);
+#: Case also checks the fields against each other.
+FIELD_CHECKS = {
+    **{name: check_positive for name in ("L", "rho", "A", "E1", "eta2", "T0")},
+    "E2": check_nonnegative,
+    "modes": check_mode_count,
+    "material": _one_of(MATERIALS),
+    "strain": _one_of(STRAINS),
+    "f0": _modal_values,
+    "df0": _modal_values,
+    "speed": check_finite,
+    "speed_amplitude": check_finite,
+    **{name: check_nonnegative for name in ("speed_frequency", "tension_amplitude", "tension_frequency")},
+    **{name: check_positive for name in ("tension", "duration", "output_interval")},
 }
 
 
-def load_case(path, **overrides) -> Case:
-    """Read a TOML case file; ``overrides`` (non-None values) win over the file."""
+def check_field(name: str, value):
+    """``value`` checked (and converted) as the Case field ``name`` on its own."""
+    return FIELD_CHECKS[name](name, value)
+
+
+def schema() -> list[CaseField]:
+    """The case schema: one CaseField per Case field, in file order."""
+    out = []
+    for f in fields(Case):
+        section, unit, label, text, choices = f.metadata["case"]
+        default = f.default_factory() if f.default_factory is not field().default_factory else f.default
+        kind = {"float": float, "int": int, "str": str, "list": list}[str(f.type)]
+        out.append(CaseField(f.name, section, unit, label, text, default, kind, choices))
+    return out
+
+
+#: TOML sections and their keys, in file order (from the schema).
+SECTIONS: dict[str, tuple[str, ...]] = {}
+for _f in schema():
+    SECTIONS[_f.section] = SECTIONS.get(_f.section, ()) + (_f.name,)
+
+
+def read_case_file(path) -> dict:
+    """The values a TOML case file sets, by field name (keys checked against the schema)."""
     try:
         import tomllib
     except ModuleNotFoundError:   # Python 3.10
@@ -158,28 +278,50 @@ def load_case(path, **overrides) -> Case:
         raise ValueError(f"case file {str(path)!r} does not exist") from None
     except tomllib.TOMLDecodeError as err:
         raise ValueError(f"case file {str(path)!r} is not valid TOML: {err}") from None
-    known = {f.name for f in fields(Case)}
-    kwargs = {}
+    values = {}
     for section, body in data.items():
-        if section not in SECTIONS:
-            raise ValueError(f"case file section [{section}] is unknown; allowed: {sorted(SECTIONS)}")
+        if section not in SECTIONS or not isinstance(body, dict):
+            raise ValueError(f"case file section [{section}] is unknown; allowed: {list(SECTIONS)}")
         for key, value in body.items():
             if key not in SECTIONS[section]:
                 raise ValueError(f"case file key {section}.{key} is unknown; allowed in [{section}]: "
                                  f"{list(SECTIONS[section])}")
-            kwargs[key] = value
-    kwargs.update({k: v for k, v in overrides.items() if v is not None and k in known})
-    return Case(**kwargs)
+            values[key] = value
+    return values
 
 
-def case_to_toml(case: Case) -> str:
-    """TOML text of a case (round-trips through load_case)."""
+def load_case(path, **overrides) -> Case:
+    """Read a TOML case file; ``overrides`` (non-None values) win over the file."""
+    values = read_case_file(path)
+    known = {f.name for f in fields(Case)}
+    values.update({k: v for k, v in overrides.items() if v is not None and k in known})
+    try:
+        return Case(**values)
+    except ValueError as exc:
+        raise ValueError(f"case file {str(path)!r}: {exc}") from None
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, str):
+        return f'"{value}"'
+    if isinstance(value, list):
+        return "[" + ", ".join(repr(float(v)) for v in value) + "]"
+    return repr(value)
+
+
+def case_to_toml(case: Case, comments: bool = False) -> str:
+    """TOML text of a case (round-trips through load_case); ``comments`` adds unit and help per key."""
     lines = []
-    d = case.to_dict()
+    values = case.to_dict()
+    meta = {f.name: f for f in schema()}
     for section, keys in SECTIONS.items():
         lines.append(f"[{section}]")
         for k in keys:
-            v = d[k]
-            lines.append(f"{k} = {v!r}" if not isinstance(v, str) else f'{k} = "{v}"')
+            line = f"{k} = {_toml_value(values[k])}"
+            if comments:
+                m = meta[k]
+                unit = f"[{m.unit}] " if m.unit else ""
+                line = f"{line:<36}# {unit}{m.label}"
+            lines.append(line)
         lines.append("")
     return "\n".join(lines)

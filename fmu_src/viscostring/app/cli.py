@@ -8,141 +8,116 @@
     viscostring belt run --rpm 4630 | viscostring belt sweep
     viscostring stability chart ...
 
-Exit codes: 0 success, 1 the run failed (one-line message), 2 bad options.
+Options, units, defaults and help of ``simulate`` come from the case schema (``app.case``), whose
+string fields come from the FMU's variable table. Exit codes and error style: ``app.options``
+(0 success, 1 the work failed, 2 a usage error).
 """
 
 from __future__ import annotations
 
-import argparse
+import atexit
+import os
 import subprocess
 import sys
 from pathlib import Path
 
+from . import cli_belt, cli_stability
+from .options import (FAILED, OK, USAGE, Failure, Parser, Progress, UsageError, checked,
+                      existing_file, flag, floats, option, warn)
+
 #: Repository root when running from a source checkout (build_fmu.py and the slave scripts).
 REPO = Path(__file__).resolve().parents[3]
+PROG = "viscostring"
 
-
-class CliError(Exception):
-    """A user-facing failure: printed as one line, exit code 1."""
-
-
-# -- progress ---------------------------------------------------------------------------------------
-class Progress:
-    """A progress bar on stderr (tqdm when installed), usable as progress(k, total)."""
-
-    def __init__(self, label: str, enabled: bool = True):
-        self.label, self.enabled, self._bar, self._last = label, enabled, None, -1
-
-    def __call__(self, k: int, total: int) -> None:
-        if not self.enabled:
-            return
-        if self._bar is None:
-            try:
-                from tqdm import tqdm
-                self._bar = tqdm(total=total, desc=self.label, unit="step", leave=True, file=sys.stderr)
-            except ImportError:
-                self._bar = False
-        if self._bar:
-            self._bar.update(k - self._bar.n)
-        else:
-            pct = int(100 * k / max(total, 1))
-            if pct // 10 != self._last // 10:
-                print(f"{self.label}: {pct} %", file=sys.stderr, flush=True)
-            self._last = pct
-
-    def close(self):
-        if self._bar:
-            self._bar.close()
+#: Exceptions of the library that mean "the work failed" (exit 1); anything else is a bug.
+RUNTIME_ERRORS = (Failure, ValueError, FloatingPointError, MemoryError, RuntimeError, OSError)
 
 
 # -- subcommand: build ------------------------------------------------------------------------------
 def _build_script() -> Path:
     script = REPO / "build_fmu.py"
     if not script.exists():
-        raise CliError("building FMUs needs the source checkout (build_fmu.py beside fmu_src/); "
-                       "install with 'pip install -e .' from a clone")
+        raise Failure("building FMUs needs the source checkout (build_fmu.py beside fmu_src/); "
+                      "install with 'pip install -e .' from a clone")
     return script
 
 
-def build_fmus(models=None, modes=None, output=None) -> None:
-    """Run build_fmu.py in a subprocess (pythonfmu caches slave modules by name in-process)."""
+def build_fmus(models=None, modes=None, output=None, folder=None) -> str:
+    """Run build_fmu.py in a subprocess (pythonfmu caches slave modules by name in-process);
+    returns what it printed."""
     cmd = [sys.executable, str(_build_script())]
     for m in models or ():
         cmd += ["--model", m]
-    if modes is not None:
-        cmd += ["--modes", str(modes)]
-    if output is not None:
-        cmd += ["--output", str(output)]
+    for name, value in (("--modes", modes), ("--output", output), ("--dir", folder)):
+        if value is not None:
+            cmd += [name, str(value)]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         lines = [ln for ln in (proc.stderr or proc.stdout).strip().splitlines() if ln.strip()]
-        raise CliError(f"FMU build failed: {lines[-1] if lines else 'no message'}")
-    print(proc.stdout.strip())
+        raise Failure(f"FMU build failed: {lines[-1] if lines else 'no message'}")
+    return proc.stdout.strip()
 
 
 def cmd_build(args) -> None:
-    build_fmus(args.model, args.modes, args.output)
+    print(build_fmus(args.model, args.modes, args.output, args.dir))
+
+
+def _modes_type():
+    from ..fmi.string_table import STRING_FMU
+
+    def check(name, value):
+        return STRING_FMU.resolve_config({"n_modes": value})["n_modes"]
+    return checked(int, check, "modes")
 
 
 # -- subcommand: simulate ---------------------------------------------------------------------------
-CASE_OPTIONS = (
-    ("modes", int, "number of sine modes N (default 4)"),
-    ("material", str, "constitutive law: elastic, three-parameter (integral law, default) or "
-                      "three-parameter-differential"),
-    ("strain", str, "strain measure: local (default, the paper's) or averaged (Kirchhoff-Carrier)"),
-    ("L", float, "span length [m] (default 1)"),
-    ("rho", float, "density [kg/m3] (default 7860)"),
-    ("A", float, "cross-section area [m2] (default 1.333e-6, k1 = 20)"),
-    ("E1", float, "instantaneous modulus E1 [Pa] (default 3e10)"),
-    ("E2", float, "Voigt spring modulus E2 [Pa] (default 3e10; 0 = fluid type)"),
-    ("eta2", float, "Voigt dashpot viscosity [Pa s] (default 6.14e5, k3 = 1000)"),
-    ("T0", float, "reference tension [N] (default 100)"),
-    ("speed", float, "mean transport speed [m/s] (default 19.54 = 0.2 c2, the paper's Fig. 4)"),
-    ("speed_amplitude", float, "speed fluctuation amplitude [m/s] (default 0)"),
-    ("speed_frequency", float, "speed fluctuation frequency [Hz] (default 0)"),
-    ("tension", float, "mean span tension [N] (default 100)"),
-    ("tension_amplitude", float, "tension fluctuation amplitude [N] (default 0)"),
-    ("tension_frequency", float, "tension fluctuation frequency [Hz] (default 0)"),
-    ("duration", float, "simulated time [s] (default 0.1024 = tau 10)"),
-    ("output_interval", float, "output and FMU communication step [s] (default 1e-4)"),
-)
+def _case_values(args) -> dict:
+    """Values given on the command line for the case fields (the parser's dests are field names)."""
+    from .case import schema
+    return {f.name: getattr(args, f.name) for f in schema() if getattr(args, f.name) is not None}
 
 
-def _floats(text: str) -> list:
+def _simulation_case(args):
+    """The Case of the command line and case file; N from the FMU when --fmu is given and the
+    mode count is set nowhere else."""
+    from .case import Case, read_case_file
+    from .runner import fmu_mode_count
+    given = _case_values(args)
+    values = {**(read_case_file(args.case) if args.case is not None else {}), **given}
+    if args.engine == "fmu" and args.fmu is not None:
+        n_fmu = fmu_mode_count(args.fmu)
+        if "modes" not in values:
+            values["modes"] = n_fmu
+        elif values["modes"] != n_fmu:
+            where = "--modes" if "modes" in given else f"the case file {str(args.case)!r}"
+            raise UsageError(f"modes = {values['modes']} ({where}) but {str(args.fmu)!r} was built with "
+                             f"{n_fmu} modes: drop the mode count or rebuild with --modes")
     try:
-        return [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
-
-
-def _case_from_args(args):
-    from .case import Case, load_case
-    overrides = {name: getattr(args, name) for name, _, _ in CASE_OPTIONS}
-    overrides["f0"], overrides["df0"] = args.f0, args.df0
-    if args.case is not None:
-        return load_case(args.case, **overrides)
-    return Case(**{k: v for k, v in overrides.items() if v is not None})
+        return Case(**values)
+    except ValueError as exc:
+        if args.case is not None:
+            raise Failure(f"case file {str(args.case)!r} with the options given: {exc}") from None
+        raise UsageError(str(exc)) from None
 
 
 def cmd_simulate(args) -> None:
     from .runner import plot_amplitudes, run_core, run_fmu, write_csv
-    case = _case_from_args(args)
+    case = _simulation_case(args)
+    prog = f"{PROG} simulate"
     if case.speed + abs(case.speed_amplitude) >= case.critical_speed():
-        print(f"warning: speed reaches {case.speed + abs(case.speed_amplitude):.4g} m/s, at or above the "
-              f"critical speed {case.critical_speed():.4g} m/s: the linear string is unstable there",
-              file=sys.stderr)
+        warn(prog, f"speed reaches {case.speed + abs(case.speed_amplitude):.4g} m/s, at or above the "
+                   f"critical speed {case.critical_speed():.4g} m/s: the linear string is unstable there")
     progress = Progress(f"simulate ({args.engine})", enabled=not args.quiet)
     if args.engine == "core":
         result = run_core(case, progress)
     else:
         fmu = args.fmu
         if fmu is None:
-            fmu = REPO / "models" / ("ViscoelasticString.fmu" if case.modes == 4 else f"ViscoelasticString_N{case.modes}.fmu")
+            fmu = REPO / "models" / ("ViscoelasticString.fmu" if case.modes == 4
+                                     else f"ViscoelasticString_N{case.modes}.fmu")
             if not fmu.exists():
                 print(f"building {fmu} ...", file=sys.stderr)
                 build_fmus(["ViscoelasticString"], case.modes, fmu)
-        elif not Path(fmu).exists():
-            raise CliError(f"--fmu {str(fmu)!r} does not exist")
         result = run_fmu(case, fmu, progress)
     progress.close()
     out = Path(args.out)
@@ -150,8 +125,21 @@ def cmd_simulate(args) -> None:
     png_path = plot_amplitudes(result, case, out / f"{args.name}.png")
     print(f"wrote {csv_path} and {png_path}")
     if not result.converged:
-        print("warning: the modal series is not converged (top_energy_fraction above threshold): "
-              "raise --modes or use --strain averaged", file=sys.stderr)
+        warn(prog, "the modal series is not converged (top_energy_fraction above threshold): "
+                   "raise --modes or use --strain averaged")
+
+
+def _add_case_options(parser) -> None:
+    from .case import check_field, schema
+    convert = {float: float, int: int, str: str, list: floats}
+    for f in schema():
+        kw = {"type": checked(convert[f.kind], check_field, f.name)}
+        if f.choices:
+            kw = {"choices": f.choices}
+        if f.kind is list:
+            kw["metavar"] = "V1,V2,..."
+        option(parser, f"--{f.name.replace('_', '-')}", dest=f.name, help=f.help, unit=f.unit,
+               show=f.default, **kw)
 
 
 # -- subcommands: figures, validate -----------------------------------------------------------------
@@ -160,127 +148,123 @@ def _figure_selection(text: str):
     return [int(t) if t.isdigit() else t for t in items]
 
 
+def _with_progress(label: str, quiet: bool, work):
+    """``work(progress)`` with a progress bar fed as progress(name, done, total)."""
+    bar = Progress(label, enabled=not quiet)
+    try:
+        return work(lambda name, done, total: bar(done, total))
+    finally:
+        bar.close()
+
+
 def cmd_figures(args) -> None:
-    from ..studies.figures import reproduce_figures
-    bar = Progress("figures", enabled=not args.quiet)
-    files = reproduce_figures(args.out, which=args.only, quick=args.quick,
-                              progress=lambda name, done, total: bar(done, total))
-    bar.close()
+    from ..studies.figure_output import reproduce_figures
+    files = _with_progress("figures", args.quiet, lambda progress: reproduce_figures(
+        args.out, which=args.only, quick=args.quick, progress=progress))
     print(f"wrote {len(files)} files under {args.out}")
 
 
 def cmd_validate(args) -> None:
-    from ..studies.report import write_validation_report
-    bar = Progress("validate", enabled=not args.quiet)
-    path = write_validation_report(args.output, figures_dir=args.figures, quick=args.quick,
-                                   progress=lambda name, done, total: bar(done, total))
-    bar.close()
+    from ..studies.report_page import write_validation_report
+    path = _with_progress("validate", args.quiet, lambda progress: write_validation_report(
+        args.output, figures_dir=args.figures, quick=args.quick, progress=progress))
     print(f"wrote {path}")
 
 
-# -- delegated subcommands: the studies keep their own parsers ----------------------------------------
-#: subcommand -> (module, help); ``viscostring NAME ARGS`` runs module.main(ARGS).
-DELEGATED = {
-    "belt": ("viscostring.studies.belt",
-             "belt-drive co-simulation: one run with time plots (run), the engine-speed resonance map on "
-             "Dask (sweep)"),
-    "stability": ("viscostring.studies.stability_maps",
-                  "Floquet stability charts (chart), nonlinear saturation maps (saturation), the paper's "
-                  "Figs. 9-10 verdicts (paper)"),
-}
-
-
-def _delegate(name: str, argv: list) -> int:
-    import importlib
-    module = importlib.import_module(DELEGATED[name][0])
-    try:
-        return module.main(argv, prog=f"viscostring {name}", parser_class=_Parser)
-    except (ValueError, FloatingPointError, MemoryError, RuntimeError, OSError) as err:
-        print(f"viscostring {name}: error: {err}", file=sys.stderr)
-        return 1
-
-
 # -- parser -----------------------------------------------------------------------------------------
-class _Parser(argparse.ArgumentParser):
-    """argparse with a one-line error and exit code 2."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="viscostring", description="Viscoelastic travelling string (Fung, Huang & Chen 1997): "
-                "simulation through the core solver or the FMI 2.0 FMU, the paper's figures, validation, "
-                "belt-drive co-simulation and stability maps.")
-    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+def build_parser() -> Parser:
+    from ..fmi.string_table import DEFAULT_MODES
+    p = Parser(prog=PROG, description="Viscoelastic travelling string (Fung, Huang & Chen 1997): "
+               "simulation through the core solver or the FMI 2.0 FMU, the paper's figures, validation, "
+               "belt-drive co-simulation and stability maps. Exit codes: 0 success, 1 the work failed, "
+               "2 a usage error.")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     sub.required = True
 
-    b = sub.add_parser("build", help="build the FMUs (and the belt-drive SSP) into models/")
+    b = sub.add_parser("build", help="build the FMUs (and the belt-drive SSP) into models/",
+                       description="Build the FMUs with build_fmu.py (a source checkout is needed).")
     b.add_argument("--model", action="append", choices=["ViscoelasticString", "BeltDrive"],
-                   help="FMU to build (repeatable; default: all)")
-    b.add_argument("--modes", type=int, help="number of sine modes N of the string FMU (default 4)")
-    b.add_argument("--output", type=Path, help="path of the .fmu (only with one --model)")
+                   help="FMU to build, repeatable (default: all, and the belt-drive SSP)")
+    option(b, "--modes", type=_modes_type(), help="number of sine modes N of the string FMU",
+           show=DEFAULT_MODES)
+    option(b, "--output", type=Path, help="path of the .fmu (one model; without --model the "
+                                          "ViscoelasticString FMU)", show="models/<ModelName>.fmu")
+    option(b, "--dir", type=Path, help="folder of the FMUs and the SSP when building all", show="models/")
     b.set_defaults(func=cmd_build)
 
     s = sub.add_parser("simulate", help="simulate one span (a case) and write CSV + PNG",
                        description="Simulate one span. Options override the TOML case file; defaults are "
                                    "the paper's Fig. 4 case in SI units. Writes OUT/NAME.csv and OUT/NAME.png.")
-    s.add_argument("--case", type=Path, help="TOML case file (sections [string] [model] [initial] "
-                                             "[excitation] [run], SI units)")
-    s.add_argument("--engine", choices=["fmu", "core"], default="fmu",
-                   help="fmu: through the ViscoelasticString FMU with fmpy (built if missing; default); "
-                        "core: the Python solver directly")
-    s.add_argument("--fmu", type=Path, help="FMU to use with --engine fmu (default models/ViscoelasticString.fmu)")
-    for name, typ, text in CASE_OPTIONS:
-        s.add_argument(f"--{name.replace('_', '-')}", dest=name, type=typ, help=text)
-    s.add_argument("--f0", type=_floats, help="initial nondimensional modal amplitudes f1,f2,... (default 0.01)")
-    s.add_argument("--df0", type=_floats, help="initial modal rates df/dtau (default 0)")
-    s.add_argument("--out", default="out", help="output folder (default out/)")
-    s.add_argument("--name", default="simulate", help="file name stem (default simulate)")
-    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    option(s, "--case", type=existing_file, help="TOML case file (sections [string] [model] [initial] "
+                                                 "[excitation] [run], SI units; every key optional)")
+    option(s, "--engine", choices=["fmu", "core"], default="fmu",
+           help="fmu: through the ViscoelasticString FMU with fmpy (built if missing); core: the "
+                "Python solver directly")
+    option(s, "--fmu", type=existing_file, help="FMU to use with --engine fmu; its mode count is used "
+                                                "when --modes is not given",
+           show="models/ViscoelasticString.fmu, built if missing")
+    _add_case_options(s)
+    option(s, "--out", default="out", help="output folder")
+    option(s, "--name", default="simulate", help="file name stem")
+    flag(s, "--quiet", help="no progress bar")
     s.set_defaults(func=cmd_simulate)
 
     f = sub.add_parser("figures", help="reproduce the paper's Figs. 3-10 (PNG + CSV), also converged in N")
-    f.add_argument("--out", default="out/figures", help="output folder (default out/figures)")
-    f.add_argument("--only", type=_figure_selection,
-                   help="comma-separated figure numbers 3-10 or names (e.g. 5,fig6_converged); default all")
-    f.add_argument("--quick", action="store_true", help="short runs (tau <= 4, N = 8): seconds, for a look")
-    f.add_argument("--quiet", action="store_true", help="no progress bar")
+    option(f, "--out", default="out/figures", help="output folder")
+    option(f, "--only", type=_figure_selection, show="all",
+           help="comma-separated figure numbers 3-10 or names (e.g. 5,fig6_converged)")
+    flag(f, "--quick", help="short runs (tau <= 4, N = 8): seconds, for a look")
+    flag(f, "--quiet", help="no progress bar")
     f.set_defaults(func=cmd_figures)
 
-    v = sub.add_parser("validate", help="regenerate the validation report (VALIDATION.md)")
-    v.add_argument("--output", default=str(REPO / "VALIDATION.md"), help="report path (default VALIDATION.md)")
-    v.add_argument("--figures", default=None,
-                   help="folder for the figures the page links to (default validation/figures beside the page)")
-    v.add_argument("--quick", action="store_true", help="short runs (for a smoke test)")
-    v.add_argument("--quiet", action="store_true", help="no progress bar")
+    v = sub.add_parser("validate", help="regenerate the validation report (VALIDATION.md, about 3 minutes)")
+    option(v, "--output", default=str(REPO / "VALIDATION.md"), help="report path", show="VALIDATION.md")
+    option(v, "--figures", show="validation/figures beside the page",
+           help="folder for the figures the page links to")
+    flag(v, "--quick", help="short runs (for a smoke test)")
+    flag(v, "--quiet", help="no progress bar")
     v.set_defaults(func=cmd_validate)
 
-    for name, (_, text) in DELEGATED.items():
-        sub.add_parser(name, help=text + f" (see viscostring {name} --help)", add_help=False)
+    cli_belt.add_commands(sub, REPO)
+    cli_stability.add_commands(sub)
     return p
 
 
 def main(argv=None) -> int:
-    """Entry point of the console script; returns the exit code."""
-    argv = sys.argv[1:] if argv is None else list(argv)
-    if argv and argv[0] in DELEGATED:
-        return _delegate(argv[0], argv[1:])
+    """Parse ``argv`` and run the subcommand; returns the exit code (see ``app.options``)."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(sys.argv[1:] if argv is None else list(argv))
+    prog = " ".join([PROG, args.command] + ([args.subcommand] if getattr(args, "subcommand", None) else []))
     try:
-        args.func(args)
-    except CliError as err:
-        print(f"viscostring: error: {err}", file=sys.stderr)
-        return 1
-    except (ValueError, FloatingPointError, MemoryError, RuntimeError, OSError) as err:
-        print(f"viscostring {args.command}: error: {err}", file=sys.stderr)
-        return 1
+        return args.func(args) or OK
+    except UsageError as err:
+        print(f"{prog}: error: {err}", file=sys.stderr)
+        return USAGE
+    except RUNTIME_ERRORS as err:
+        print(f"{prog}: error: {err}", file=sys.stderr)
+        return FAILED
     except KeyboardInterrupt:
-        print("viscostring: interrupted", file=sys.stderr)
+        print(f"{prog}: interrupted", file=sys.stderr)
         return 130
-    return 0
+
+
+def run() -> None:
+    """Console-script entry point: :func:`main`, then exit with its code.
+
+    A process that ran a pythonfmu FMU exits without the C-level exit handlers: pythonfmu 0.7's
+    library finalizer reads its interpreter state after the C++ exit handlers have freed it
+    (valgrind: invalid read in ``finalizePythonInterpreter``), which aborts some runs with
+    ``corrupted double-linked list`` and exit code 134 after all the work is done. Python's own
+    exit functions still run and the output is flushed.
+    """
+    code = main()
+    if "pythonfmu" in sys.modules:
+        atexit._run_exitfuncs()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run()

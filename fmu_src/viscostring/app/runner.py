@@ -14,6 +14,7 @@ import numpy as np
 
 from .case import Case
 from ..core.integrate import CONVERGENCE_THRESHOLD
+from ..studies.plotting import subplots
 
 ENGINES = ("fmu", "core")
 
@@ -93,16 +94,15 @@ def run_fmu(case: Case, fmu_path, progress: Callable[[int, int], None] | None = 
     t = case.times()
     names = [f"f[{i + 1}]" for i in range(case.modes)] + ["w_mid", "top_energy_fraction"]
     total = t.size
-    step_cb = None
-    if progress is not None:
-        def step_cb(time, recorder):
-            progress(min(total, int(round(time / case.output_interval)) + 1), total)
-            return True
+    def step_cb(time, recorder):
+        progress(min(total, int(round(time / case.output_interval)) + 1), total)
+        return True
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         res = simulate_fmu(str(fmu_path), start_values=case.fmu_start_values(), input=input_signals(case),
                            output=names, stop_time=float(t[-1]), output_interval=case.output_interval,
-                           step_finished=step_cb)
+                           step_finished=None if progress is None else step_cb)
     if res["time"].size < t.size or not math.isclose(res["time"][-1], t[-1], rel_tol=1e-9, abs_tol=1e-12):
         raise RuntimeError(f"the FMU stopped early at t = {res['time'][-1]:.6g} s of {t[-1]:.6g} s "
                            f"(a step failed; run with the core engine or see the FMU log)")
@@ -126,13 +126,10 @@ def write_csv(result: RunResult, path) -> Path:
 
 def plot_amplitudes(result: RunResult, case: Case, path) -> Path:
     """PNG of the modal amplitudes against time, one panel per mode (up to 4) and midspan."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     n_panels = min(4, result.f.shape[1])
-    fig, axes = plt.subplots(n_panels + 1, 1, figsize=(8, 1.8 * (n_panels + 1)), sharex=True)
+    fig, axes = subplots(n_panels + 1, 1, figsize=(8, 1.8 * (n_panels + 1)), sharex=True)
     t_ms = 1e3 * result.t
     for i in range(n_panels):
         axes[i].plot(t_ms, result.f[:, i], lw=1)
@@ -149,5 +146,4 @@ def plot_amplitudes(result: RunResult, case: Case, path) -> Path:
                       f"speed {case.speed:.4g} m/s, tension {case.tension:.4g} N; {status}", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
     return path

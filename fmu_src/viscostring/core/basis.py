@@ -1,6 +1,6 @@
 """Sine-mode Galerkin basis: gyroscopic matrix G, stiffness K and the exact quadrature grid.
 
-V(xi) = sum_n f_n sin(n pi xi), projected with 2 int_0^1 (.) sin(m pi xi) dxi (MODEL.md section 3).
+V(xi) = sum_n f_n sin(n pi xi), projected with 2 int_0^1 (.) sin(m pi xi) dxi (docs/model.md section 3).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Rotational belt-drive model: crank with firing-order speed fluctuation, alternator, two Kelvin spans.
 
-The drive of ``shared/belt_drive/SCENARIO.md`` (SI units throughout):
+The drive of docs/belt_drive.md (SI units throughout):
 
     theta1'  = Omega_e (1 + eps sin(k Omega_e t)),  Omega_e = 2 pi rpm / 60,  eps = eps_idle (rpm_idle/rpm)^2
     d        = r1 theta1 - r2 theta2                       (belt fed into the tight span)
@@ -50,7 +50,7 @@ class BeltSlackError(ValueError):
 class DriveParameters:
     """Parameters of the two-pulley drive with a slack-side tensioner (SI units).
 
-    Defaults are the typical values of SCENARIO.md (6-rib ribbed belt, front-end accessory drive).
+    Defaults are the typical values of docs/belt_drive.md (6-rib ribbed belt, front-end accessory drive).
 
     Parameters
     ----------
@@ -409,7 +409,7 @@ def parametric_detuning(p: DriveParameters, span: str, rho_A: float, n: int = 1)
 
     Uses the mean tension T_m of the span (c2 = sqrt(T_m / rho_A), tau = c2 t / L), the mean belt
     speed (c = V / c2) and the order frequency Omega = k Omega_e L / c2. Zero at the centre of the
-    principal parametric resonance of mode n (MODEL.md 7.5: order frequency = 2 f_n (1 - c^2)).
+    principal parametric resonance of mode n (docs/model.md 7.5: order frequency = 2 f_n (1 - c^2)).
     """
     rho_A = check_positive("rho_A", rho_A)
     L = span_length(p, span)
@@ -440,7 +440,7 @@ def parametric_resonance_rpm(p: DriveParameters, span: str, rho_A: float, n: int
 
 
 def tension_fluctuation_ratio(p: DriveParameters, span: str) -> float:
-    """nu = tension amplitude / mean tension of ``span`` (the T^ = 1 + nu cos(...) of MODEL.md)."""
+    """nu = tension amplitude / mean tension of ``span`` (the T^ = 1 + nu cos(...) of docs/model.md)."""
     pss = PeriodicSteadyState(p)
     return pss.tension_amplitude(span) / pss.mean_tension(span)
 
@@ -449,7 +449,7 @@ def parametric_band(p: DriveParameters, span: str, rho_A: float, n: int = 1,
                     rpm_range: tuple[float, float] = (100.0, 20000.0)) -> tuple[float, float, float]:
     """(rpm_low, rpm_centre, rpm_high) of the principal parametric instability of mode ``n``.
 
-    Linear theory for the tension fluctuation alone (MODEL.md 7.5): unstable where
+    Linear theory for the tension fluctuation alone (docs/model.md 7.5): unstable where
     |Omega - 2 n pi (1 - c^2)| < nu |sin(n pi c)| / (2 c), with nu, c evaluated at each speed. The
     drive's speed fluctuation also excites the span; it is small here (b1 ~ 1e-4 ... 1e-3) and is
     left out of this estimate, so the simulated band may be slightly wider.

@@ -42,7 +42,7 @@ class Constant(Excitation):
 @dataclass
 class Harmonic(Excitation):
     """c = b0 + b1 sin(Omega0 tau) with exact c' = b1 Omega0 cos(Omega0 tau), and
-    T/T0 = 1 + nu cos(Omega_f tau) (MODEL.md errata for eq. 16b and the tension term).
+    T/T0 = 1 + nu cos(Omega_f tau) (docs/model.md errata for eq. 16b and the tension term).
 
     Either part may be switched off by a zero amplitude.
     """
@@ -106,7 +106,7 @@ class Function(Excitation):
 
 
 class Held(Excitation):
-    """Inputs fed step by step from outside (MODEL.md section 8).
+    """Inputs fed step by step from outside (docs/model.md section 8).
 
     On a step starting at ``tau_k`` the caller sets (c_k, a_k, T_k); within the step the speed is
     c_k + a_k (tau - tau_k), its derivative a_k, and the tension ratio T_k.

@@ -2,7 +2,7 @@
 hereditary update evaluated consistently at every stage, and an error-controlled adaptive option.
 
 Inside a step from tau_R the hereditary memory is frozen at tau_R; each stage evaluates the
-material's one-step update from tau_R to the stage time with the stage strain (MODEL.md section 4);
+material's one-step update from tau_R to the stage time with the stage strain (docs/model.md section 4);
 after the step the memory is committed with the final strain. Steps land exactly on requested
 times, so a co-simulation master can ask for any communication point.
 """
@@ -45,7 +45,7 @@ LAYER_THRESHOLD = 0.5
 #: Relative slack when deciding how many fixed steps fit into an interval.
 _STEP_SLACK = 1e-9
 
-#: Top-mode energy fraction above which a run is reported as not converged in N (MODEL.md 6).
+#: Top-mode energy fraction above which a run is reported as not converged in N (docs/model.md 6).
 #: Measured (k1 = 20): converged runs (f1(0) = 0.01, N >= 8 at c = 0, N >= 8 at c = 0.2, modal
 #: error <= 2e-4 f1) stay below 1.1e-3; the steepening runs (f1(0) = 0.05) reach 0.2-0.3 for every
 #: N up to 32; the paper's 4-mode Fig. 4 case (error ~1 % of f1 by tau = 3) reaches 5e-3.
@@ -60,7 +60,7 @@ class NonFiniteStateError(FloatingPointError):
 
 
 class ConvergenceWarning(UserWarning):
-    """The modal series is not converged: too much energy in the top modes (MODEL.md 6)."""
+    """The modal series is not converged: too much energy in the top modes (docs/model.md 6)."""
 
 
 def default_max_step(model: StringModel) -> float:

@@ -5,25 +5,25 @@ strain, one point for the span-averaged strain) to the stress s. Two kinds of me
 
 * hereditary memory (``history``): data updated once per completed time step by ``commit``,
   frozen inside a step; ``stress`` evaluates the law at an offset ``d`` into the step from the
-  strain at the step start ``e_ref`` and the current strain ``e`` (MODEL.md section 4). Used by
+  strain at the step start ``e_ref`` and the current strain ``e`` (docs/model.md section 4). Used by
   the Lee-Rogers / Prony recursions and by the full-history sum of a general kernel;
 * internal ODE variables (``z``), integrated by the time stepper together with the modal
   coordinates (the differential form of the three-parameter / Prony law).
 
 Every law also gives its stored-energy and dissipation densities for the W identity of
-MODEL.md section 7.3, and its relaxation function phi(tau) = Ebar(tau) / Ebar(0).
+docs/model.md section 7.3, and its relaxation function phi(tau) = Ebar(tau) / Ebar(0).
 """
 
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
-from .parameters import NondimensionalParameters, check_finite, check_nonnegative, check_positive
+from .parameters import (NondimensionalParameters, check_finite, check_nonnegative, check_positive,
+                         registry_entry)
 
 #: Below this value of lambda*d the weight (1 - exp(-x))/x is evaluated by its series.
 _SERIES_SWITCH = 1e-8
@@ -111,7 +111,7 @@ class Material:
         return np.ones_like(np.asarray(tau, float))
 
     def stored_energy(self, e, q):
-        """Stored-energy density (MODEL.md 7.3), shape (P,), for strain ``e`` and internal
+        """Stored-energy density (docs/model.md 7.3), shape (P,), for strain ``e`` and internal
         variable ``q`` = effective_internal(...)."""
         return 0.5 * self.k1sq * e ** 2
 
@@ -134,7 +134,7 @@ class Elastic(Material):
 
 class Prony(Material):
     """Prony series phi(tau) = g_inf + sum_i g_i exp(-lam_i tau) (g_inf = 1 - sum g_i >= 0),
-    integral (Boltzmann) law evaluated with the exact O(1)-per-step recursion of MODEL.md 4.
+    integral (Boltzmann) law evaluated with the exact O(1)-per-step recursion of docs/model.md 4.
 
     s = k1^2 e - k1^2 sum_i g_i h_i, and per step of length d with a_i = exp(-lam_i d):
 
@@ -240,7 +240,7 @@ class Prony(Material):
 
 class ThreeParameter(Prony):
     """Standard linear solid (the paper's three-parameter model), integral form:
-    phi(tau) = (1 - k2) + k2 exp(-k3 tau); s = k1^2 e - k1^2 k2 h (MODEL.md 1 and 4)."""
+    phi(tau) = (1 - k2) + k2 exp(-k3 tau); s = k1^2 e - k1^2 k2 h (docs/model.md 1 and 4)."""
 
     name = "three-parameter"
 
@@ -252,7 +252,7 @@ class ThreeParameter(Prony):
 
 class PronyDifferential(Material):
     """Differential (internal-variable) form of a Prony law, exact for its kernel:
-    s = k1^2 e - k1^2 sum_i g_i z_i,  z_i' = lam_i (e - z_i),  z_i(0) = 0 (MODEL.md 4)."""
+    s = k1^2 e - k1^2 sum_i g_i z_i,  z_i' = lam_i (e - z_i),  z_i(0) = 0 (docs/model.md 4)."""
 
     name = "prony-differential"
     order = 4
@@ -483,12 +483,7 @@ MATERIALS = tuple(k.name for k in REGISTRY)
 
 def material_kind(key) -> MaterialKind:
     """The registry entry for a name (str) or an integer code; ValueError naming the allowed ones."""
-    for kind in REGISTRY:
-        if (isinstance(key, str) and key == kind.name) or (
-                not isinstance(key, (str, bool)) and isinstance(key, numbers.Integral) and key == kind.code):
-            return kind
-    allowed = ", ".join(f"{k.code} ({k.name})" for k in REGISTRY)
-    raise ValueError(f"material kind must be one of {allowed}, got {key!r}")
+    return registry_entry(REGISTRY, key, "material kind")
 
 
 def make_material(kind, nd: NondimensionalParameters, scheme: str = "linear") -> Material:

@@ -1,4 +1,4 @@
-"""The semi-discrete Galerkin equations of the travelling viscoelastic string (MODEL.md section 3).
+"""The semi-discrete Galerkin equations of the travelling viscoelastic string (docs/model.md section 3).
 
     f'' + 2 c G f' + c' G f + (T^ - c^2) K f = Q(f, memory),   Q_m = -2 m pi int s V_x cos(m pi x) dx
 
@@ -9,7 +9,6 @@ The hereditary memory of integral laws is not part of y: the stepper keeps it an
 
 from __future__ import annotations
 
-import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,6 +16,7 @@ import numpy as np
 from .basis import SineBasis
 from .excitation import Constant, Excitation
 from .materials import Material
+from .parameters import registry_entry
 
 @dataclass(frozen=True)
 class StrainKind:
@@ -39,12 +39,7 @@ STRAINS = tuple(k.name for k in STRAIN_REGISTRY)
 
 def strain_kind(key) -> StrainKind:
     """The strain entry for a name (str) or an integer code; ValueError naming the allowed ones."""
-    for kind in STRAIN_REGISTRY:
-        if (isinstance(key, str) and key == kind.name) or (
-                not isinstance(key, (str, bool)) and isinstance(key, numbers.Integral) and key == kind.code):
-            return kind
-    allowed = ", ".join(f"{k.code} ({k.name})" for k in STRAIN_REGISTRY)
-    raise ValueError(f"strain must be one of {allowed}, got {key!r}")
+    return registry_entry(STRAIN_REGISTRY, key, "strain")
 
 #: Share of the modes counted as "top modes" in the convergence indicator; at least two modes, so
 #: that both parities count (at c = 0 a symmetric motion never excites the even modes).
@@ -190,7 +185,7 @@ class StringModel:
         return 0.25 * (g * g + self._K * f * f)
 
     def top_energy_fraction(self, y: np.ndarray) -> float:
-        """Fraction of the modal energy in the top quarter of the modes (MODEL.md section 6);
+        """Fraction of the modal energy in the top quarter of the modes (docs/model.md section 6);
         nan for fewer than MIN_MODES_FOR_INDICATOR modes or zero energy."""
         if self.n_modes < MIN_MODES_FOR_INDICATOR:
             return float("nan")
@@ -202,7 +197,7 @@ class StringModel:
         return float(en[-n_top:].sum() / total)
 
     def energy(self, tau: float, y: np.ndarray, history) -> float:
-        """The functional W (MODEL.md 7.2 and 7.3) at a step boundary:
+        """The functional W (docs/model.md 7.2 and 7.3) at a step boundary:
         int [V_t^2/2 + (T^ - c^2) V_x^2/2] dx + int (stored energy of the law) dx.
         For the elastic law this is H; for a dissipative law dW/dtau = -int D dx at constant c, T."""
         n = self.n_modes

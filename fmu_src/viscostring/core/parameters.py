@@ -1,6 +1,6 @@
 """Physical (SI) and nondimensional parameter sets of the travelling string, with validation.
 
-Scaling (MODEL.md section 1): c2 = sqrt(T0/(rho A)), tau = c2 t / L, xi = x / L, V = w / L,
+Scaling (docs/model.md section 1): c2 = sqrt(T0/(rho A)), tau = c2 t / L, xi = x / L, V = w / L,
 k1^2 = E1 A / T0, k2 = E1 / (E1 + E2), k3 = (E1 + E2) L / (eta2 c2).
 """
 
@@ -62,6 +62,17 @@ def check_mode_count(name: str, value) -> int:
     if not 1 <= value <= MAX_MODES:
         raise ValueError(f"{name} must be an integer in [1, {MAX_MODES}], got {value!r}")
     return value
+
+
+def registry_entry(entries, key, what: str):
+    """The entry of a registry (items with ``code`` and ``name``) named by ``key``: a name (str)
+    or an integer code; ValueError naming ``what`` and the allowed codes and names."""
+    for entry in entries:
+        if (isinstance(key, str) and key == entry.name) or (
+                not isinstance(key, (str, bool)) and isinstance(key, numbers.Integral) and key == entry.code):
+            return entry
+    allowed = ", ".join(f"{e.code} ({e.name})" for e in entries)
+    raise ValueError(f"{what} must be one of {allowed}, got {key!r}")
 
 
 @dataclass(frozen=True)
@@ -139,7 +150,7 @@ class PhysicalParameters:
         return self.L / self.wave_speed
 
     def to_nondimensional(self) -> NondimensionalParameters:
-        """Return (k1, k2, k3) as in MODEL.md section 1."""
+        """Return (k1, k2, k3) as in docs/model.md section 1."""
         k1 = math.sqrt(self.E1 * self.A / self.T0)
         k2 = self.E1 / (self.E1 + self.E2)
         k3 = (self.E1 + self.E2) * self.L / (self.eta2 * self.wave_speed)
@@ -161,7 +172,7 @@ class PhysicalParameters:
         eta2 = (E1 + E2) * L / (nd.k3 * c2)
         return cls(L=L, rho=rho, A=A, E1=E1, E2=E2, eta2=eta2, T0=T0)
 
-    # Conversions of the time-varying inputs (MODEL.md section 1 and 8).
+    # Conversions of the time-varying inputs (docs/model.md section 1 and 8).
     def speed_to_c(self, v: float) -> float:
         """Nondimensional transport speed c = v / c2."""
         return v / self.wave_speed

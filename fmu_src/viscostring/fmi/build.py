@@ -9,6 +9,7 @@ the slave reads at run time, documentation/index.html, and a post-build check.
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import tempfile
 import zipfile
@@ -63,25 +64,30 @@ def build_fmu(script: str | Path, output: str | Path, info: ModelInfo,
         raise BuildError(f"package_dir {str(package_dir)!r} is not a Python package")
     config = info.resolve_config(options)
     output.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="fmu_build_") as tmp:
-        stage = Path(tmp)
-        package = stage / package_dir.name
-        shutil.copytree(package_dir, package, ignore=_IGNORE)
-        config_file = stage / info.config_file
-        config_file.write_text(json.dumps(config, indent=1) + "\n")
-        docs = stage / "documentation"
-        docs.mkdir()
-        (docs / "index.html").write_text(documentation_html(info, config), encoding="utf-8")
-        if output.exists():
-            output.unlink()
-        built = Path(FmuBuilder.build_FMU(script, dest=output, project_files=[package, config_file],
-                                          documentation_folder=docs))
-    if built.resolve() != output:
-        raise BuildError(f"pythonfmu wrote {built}, expected {output}")
-    if check:
-        problems = check_fmu(output, info, config, package_name=package_dir.name)
-        if problems:
-            raise BuildError(f"{output.name} failed its checks:\n  " + "\n  ".join(problems))
+    # built and checked under a temporary name, then moved into place: a failed build leaves an
+    # existing FMU at ``output`` untouched
+    partial = output.with_name(f".{output.stem}.building-{os.getpid()}.fmu")
+    try:
+        with tempfile.TemporaryDirectory(prefix="fmu_build_") as tmp:
+            stage = Path(tmp)
+            package = stage / package_dir.name
+            shutil.copytree(package_dir, package, ignore=_IGNORE)
+            config_file = stage / info.config_file
+            config_file.write_text(json.dumps(config, indent=1) + "\n")
+            docs = stage / "documentation"
+            docs.mkdir()
+            (docs / "index.html").write_text(documentation_html(info, config), encoding="utf-8")
+            built = Path(FmuBuilder.build_FMU(script, dest=partial, project_files=[package, config_file],
+                                              documentation_folder=docs))
+        if built.resolve() != partial.resolve():
+            raise BuildError(f"pythonfmu wrote {built}, expected {partial}")
+        if check:
+            problems = check_fmu(partial, info, config, package_name=package_dir.name)
+            if problems:
+                raise BuildError(f"{output.name} failed its checks:\n  " + "\n  ".join(problems))
+        os.replace(partial, output)
+    finally:
+        partial.unlink(missing_ok=True)
     return output
 
 

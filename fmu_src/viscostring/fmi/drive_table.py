@@ -1,6 +1,6 @@
 """The variable table of the BeltDrive FMU (declared once; see ``table``).
 
-Defaults are the typical values of shared/belt_drive/SCENARIO.md (``belt_drive.DriveParameters``).
+Defaults are the typical values of docs/belt_drive.md (``belt_drive.DriveParameters``).
 Engine speeds are in revolutions per minute (unit "rev/min", BaseUnit rad/s with factor 2 pi/60).
 """
 
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from .. import __version__
 from ..core.belt_drive import DEFAULT_MAX_STEP, DriveParameters
-from .table import ModelInfo, Variable
+from .table import TABLE_SLAVE_CAPABILITIES, ModelInfo, Variable
 
 _D = DriveParameters()
 #: Outputs whose value at a communication point depends directly on the feedback inputs (through
@@ -87,7 +87,7 @@ VARIABLES = (
 _DOCS = (
     ("Model", """
 <p>Rotational dynamics of a two-pulley belt drive with a spring tensioner on the slack side
-(shared/belt_drive/SCENARIO.md). The crank speed is prescribed with the engine's firing-order
+(the belt-drive scenario of the viscostring repository, docs/belt_drive.md). The crank speed is prescribed with the engine's firing-order
 fluctuation; the alternator is an inertia with a load torque; the spans are longitudinal Kelvin
 springs:</p>
 <pre>theta1'  = Omega_e (1 + eps sin(k Omega_e t)),  Omega_e = 2 pi rpm/60,  eps = eps_idle (rpm_idle/rpm)^2
@@ -126,15 +126,7 @@ DRIVE_FMU = ModelInfo(
     variables=VARIABLES,
     config={},
     default_experiment={"startTime": 0.0, "stopTime": 0.1, "stepSize": 2e-4},
-    capabilities={
-        "needsExecutionTool": True,           # a Python interpreter with numpy and scipy
-        "canHandleVariableCommunicationStepSize": True,
-        "canInterpolateInputs": False,
-        "canBeInstantiatedOnlyOncePerProcess": False,
-        "canGetAndSetFMUstate": True,
-        "canSerializeFMUstate": True,
-        "providesDirectionalDerivative": False,
-    },
+    capabilities=TABLE_SLAVE_CAPABILITIES,
     documentation=_DOCS,
     documentation_values=documentation_values,
     version=__version__,

@@ -11,7 +11,7 @@ from ..core.integrate import CONVERGENCE_THRESHOLD
 from ..core.materials import REGISTRY
 from ..core.model import MIN_MODES_FOR_INDICATOR, MIN_TOP_MODES, STRAIN_REGISTRY, TOP_MODE_SHARE
 from ..core.parameters import MAX_MODES, fig4_physical
-from .table import ModelInfo, Variable
+from .table import TABLE_SLAVE_CAPABILITIES, ModelInfo, Variable
 
 #: FMU ``material`` integer -> material registry name (the codes are the registry's).
 MATERIAL_KINDS = {k.code: k.name for k in REGISTRY}
@@ -43,7 +43,7 @@ def _output(name, unit, description, depends, **kw) -> Variable:
 
 
 VARIABLES = (
-    # -- inputs (values at the start of each communication step, MODEL.md section 8) ------------
+    # -- inputs (values at the start of each communication step, docs/model.md section 8) ------------
     _real("speed", "input", "continuous", "m/s",
           "Axial transport speed v_k at the start of the communication step; within the step "
           "v(t) = v_k + a_k (t - t_k). At or above the critical speed sqrt(tension/(rho A)) the "
@@ -57,17 +57,17 @@ VARIABLES = (
     # -- parameters -----------------------------------------------------------------------------
     _param("L", "m", _FIG4.L, "Span length between the two supports.", minimum=0.0, min_open=True),
     _param("rho", "kg/m3", _FIG4.rho, "Density of the string.", minimum=0.0, min_open=True),
-    _param("A", "m2", _FIG4.A, "Cross-section area (default: k1 = sqrt(E1 A / T0) = 20).",
+    _param("A", "m2", _FIG4.A, "Cross-section area (the default gives k1 = sqrt(E1 A / T0) = 20).",
            minimum=0.0, min_open=True),
     _param("E1", "Pa", _FIG4.E1,
            "Instantaneous (series) spring modulus of the three-parameter solid; the elastic law "
            "uses this modulus.", minimum=0.0, min_open=True),
     _param("E2", "Pa", _FIG4.E2,
            "Spring modulus of the Voigt element (0: fluid-type material that relaxes fully; "
-           "default: k2 = E1/(E1+E2) = 0.5).", minimum=0.0),
+           "the default gives k2 = E1/(E1+E2) = 0.5).", minimum=0.0),
     _param("eta2", "Pa.s", _FIG4.eta2,
-           "Dashpot viscosity of the Voigt element (default: k3 = (E1+E2) L / (eta2 c2) = 1000, "
-           "c2 = sqrt(T0/(rho A))).", minimum=0.0, min_open=True),
+           "Dashpot viscosity of the Voigt element (the default gives k3 = (E1+E2) L / (eta2 c2) "
+           "= 1000, c2 = sqrt(T0/(rho A))).", minimum=0.0, min_open=True),
     _param("T0", "N", _FIG4.T0,
            "Reference tension: sets the wave speed c2 = sqrt(T0/(rho A)), the nondimensional "
            "time tau = c2 t / L and the nondimensional material.", minimum=0.0, min_open=True),
@@ -195,15 +195,7 @@ STRING_FMU = ModelInfo(
     variables=VARIABLES,
     config={"n_modes": (DEFAULT_MODES, 1, MAX_MODES)},
     default_experiment={"startTime": 0.0, "stopTime": 0.1, "stepSize": 1e-4},
-    capabilities={
-        "needsExecutionTool": True,           # a Python interpreter with numpy and scipy
-        "canHandleVariableCommunicationStepSize": True,
-        "canInterpolateInputs": False,
-        "canBeInstantiatedOnlyOncePerProcess": False,
-        "canGetAndSetFMUstate": True,
-        "canSerializeFMUstate": True,
-        "providesDirectionalDerivative": False,
-    },
+    capabilities=TABLE_SLAVE_CAPABILITIES,
     documentation=_DOCS,
     documentation_values=documentation_values,
     version=__version__,

@@ -290,6 +290,17 @@ def resolve_dependencies(spec: tuple, scalar: Scalar, scalars: list[Scalar]) -> 
     return sorted(set(out), key=lambda s: s.value_reference)
 
 
+#: CoSimulation capabilities of every FMU built on ``slave.TableSlave`` (pythonfmu 0.7).
+TABLE_SLAVE_CAPABILITIES: Mapping[str, bool] = {
+    "needsExecutionTool": True,           # a Python interpreter with numpy and scipy
+    "canHandleVariableCommunicationStepSize": True,
+    "canInterpolateInputs": False,
+    "canBeInstantiatedOnlyOncePerProcess": False,
+    "canGetAndSetFMUstate": True,
+    "canSerializeFMUstate": True,
+    "providesDirectionalDerivative": False,
+}
+
 #: Log categories every table slave declares (the wrapper filters on them when asked to).
 LOG_CATEGORIES = {
     "logStatusWarning": "Messages with status Warning (e.g. supercritical speed, non-converged modes).",

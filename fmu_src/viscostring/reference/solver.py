@@ -1,6 +1,6 @@
 """Independent finite-difference reference solver (method of lines in x) for the travelling string.
 
-Solves the nondimensional PDE of MODEL.md section 2 in the spatial frame, fixed ends,
+Solves the nondimensional PDE of docs/model.md section 2 in the spatial frame, fixed ends,
 
     V_tt + 2 c V_xt + c' V_x + (c^2 - T^) V_xx = d/dx ( s V_x ),   V(0) = V(1) = 0,
 
@@ -8,7 +8,7 @@ with the Lagrangian strain e = V_x^2 / 2 and the stress s from one of
 
 * ``material="elastic"``: s = k1^2 e;
 * ``material="three-parameter"``: the differential form of the standard linear solid,
-  s = k1^2 e - k1^2 k2 z, z_tau = k3 (e - z), z(0) = 0 (MODEL.md section 4);
+  s = k1^2 e - k1^2 k2 z, z_tau = k3 (e - z), z(0) = 0 (docs/model.md section 4);
 
 and the strain either local (``strain="local"``) or span-averaged (``strain="averaged"``,
 Kirchhoff-Carrier: e_bar = 1/2 int V_x^2 dx, one scalar z, uniform stress).
@@ -26,7 +26,7 @@ elastic and nonlinear force is the flux difference
 
 and the first derivatives in 2 c V_xt and c' V_x are central, (u_{i+1} - u_{i-1}) / (2 h), a
 skew-symmetric operator. Summation by parts then gives exact discrete analogues of the invariants
-of MODEL.md section 7: for constant c and T^ the elastic energy (:func:`grid_energy`)
+of docs/model.md section 7: for constant c and T^ the elastic energy (:func:`grid_energy`)
 
     H_h = h sum_i V_t,i^2 / 2 + h sum_{i+1/2} [ (T^ - c^2) D^2 / 2 + k1^2 D^4 / 8 ]
 
@@ -68,7 +68,7 @@ in h, and :func:`solve_reference_extrapolated` on (256, 512) agrees with (512, 1
 Longer runs (tau in [0, 10]): the Fig. 4 case stays resolved (J = 256 vs 512 differ by 1.5e-6 at
 tau = 10, convergence ratio still ~4); with k3 = 1 (same k1, c, f1) a steep front forms after
 tau ~ 5 that no grid resolves (the share of slope energy in m > J/2 stays ~1e-2 for J = 128, 256,
-512 and successive grid differences stop shrinking): MODEL.md section 6, here at f1 = 0.01.
+512 and successive grid differences stop shrinking): docs/model.md section 6, here at f1 = 0.01.
 
 Comparing with the Galerkin solver: for c != 0 the PDE forces V_xx = 2 c V_xt / (T^ - c^2 + s + k1^2 V_x^2)
 != 0 at the ends (at c = 0 it vanishes), so the sine coefficients decay like m^-3 and an N-mode
@@ -360,7 +360,7 @@ class _System:
 
 
 # ---------------------------------------------------------------------------------------------
-# Energies (MODEL.md section 7, items 2 and 3, on the grid)
+# Energies (docs/model.md section 7, items 2 and 3, on the grid)
 # ---------------------------------------------------------------------------------------------
 
 def grid_energy(V, V_t, z, k1, k2=0.0, c=0.0, tension=1.0, strain="local"):
@@ -372,7 +372,7 @@ def grid_energy(V, V_t, z, k1, k2=0.0, c=0.0, tension=1.0, strain="local"):
 
     Averaged strain: the same with the last two terms taken once for the scalar
     e_bar = h sum_mid D^2 / 2 and scalar z (the span has unit length). With z empty (elastic)
-    the strain terms become k1^2 e^2 / 2, the H of MODEL.md 7.2, and k2 is ignored.
+    the strain terms become k1^2 e^2 / 2, the H of docs/model.md 7.2, and k2 is ignored.
 
     Parameters
     ----------

@@ -105,7 +105,7 @@ class LinearizedString:
     def natural_frequencies(self, c: float, tension: float = 1.0) -> np.ndarray:
         """Galerkin natural frequencies (shape (N,), ascending) of the unexcited string at speed c.
 
-        They converge from above to the continuum values n pi (T^ - c^2) / sqrt(T^) (MODEL.md 7.1
+        They converge from above to the continuum values n pi (T^ - c^2) / sqrt(T^) (docs/model.md 7.1
         at T^ = 1). Meaningful for subcritical speeds c^2 < T^ only.
         """
         lam = np.linalg.eigvals(self.generator(c, tension))

@@ -29,7 +29,7 @@ class Tongue:
 def tension_tongue_theory(n: int, b0: float, nu: float) -> Tongue:
     """First-order (in nu) principal tongue of mode n under T^ = 1 + nu cos(Omega_f tau), c = b0.
 
-    MODEL.md 7.5: centre 2 n pi (1 - b0^2), half-width nu |sin(n pi b0)| / (2 b0), growth rate
+    docs/model.md 7.5: centre 2 n pi (1 - b0^2), half-width nu |sin(n pi b0)| / (2 b0), growth rate
     nu |sin(n pi b0)| / (4 b0) at the centre; b0 -> 0 gives the Mathieu values n pi nu / 2 and
     n pi nu / 4.
     """
@@ -62,7 +62,7 @@ def tension_tongue_ladder(n: int, b0: float, nu: float, rungs: int = 12) -> Tong
 
     The travelling modes phi_k = sin(k pi x) exp(i k pi b0 x), omega_k = k pi (1 - b0^2), have an
     exactly commensurate spectrum, so at Omega_f = 2 omega_n the tension term couples mode n not
-    only to itself (the sum resonance of MODEL.md 7.5, ``rungs=0``) but, through difference
+    only to itself (the sum resonance of docs/model.md 7.5, ``rungs=0``) but, through difference
     resonances omega_{k+2n} - omega_k = Omega_f, to the whole ladder k = n (2m + 1), m in Z
     (negative k are the complex conjugates). The averaged amplitudes obey beta' = M beta with
 

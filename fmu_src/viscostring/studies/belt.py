@@ -3,13 +3,13 @@
 The system (``models/belt_drive.ssp``, written by ``build_fmu.py``): the drive feeds each span's
 speed, acceleration and tension; each span returns its dynamic tension (used by the drive when
 ``two_way``). Components step in the order tight, slack, drive (Gauss-Seidel): the spans use the
-drive's outputs at the start of the step, as MODEL.md section 8 intends, and the drive uses the
+drive's outputs at the start of the step, as docs/model.md section 8 intends, and the drive uses the
 spans' newest dynamic tensions.
 
-Parametric excitation needs a seed: every span starts from f1(0) = ``seed`` (SCENARIO.md). Per run
+Parametric excitation needs a seed: every span starts from f1(0) = ``seed`` (docs/belt_drive.md). Per run
 the study reports, per span and mode, the steady-state peak of the physical modal amplitude L f_n
 (largest |L f_n| over the last ``window`` of the run) and the growth rate of its envelope (slope of
-ln(block peak) over the growing part of the run). The linear prediction of the band (MODEL.md 7.5
+ln(block peak) over the growing part of the run). The linear prediction of the band (docs/model.md 7.5
 with the drive's mean tension and tension swing) comes from ``belt_drive.parametric_band``.
 
 Run ``python -m viscostring.studies.belt --help``.
@@ -17,13 +17,9 @@ Run ``python -m viscostring.studies.belt --help``.
 
 from __future__ import annotations
 
-import argparse
-import csv
 import hashlib
-import json
 import math
 import os
-import sys
 import tempfile
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -48,7 +44,7 @@ SSP_NAME = "belt_drive"
 #: (200 Hz), 35 per period of the tight span's first mode at rest (~110 Hz at 527 N).
 DEFAULT_STEP = 2.0e-4
 #: Default simulated time per sweep point [s]: in the default band the linear growth rate is
-#: ~2.9 1/s (MODEL.md 7.5 with nu = 0.03), so 2 s grow the seed ~300-fold, past saturation.
+#: ~2.9 1/s (docs/model.md 7.5 with nu = 0.03), so 2 s grow the seed ~300-fold, past saturation.
 DEFAULT_T_END = 2.0
 #: Default internal step bound of the span FMUs [s]. Their automatic step (~2.4e-5 s here) is
 #: sized for large-amplitude local-strain runs; at the default band centre (4632 rpm, 2 s, grown
@@ -56,7 +52,7 @@ DEFAULT_T_END = 2.0
 #: relative to the automatic step and runs 3.2x faster (2e-4 s: 3e-4 ... 1.3e-2). The FMUs log
 #: a warning that the step exceeds their automatic one.
 DEFAULT_SPAN_MAX_STEP = 1.0e-4
-#: Default sweep: SCENARIO.md's engine-speed range.
+#: Default sweep: docs/belt_drive.md's engine-speed range.
 DEFAULT_RPM = (600.0, 6000.0)
 #: Default rpm spacing of the uniform grid; around every band that linear theory predicts in the
 #: range the grid is refined to DEFAULT_REFINE_STEP over +-REFINE_HALFWIDTHS half-widths (at least
@@ -69,7 +65,7 @@ MIN_REFINE_RPM = 10.0
 
 @dataclass(frozen=True)
 class SpanMaterial:
-    """Belt cross-section and three-parameter material of both spans (SCENARIO.md defaults).
+    """Belt cross-section and three-parameter material of both spans (docs/belt_drive.md defaults).
 
     Parameters
     ----------
@@ -85,7 +81,7 @@ class SpanMaterial:
         String FMU material code (1: three-parameter integral law).
     strain : int
         String FMU strain code (1: span-averaged; k1 = sqrt(EA/T) ~ 15 >> 1, so longitudinal waves
-        are much faster than transverse ones and the Kirchhoff-Carrier limit applies, MODEL.md 3).
+        are much faster than transverse ones and the Kirchhoff-Carrier limit applies, docs/model.md 3).
     """
 
     rho_A: float = 0.12
@@ -422,7 +418,7 @@ def resonance_sweep(ssp, config: BeltStudyConfig, rpms: Sequence[float], results
 def predicted_bands(config: BeltStudyConfig, modes: Sequence[int] = (1, 2),
                     rpm_range: tuple[float, float] = (100.0, 20000.0)) -> dict:
     """{(span, n): (rpm_low, rpm_centre, rpm_high)} of the principal parametric resonances that
-    linear theory (MODEL.md 7.5, tension fluctuation) places in ``rpm_range``."""
+    linear theory (docs/model.md 7.5, tension fluctuation) places in ``rpm_range``."""
     out = {}
     for span in SPANS:
         for n in modes:
@@ -478,190 +474,3 @@ def floquet_growth(config: BeltStudyConfig, rpm: float, span: str = "tight", n_m
     period = phys.tau(2.0 * math.pi / cfg.drive.excitation_frequency)
     result = floquet(Programme(phys, span_programme(cfg, span)), n_modes, period=period)
     return result.growth_rate / phys.time_scale
-
-
-# -- plots and tables ---------------------------------------------------------------------------------
-def _pyplot():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
-
-def plot_run(run: BeltRun, path) -> Path:
-    """PNG of one run: span speed, tensions, and the modal amplitudes of both spans over time."""
-    plt = _pyplot()
-    fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
-    t = run.time
-    axes[0].plot(t, run.signals["tight"]["speed"], lw=0.8)
-    axes[0].set_ylabel("span speed [m/s]")
-    for span in SPANS:
-        axes[1].plot(t, run.signals[span]["tension"], lw=0.8, label=f"{span} span")
-    axes[1].set_ylabel("tension [N]")
-    axes[1].legend(loc="upper right")
-    for ax, span in zip(axes[2:], SPANS):
-        amp = run.amplitude(span)
-        for i in range(amp.shape[1]):
-            ax.plot(t, 1e3 * amp[:, i], lw=0.7, label=f"mode {i + 1}")
-        ax.set_ylabel(f"{span}: L f_n [mm]")
-        ax.legend(loc="upper right", ncol=amp.shape[1], fontsize=8)
-    axes[-1].set_xlabel("time [s]")
-    fig.suptitle(f"Belt drive at {run.rpm:g} rpm (order {run.config.drive.order:g}, "
-                 f"eps = {run.config.drive.eps:.3g}), seed f1(0) = {run.config.seed:g}")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
-
-
-def write_run_csv(run: BeltRun, path) -> Path:
-    """CSV of one run's time series (SI units)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    cols = ["time_s"]
-    data = [run.time]
-    for span in SPANS:
-        s = run.signals[span]
-        for key, unit in (("speed", "m_s"), ("tension", "N"), ("dynamic_tension", "N"), ("w_mid", "m")):
-            cols.append(f"{span}_{key}_{unit}")
-            data.append(s[key])
-        for i in range(s["amplitude"].shape[1]):
-            cols.append(f"{span}_amplitude_{i + 1}_m")
-            data.append(s["amplitude"][:, i])
-    with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(cols)
-        w.writerows(np.column_stack(data).tolist())
-    return path
-
-
-def plot_resonance_map(rows: Sequence[dict], config: BeltStudyConfig, path, modes: Sequence[int] = (1, 2)) -> Path:
-    """PNG of the resonance map: steady-state peak amplitude and growth rate against rpm per span
-    and mode, with the linear-theory bands shaded and failed points marked."""
-    plt = _pyplot()
-    ok = [r for r in rows if r["status"] == "ok"]
-    bad = [r for r in rows if r["status"] != "ok"]
-    bands = predicted_bands(config, modes)
-    fig, axes = plt.subplots(2, 2, figsize=(12, 8), sharex=True)
-    rpm = np.array([r["rpm"] for r in ok], float)
-    for col, span in enumerate(SPANS):
-        ax_a, ax_g = axes[0, col], axes[1, col]
-        n = sum(1 for k in (ok[0] if ok else {}) if k.startswith(f"{span}_peak_"))
-        for i in range(1, n + 1):
-            ax_a.semilogy(rpm, [1e3 * r[f"{span}_peak_{i}_m"] for r in ok], ".-", lw=0.7, ms=3,
-                          label=f"mode {i}")
-            ax_g.plot(rpm, [r[f"{span}_growth_{i}_per_s"] for r in ok], ".-", lw=0.7, ms=3, label=f"mode {i}")
-        for (s, m), (lo, c, hi) in bands.items():
-            if s != span:
-                continue
-            for ax in (ax_a, ax_g):
-                ax.axvspan(lo, hi, color="orange", alpha=0.3, lw=0)
-                ax.axvline(c, color="orange", lw=0.8, ls="--")
-            ax_a.annotate(f"2 f{m}(1-c²)", (c, 1.0), xycoords=("data", "axes fraction"),
-                          ha="center", va="top", fontsize=8, color="darkorange")
-        for r in bad:
-            for ax in (ax_a, ax_g):
-                ax.axvline(r["rpm"], color="red", lw=0.5, alpha=0.5)
-        ax_a.set_title(f"{span} span (L = {span_length(config.drive, span):g} m)")
-        ax_a.set_ylabel("steady-state peak L f_n [mm]")
-        ax_g.set_ylabel("envelope growth rate [1/s]")
-        ax_g.set_xlabel("engine speed [rpm]")
-        ax_a.legend(loc="upper left", fontsize=8)
-    if bad:
-        fig.text(0.01, 0.005, f"red lines: {len(bad)} failed point(s), e.g. {bad[0]['error'][:140]}",
-                 fontsize=7, color="red")
-    fig.suptitle(f"Resonance map: order {config.drive.order:g}, eps_idle = {config.drive.eps_idle:g}, "
-                 f"seed f1(0) = {config.seed:g}, {config.t_end:g} s per point; shaded: linear theory")
-    fig.tight_layout(rect=(0, 0.02, 1, 1))
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
-
-
-# -- command line ------------------------------------------------------------------------------------
-def _default_ssp() -> Path:
-    return Path(__file__).resolve().parents[3] / "models" / f"{SSP_NAME}.ssp"
-
-
-def _config_from_args(args) -> BeltStudyConfig:
-    drive = DriveParameters().with_(**{k: v for k, v in (("T_pre", args.T_pre), ("L_t", args.L_t),
-                                                         ("L_s", args.L_s), ("M2", args.M2),
-                                                         ("eps_idle", args.eps_idle)) if v is not None})
-    return BeltStudyConfig(drive=drive, seed=args.seed, t_end=args.t_end, step=args.step,
-                           scheme=args.scheme, two_way=args.two_way)
-
-
-def _parser(prog: str = "python -m viscostring.studies.belt",
-            parser_class=argparse.ArgumentParser) -> argparse.ArgumentParser:
-    p = parser_class(prog=prog,
-                                description="Belt-drive co-simulation: drive FMU + tight and slack "
-                                            "span FMUs (models/belt_drive.ssp, built by build_fmu.py).")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=parser_class)
-    common = parser_class(add_help=False)
-    common.add_argument("--ssp", type=Path, default=_default_ssp(), help="system file (default: %(default)s)")
-    common.add_argument("--out", type=Path, default=Path("out"), help="output folder (default: out/)")
-    common.add_argument("--t-end", type=float, default=DEFAULT_T_END, help="simulated time per run [s]")
-    common.add_argument("--step", type=float, default=DEFAULT_STEP, help="communication step [s]")
-    common.add_argument("--scheme", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",
-                        help="co-simulation coupling order (default gauss-seidel)")
-    common.add_argument("--seed", type=float, default=1e-4,
-                        help="initial nondimensional amplitude f1(0) of both spans (default 1e-4)")
-    common.add_argument("--two-way", action="store_true", help="feed span dynamic tension back to the drive")
-    for name, unit in (("T_pre", "N"), ("L_t", "m"), ("L_s", "m"), ("M2", "N m"), ("eps_idle", "-")):
-        common.add_argument(f"--{name.replace('_', '-')}", dest=name, type=float, default=None,
-                            help=f"drive parameter {name} [{unit}] (default: SCENARIO.md)")
-    run = sub.add_parser("run", parents=[common], help="one co-simulation: time plots and CSV")
-    run.add_argument("--rpm", type=float, default=4630.0, help="engine speed [rpm]")
-    sw = sub.add_parser("sweep", parents=[common], help="engine-speed sweep on Dask: resonance map")
-    sw.add_argument("--rpm-start", type=float, default=DEFAULT_RPM[0], help="lowest engine speed [rpm]")
-    sw.add_argument("--rpm-stop", type=float, default=DEFAULT_RPM[1], help="highest engine speed [rpm]")
-    sw.add_argument("--rpm-step", type=float, default=DEFAULT_RPM_STEP, help="uniform grid spacing [rpm]")
-    sw.add_argument("--refine-step", type=float, default=DEFAULT_REFINE_STEP,
-                    help="spacing [rpm] near the bands linear theory predicts (0: no refinement)")
-    sw.add_argument("--scheduler", default=None,
-                    help="'serial', a scheduler address tcp://host:port, or omit for a local cluster")
-    sw.add_argument("--workers", type=int, default=None, help="local cluster workers (default: one per core)")
-    sw.add_argument("--results", type=Path, default=None, help="results CSV (default: OUT/resonance.csv)")
-    sw.add_argument("--overwrite", action="store_true", help="discard existing results instead of resuming")
-    return p
-
-
-def main(argv=None, prog: str = "python -m viscostring.studies.belt",
-         parser_class=argparse.ArgumentParser) -> int:
-    """Command line (also mounted as ``viscostring belt``): 0 ok, 1 a point or run failed, 2 usage."""
-    args = _parser(prog, parser_class).parse_args(argv)
-    try:
-        config = _config_from_args(args)
-    except ValueError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return 2
-    if not args.ssp.is_file():
-        print(f"{prog}: error: {args.ssp} not found; build it with `viscostring build` (or python build_fmu.py)",
-              file=sys.stderr)
-        return 2
-    out = args.out
-    if args.command == "run":
-        run = run_belt(args.ssp, config, args.rpm, progress=True)
-        png = plot_run(run, out / f"belt_run_{args.rpm:g}rpm.png")
-        table = write_run_csv(run, out / f"belt_run_{args.rpm:g}rpm.csv")
-        print(json.dumps(point_metrics(run), indent=1))
-        print(f"wrote {png} and {table}")
-        return 0
-    rpms = sweep_rpms(config, args.rpm_start, args.rpm_stop, args.rpm_step, args.refine_step)
-    results = args.results or out / "resonance.csv"
-    report = resonance_sweep(args.ssp, config, rpms, results, scheduler=args.scheduler,
-                             n_workers=args.workers, overwrite=args.overwrite)
-    png = plot_resonance_map(report.rows, config, results.with_suffix(".png"))
-    print(f"{len(report.computed)} points computed, {len(report.reused)} reused, "
-          f"{len(report.failed)} failed; wrote {results} and {png}")
-    for r in report.failed:
-        print(f"  failed at {r['rpm']:g} rpm: {r['error']}", file=sys.stderr)
-    return 1 if report.failed else 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,8 +1,8 @@
 """The paper's Figs. 3-10 recomputed with its parameters, and the same cases converged in the number of modes.
 
 Each figure has a pure function that computes its data (:class:`FigureData`: arrays plus the
-measured frequencies and convergence figures of every run), a plotting function (matplotlib, Agg
-canvas, imported lazily) and a CSV writer; :func:`reproduce_figures` writes them all.
+measured frequencies and convergence figures of every run); ``figure_output`` draws them (PNG)
+and writes their tables (CSV), and its ``reproduce_figures`` does both for every figure.
 
 The paper's settings (Fung, Huang & Chen 1997, section 6): k1 = 20, k2 = 0.5, k3 = 1000, constant
 speed c = 0.2, f1(0) = 0.01 (Figs. 4-7) or 0.05 (Figs. 8-10), the other amplitudes and all rates
@@ -13,7 +13,7 @@ limit (eta2 -> 0, its eq. 17), i.e. the elastic string with the relaxed modulus 
 Numerics: the integral law with the linear product-integration rule (``scheme="linear"``) in RK4,
 except Fig. 5, which is about the paper's Lee-Rogers rule and its step. The "converged" variant of
 a figure repeats each case with N = 16, 32, 64 modes (8 when quick) at the automatic step and
-marks every run with the solver's convergence indicator (energy share of the top modes, MODEL.md
+marks every run with the solver's convergence indicator (energy share of the top modes, docs/model.md
 section 6; threshold ``integrate.CONVERGENCE_THRESHOLD``) and with its difference to the finest N.
 """
 
@@ -23,7 +23,6 @@ import copy
 import math
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -53,15 +52,6 @@ PAPER_E1_MPA, PAPER_E2_MPA, PAPER_ETA2_MPA_DAY = 30000.0, 30000.0, 300.0
 #: Fixed step of the paper-setting runs (N <= 4): the linear rule at k3 = 1000 is accurate to
 #: ~1e-7 of f1 here (integrate module docstring: 1e-6 at 0.01-0.04).
 PAPER_STEP = 0.005
-
-LINE_STYLES = ("-", "--", ":", "-.")
-LINE_COLORS = ("k", "tab:blue", "tab:orange", "tab:green")
-#: Output formats: 8 significant digits resolve the N-differences reported (>= 1e-6 of f1). PNGs
-#: are drawn at PNG_DPI and stored with a PNG_COLORS palette (a third of the RGBA size, same look:
-#: the figures use a handful of line colours plus their anti-aliasing shades).
-CSV_FORMAT = "%.8g"
-PNG_DPI = 100
-PNG_COLORS = 128
 
 
 @dataclass(frozen=True)
@@ -577,7 +567,7 @@ def _fig8_cases():
 
 
 FIG8_NOTE = ("f1(0) = 0.05 at k1 = 20, 25 is in the wave-steepening regime of the local-strain model "
-             "(MODEL.md 6): no N <= 64 converges; the curves are the paper's setting, not a converged answer.")
+             "(docs/model.md 6): no N <= 64 converges; the curves are the paper's setting, not a converged answer.")
 
 
 def fig8_k1(settings: Settings = FULL) -> FigureData:
@@ -623,7 +613,7 @@ def _supercritical_notes(b1s, omega0, tau_end):
 def _harmonic_figure(name, title, b1s, omega0, settings, converged):
     cases = _harmonic_cases(b1s, omega0)
     notes = _supercritical_notes(b1s, omega0, settings.tau_end) + [
-        "f1(0) = 0.05 at k1 = 20 is in the wave-steepening regime (MODEL.md 6): not converged for any N <= 64."]
+        "f1(0) = 0.05 at k1 = 20 is in the wave-steepening regime (docs/model.md 6): not converged for any N <= 64."]
     if converged:
         data = _converged_figure(name + "_converged", title + " at increasing N", settings, cases, F1_LARGE,
                                  settings.harmonic_modes, notes=notes)
@@ -717,196 +707,6 @@ def compute_figure(name: str, quick: bool = False, settings: Settings | None = N
     return data
 
 
-# ---------------------------------------------------------------------------------------------
-# Output: CSV and PNG
-# ---------------------------------------------------------------------------------------------
-
-def write_csv(data: FigureData, path) -> Path:
-    """Write the figure's columns as CSV.
-
-    Parameters
-    ----------
-    data : FigureData
-    path : str or Path
-
-    Returns
-    -------
-    Path
-        ``path``. One header row (``FigureData.columns()`` names: the abscissa, then
-        ``<series key>_<value>``), then one row per abscissa value; missing modes are ``nan``.
-    """
-    path = Path(path)
-    cols = data.columns()
-    names = list(cols)
-    table = np.column_stack([np.asarray(cols[n], float) for n in names])
-    np.savetxt(path, table, delimiter=",", header=",".join(names), comments="", fmt=CSV_FORMAT)
-    return path
-
-
-_PANEL_LABELS = {"f1": "f1", "f2": "f2", "f3": "f3", "f4": "f4", "top": "top-mode energy fraction",
-                 "err1": "|f1 - f1 differential|", "err2": "|f2 - f2 differential|", "E_over_E0": "E(t) / E(0)"}
-
-
-def _new_figure(width, height):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-    fig = Figure(figsize=(width, height))
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _shade_supercritical(ax, data, case_key):
-    for iv in data.metrics.get("supercritical", {}).get(case_key, []):
-        ax.axvspan(iv[0], iv[1], color="tab:red", alpha=0.08, lw=0)
-
-
-def _add_notes(fig, data, axis_space=0.6):
-    """Print the notes under the axes and leave room for them (``axis_space`` inches for the
-    x labels above the notes)."""
-    import textwrap
-    width = int(17 * fig.get_figwidth())          # characters of 6.5 pt monospace per line
-    lines = [line for n in data.notes for line in textwrap.wrap(n, width)]
-    if lines:
-        fig.text(0.01, 0.005, "\n".join(lines), fontsize=6.5, va="bottom", ha="left", family="monospace")
-    needed = 0.08 + 0.112 * len(lines) + axis_space
-    fig.subplots_adjust(bottom=min(0.6, needed / fig.get_figheight()))
-
-
-def plot_figure(data: FigureData, path) -> Path:
-    """Draw ``data`` to a PNG.
-
-    Paper figures: one panel per value in ``data.panels`` with the paper's line styles; converged
-    variants: one row per case (f1, f2, top-mode energy with the threshold), dashed where the
-    indicator exceeds it; supercritical intervals shaded. matplotlib is imported here, on an Agg
-    canvas, so no pyplot state or backend is touched.
-
-    Parameters
-    ----------
-    data : FigureData
-    path : str or Path
-
-    Returns
-    -------
-    Path
-        ``path``.
-    """
-    path = Path(path)
-    if data.converged_variant:
-        fig = _plot_converged(data)
-    elif data.name == "fig3":
-        fig = _plot_fig3(data)
-    else:
-        fig = _plot_paper(data)
-    import io
-    from PIL import Image                      # a matplotlib dependency
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=PNG_DPI)
-    buf.seek(0)
-    with Image.open(buf) as im:
-        im.convert("RGB").quantize(colors=PNG_COLORS, method=Image.Quantize.FASTOCTREE).save(path)
-    return path
-
-
-def _plot_fig3(data):
-    fig = _new_figure(7, 4.5)
-    ax = fig.add_subplot(1, 1, 1)
-    s = data.series[0]
-    ax.plot(data.x, s.values["E_over_E0"], "k-", label=s.label)
-    ax.axhline(s.values["E_over_E0"][-1], color="0.6", ls=":", lw=0.8)
-    ax.set_xlabel("k3 tau = (E1 + E2) t / eta2")
-    ax.set_ylabel("E(t) / E(0)")
-    ax.set_ylim(0, 1.05)
-    top = ax.secondary_xaxis("top", functions=(lambda x: x * data.metrics["relaxation_time_days"] * 1440,
-                                               lambda m: m / (data.metrics["relaxation_time_days"] * 1440)))
-    top.set_xlabel("t [min] for the paper's E1 = E2 = 30 000 MPa, eta2 = 300 MPa day")
-    ax.legend(loc="upper right")
-    fig.suptitle(data.title, fontsize=10)
-    _add_notes(fig, data)
-    fig.subplots_adjust(top=0.8)
-    return fig
-
-
-def _plot_paper(data):
-    panels = data.panels
-    ncol = 2
-    nrow = math.ceil(len(panels) / ncol)
-    fig = _new_figure(11, 3.4 * nrow + 1.0)
-    for i, p in enumerate(panels):
-        ax = fig.add_subplot(nrow, ncol, i + 1)
-        for j, s in enumerate(data.series):
-            if p not in s.values:
-                continue
-            y = s.values[p]
-            if p in ("err1", "err2"):
-                if s.key == "differential":
-                    continue
-                ax.semilogy(data.x, np.maximum(y, 1e-16), LINE_STYLES[j % 4], color=LINE_COLORS[j % 4],
-                            label=s.label, lw=1)
-            else:
-                ax.plot(data.x, y, LINE_STYLES[j % 4], color=LINE_COLORS[j % 4], lw=1, label=s.label)
-        if "supercritical" in data.metrics:
-            for s in data.series:
-                _shade_supercritical(ax, data, s.key)
-        ax.set_xlabel("tau")
-        ax.set_ylabel(_PANEL_LABELS.get(p, p))
-        ax.set_title(f"({chr(97 + i)}) {_PANEL_LABELS.get(p, p)}", fontsize=9)
-        ax.grid(alpha=0.3)
-        if i == 0:
-            ax.legend(fontsize=7, loc="upper right")
-    fig.suptitle(data.title, fontsize=10)
-    _add_notes(fig, data)
-    fig.subplots_adjust(hspace=0.45, wspace=0.3, top=0.9)
-    return fig
-
-
-def _plot_converged(data):
-    cases = list(dict.fromkeys(s.case for s in data.series))
-    fig = _new_figure(14, 2.9 * len(cases) + 1.6)
-    colors = ("0.55", "tab:blue", "tab:orange", "tab:green", "tab:red")
-    for r, case in enumerate(cases):
-        runs = [s for s in data.series if s.case == case]
-        case_key = runs[0].key.rsplit("_N", 1)[0]
-        for c, p in enumerate(data.panels):
-            ax = fig.add_subplot(len(cases), len(data.panels), r * len(data.panels) + c + 1)
-            for j, s in enumerate(runs):
-                if p not in s.values:
-                    continue
-                style = "--" if s.info.get("converged") is False else "-"
-                kw = dict(color=colors[j % len(colors)], lw=1.0 if j else 1.4, ls=style, label=s.label)
-                if p == "top":
-                    ax.semilogy(data.x, np.maximum(s.values[p], 1e-16), **kw)
-                else:
-                    ax.plot(data.x, s.values[p], **kw)
-            if p == "top":
-                ax.axhline(CONVERGENCE_THRESHOLD, color="k", ls=":", lw=0.8)
-                ax.set_ylim(1e-8, 1.0)
-            _shade_supercritical(ax, data, case_key)
-            ax.set_title(f"{case}: {_PANEL_LABELS.get(p, p)}", fontsize=9)
-            ax.grid(alpha=0.3)
-            if r == len(cases) - 1:
-                ax.set_xlabel("tau")
-            if c == 0:
-                ax.legend(fontsize=6.5, loc="upper right")
-    fig.suptitle(data.title + "  (dashed: indicator above threshold; dotted line: threshold "
-                 f"{CONVERGENCE_THRESHOLD:g})", fontsize=10)
-    _add_notes(fig, data)
-    fig.subplots_adjust(hspace=0.5, wspace=0.25, top=1.0 - 0.75 / (2.9 * len(cases) + 1.6))
-    return fig
-
-
-def save_figure(data: FigureData, out_dir) -> list:
-    """Write ``<name>.png`` and ``<name>.csv`` of ``data`` into ``out_dir`` (created if missing).
-
-    Returns
-    -------
-    list of Path
-        [png, csv].
-    """
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    return [plot_figure(data, out_dir / f"{data.name}.png"), write_csv(data, out_dir / f"{data.name}.csv")]
-
-
 def compute_figures(which=None, quick: bool = False, progress=None) -> dict:
     """Data of the selected figures without writing anything.
 
@@ -929,32 +729,3 @@ def compute_figures(which=None, quick: bool = False, progress=None) -> dict:
         if progress is not None:
             progress(name, k + 1, len(names))
     return out
-
-
-def reproduce_figures(out_dir, which=None, quick: bool = False, progress=None) -> list:
-    """Compute the paper's figures and write each as PNG and CSV under ``out_dir``.
-
-    Parameters
-    ----------
-    out_dir : str or Path
-        Output folder (created if missing).
-    which : None, str, int or iterable, optional
-        Figures to make: names from FIGURES (``"fig6"``, ``"fig6_converged"``, ...) or paper
-        figure numbers 3-10 (a number selects the figure and its converged variant); None: all.
-    quick : bool
-        Short span (tau <= 4) and N = 8 for the converged variants: seconds instead of minutes.
-    progress : callable, optional
-        ``progress(name, done, total)`` after each figure.
-
-    Returns
-    -------
-    list of Path
-        The files written, PNG then CSV per figure, in the paper's order.
-    """
-    files = []
-    for name in select_figures(which):
-        data = compute_figure(name, quick=quick)
-        files += save_figure(data, out_dir)
-        if progress is not None:
-            progress(name, len(files) // 2, len(select_figures(which)))
-    return files

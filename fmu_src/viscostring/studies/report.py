@@ -1,25 +1,22 @@
-"""Validation report (VALIDATION.md): the paper's claims, the analytic checks of MODEL.md 7 and its misprints, measured at report time.
+"""The validation report's measurements: the paper's claims, the analytic checks of docs/model.md 7 and the misprints, each as an Item.
 
 Everything printed is computed when the report is written: :func:`measure` runs the figures of
-:mod:`viscostring.studies.figures` and the checks below and returns numbers; :func:`render` turns them into
-Markdown; :func:`write_validation_report` does both and writes the figures next to the page.
-Stability statements use the Floquet module (:mod:`viscostring.stability`) when it imports, and the
-growth of linear transients otherwise (the page says which).
+:mod:`viscostring.studies.figures` and the checks below and returns the Items (numbers and the
+paragraph that states them) and the regime table; ``report_page`` renders the page from them and
+writes it with its figures. Stability statements use the Floquet module (:mod:`viscostring.stability`).
 """
 
 from __future__ import annotations
 
 import math
-import os
-import platform
 import time
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
-from pathlib import Path
 
 import numpy as np
 
 from . import figures as F
+from . import markdown as md
+from .. import stability as st
 from ..core.excitation import Constant, Harmonic
 from ..core.integrate import CONVERGENCE_THRESHOLD, Stepper, simulate
 from ..core.materials import (Elastic, HereditaryKernel, Prony, PronyDifferential, ThreeParameter,
@@ -27,9 +24,6 @@ from ..core.materials import (Elastic, HereditaryKernel, Prony, PronyDifferentia
 from ..core.model import StringModel, linear_frequencies
 from ..core.parameters import NondimensionalParameters as ND
 from ..core.parameters import PhysicalParameters
-
-#: Folder of the figures, relative to the report, when ``figures_dir`` is not given.
-DEFAULT_FIGURES_DIR = Path("validation") / "figures"
 
 #: Relative change of a frequency below which two values count as equal in a stated trend
 #: (the zero-crossing estimator over tau <= 10 resolves ~1e-4 relative on these signals).
@@ -84,7 +78,7 @@ class Item:
         Stable anchor, e.g. ``"conclusion-2"``, ``"check-7.4"``, ``"erratum-eq15"``.
     title : str
     source : str
-        What the paper (or MODEL.md) states.
+        What the paper (or docs/model.md) states.
     measured : str
         Markdown: what this model gives, with the numbers.
     verdict : str
@@ -107,54 +101,18 @@ class Item:
     headline: str = ""
 
 
-def _fmt(x, digits=4):
-    if x is None:
-        return "-"
-    if isinstance(x, (bool, np.bool_)):
-        return "yes" if x else "no"
-    if isinstance(x, (int, np.integer)):
-        return str(int(x))
-    x = float(x)
-    if not math.isfinite(x):
-        return "nan"
-    if x == 0.0:
-        return "0"
-    if abs(x) >= 1e-3 and abs(x) < 1e5:
-        return f"{x:.{digits}g}"
-    return f"{x:.{max(digits - 2, 1)}e}"
-
-
-def _cell(c) -> str:
-    return str(c).replace("|", "\\|")          # a literal | would end the Markdown cell
-
-
-def _table(header, rows):
-    lines = ["| " + " | ".join(_cell(h) for h in header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(_cell(c) for c in r) + " |" for r in rows]
-    return "\n".join(lines)
-
-
 def _monotone(values, increasing):
     d = np.diff(np.asarray(values, float))
     scale = TREND_TOLERANCE * np.abs(np.asarray(values[:-1], float))
     return bool(np.all(d > scale)) if increasing else bool(np.all(d < -scale))
 
 
-def _case_runs(data, case):
+def case_runs(data, case):
     return [s for s in data.series if s.case == case]
 
 
-def _cases(data):
+def cases(data):
     return list(dict.fromkeys(s.case for s in data.series))
-
-
-def _stability():
-    """The Floquet module's public functions, or None if it does not import."""
-    try:
-        from .. import stability
-        return stability if hasattr(stability, "floquet") and hasattr(stability, "monodromy_batch") else None
-    except Exception:                                   # pragma: no cover - depends on a colleague's module
-        return None
 
 
 # =============================================================================================
@@ -185,11 +143,11 @@ def conclusion_general_kernel() -> Item:
     measured = (
         f"The Boltzmann integral is evaluated for any relaxation function. (i) The paper's literal "
         f"Lee-Rogers history sum (`HereditaryKernel`, O(R) per step) with the three-parameter kernel equals "
-        f"the O(1) recursion to {_fmt(same)} of f1(0) (round-off). (ii) A non-exponential kernel, "
+        f"the O(1) recursion to {md.fmt(same)} of f1(0) (round-off). (ii) A non-exponential kernel, "
         f"E(t)/E(0) = 0.5 + 0.5 (1 + 10 tau)^-1/2 (k1 = 20, N = 3), converges at second order in the step: "
-        f"errors {', '.join(_fmt(e) for e in errs)} at steps {', '.join(str(d) for d in steps)} "
+        f"errors {', '.join(md.fmt(e) for e in errs)} at steps {', '.join(str(d) for d in steps)} "
         f"(ratios {', '.join(f'{r:.2f}' for r in ratios)}, 4 expected). (iii) A two-term Prony series "
-        f"(integral, linear rule, step 0.005) agrees with its differential form to {_fmt(p_err)}.")
+        f"(integral, linear rule, step 0.005) agrees with its differential form to {md.fmt(p_err)}.")
     ok = same < 1e-12 and all(3.0 < r < 5.0 for r in ratios)
     return Item("conclusion-1", "Conclusion 1: the method applies to a general integral law",
                 "“The method of solution can be applied directly to a wide range of problems for a general "
@@ -222,7 +180,7 @@ def _k3_sweep(settings: ReportSettings, fig_settings: F.Settings):
 
 
 def conclusion_k3(figs, settings, fig_settings) -> Item:
-    """Conclusion 2 against section 6.1 (they contradict each other, MODEL.md 5)."""
+    """Conclusion 2 against section 6.1 (they contradict each other, docs/model.md 5)."""
     paper = figs["fig7"]
     conv = figs.get("fig7_converged")
     order = ["k3 = 0.1", "k3 = 1", "k3 = 10"]
@@ -231,14 +189,14 @@ def conclusion_k3(figs, settings, fig_settings) -> Item:
     w_fin = {}
     dw = []
     for s in paper.series:
-        runs = _case_runs(conv, s.case) if conv else []
+        runs = case_runs(conv, s.case) if conv else []
         fin = runs[-1] if runs else None
         if fin is not None:
             w_fin[s.case] = fin.info["frequency"]
             dw.append(abs(fin.info["frequency"] - runs[-2].info["frequency"]))
-        rows.append([s.case, _fmt(s.info["frequency"], 5), _fmt(fin.info["frequency"], 5) if fin else "-",
-                     _fmt(dw[-1], 2) if fin else "-",
-                     f"{fin.n_modes}: {_case_status(fin)}" if fin else "-"])
+        rows.append([s.case, md.fmt(s.info["frequency"], 5), md.fmt(fin.info["frequency"], 5) if fin else "-",
+                     md.fmt(dw[-1], 2) if fin else "-",
+                     f"{fin.n_modes}: {case_status(fin)}" if fin else "-"])
     sweep = _k3_sweep(settings, fig_settings)
     falls = _monotone([w_fin.get(c, w_paper[c]) for c in order], increasing=False)
     w_sweep = [r[1] for r in sweep]
@@ -246,15 +204,15 @@ def conclusion_k3(figs, settings, fig_settings) -> Item:
     i_min = int(np.argmin(w_sweep[:5]))
     measured = (
         "Mean frequency of f1 over the span (zero crossings), Fig. 7 cases (f1(0) = 0.01, c = 0.2):\n\n"
-        + _table(["case", f"omega, N = {paper.series[0].n_modes} (paper)", "omega, finest N",
+        + md.table(["case", f"omega, N = {paper.series[0].n_modes} (paper)", "omega, finest N",
                   "|omega(finest) - omega(next N)|", "finest N"], rows)
-        + (f"\n\nThe frequency moves by at most {_fmt(max(dw), 2)} between the two finest N; the smallest gap "
-           f"between two cases is {_fmt(_min_gap(w_fin.values()), 2)}, so the ordering is "
+        + (f"\n\nThe frequency moves by at most {md.fmt(max(dw), 2)} between the two finest N; the smallest gap "
+           f"between two cases is {md.fmt(_min_gap(w_fin.values()), 2)}, so the ordering is "
            f"{'converged' if max(dw) < _min_gap(w_fin.values()) else 'NOT resolved'} even where the amplitudes "
            "are flagged (see the regime table)." if dw else "")
         + f"\n\nWider sweep at N = {settings.sweep_modes} (same span):\n\n"
-        + _table(["material", "omega", "max |f1| in the last fifth of the span", "converged (indicator)"],
-                 [[r[0], _fmt(r[1], 5), _fmt(r[2], 4), _fmt(r[3])] for r in sweep])
+        + md.table(["material", "omega", "max |f1| in the last fifth of the span", "converged (indicator)"],
+                 [[r[0], md.fmt(r[1], 5), md.fmt(r[2], 4), md.fmt(r[3])] for r in sweep])
         + f"\n\nOver k3 = 0.1, 1, 10 the frequency {'falls' if falls else 'does NOT fall monotonically'} as k3 grows "
         f"(section 6.1's statement), the opposite of conclusion 2. The dependence is not monotone over all k3: "
         f"the lowest frequency of the sweep is at k3 = {k3_values[i_min]:g}, and for k3 -> infinity it returns to "
@@ -267,7 +225,7 @@ def conclusion_k3(figs, settings, fig_settings) -> Item:
     return Item("conclusion-2", "Conclusion 2 (and section 6.1): k3 and the vibration frequency",
                 "Conclusion 2: “A decrease in the value of parameter k3 is related to a decrease in vibration "
                 "frequency.” Section 6.1 (Fig. 7): “an increase in the value of parameter k3 is related to a "
-                "decrease in vibration frequency.” The two contradict each other (MODEL.md 5).",
+                "decrease in vibration frequency.” The two contradict each other (docs/model.md 5).",
                 measured, verdict, ["fig7", "fig7_converged"],
                 {"paper_frequencies": w_paper, "finest_frequencies": w_fin, "falls_with_k3": falls,
                  "sweep": sweep, "frequency_N_change": max(dw) if dw else float("nan")})
@@ -279,14 +237,14 @@ def conclusion_k1(figs, settings, fig_settings) -> Item:
     conv = figs.get("fig8_converged")
     rows, w_paper, w_fin = [], [], []
     for s in paper.series:
-        fin = _case_runs(conv, s.case)[-1] if conv else None
+        fin = case_runs(conv, s.case)[-1] if conv else None
         w_paper.append(s.info["frequency"])
         if fin:
             w_fin.append(fin.info["frequency"])
-        rows.append([s.case, _fmt(s.info["frequency"], 5), _fmt(fin.info["frequency"], 5) if fin else "-",
+        rows.append([s.case, md.fmt(s.info["frequency"], 5), md.fmt(fin.info["frequency"], 5) if fin else "-",
                      (f"{fin.n_modes}: {'converged' if fin.info['converged'] else 'NOT converged'}, "
-                      f"|N={fin.n_modes} - N={_case_runs(conv, s.case)[-2].n_modes}| = "
-                      f"{_fmt(fin.info['diff_to_next_finest'], 2)} of max|f1|") if fin else "-"])
+                      f"|N={fin.n_modes} - N={case_runs(conv, s.case)[-2].n_modes}| = "
+                      f"{md.fmt(fin.info['diff_to_next_finest'], 2)} of max|f1|") if fin else "-"])
     n = settings.sweep_modes
     small = []
     for k1 in (0.0, 10.0, 20.0, 25.0):
@@ -298,15 +256,15 @@ def conclusion_k1(figs, settings, fig_settings) -> Item:
     rises_small = _monotone([r[1] for r in small], increasing=True)
     measured = (
         "Fig. 8 cases (f1(0) = 0.05, c = 0.2), mean frequency of f1 (zero crossings):\n\n"
-        + _table(["case", f"omega, N = {paper.series[0].n_modes} (paper)", "omega, finest N", "finest N"], rows)
+        + md.table(["case", f"omega, N = {paper.series[0].n_modes} (paper)", "omega, finest N", "finest N"], rows)
         + f"\n\nThe same at the small amplitude f1(0) = 0.01 (the Fig. 4 regime: N = 16 is within ~1e-3 of "
         f"N = 64 there, see [Fig. 4](#trend-fig4)), N = {n}:\n\n"
-        + _table(["k1", "omega", "converged (indicator)"], [[_fmt(r[0]), _fmt(r[1], 5), _fmt(r[2])] for r in small])
+        + md.table(["k1", "omega", "converged (indicator)"], [[md.fmt(r[0]), md.fmt(r[1], 5), md.fmt(r[2])] for r in small])
         + "\n\nThe nonlinearity is hardening (one mode: f'' + pi^2 (1 - c^2) f + 3/8 k1^2 pi^4 f^3 = 0), so the "
         f"frequency rises with k1 at a fixed amplitude: {'yes' if rises_paper else 'NO'} with the paper's four modes, "
         f"{'yes' if rises_fin else 'NO' if rises_fin is not None else '-'} at the finest N, "
         f"{'yes' if rises_small else 'NO'} in the small-amplitude runs. At f1(0) = 0.05 the local-strain "
-        f"model is outside its converged regime for k1 = 20, 25 (wave steepening, MODEL.md 6): the paper's Fig. 8 "
+        f"model is outside its converged regime for k1 = 20, 25 (wave steepening, docs/model.md 6): the paper's Fig. 8 "
         f"curves are not a converged answer, though the frequency trend survives.")
     ok = rises_paper and rises_small
     return Item("conclusion-3", "Conclusion 3: the frequency rises with k1",
@@ -347,93 +305,81 @@ def _transient_growth(excitation, n_modes, span, amplitude=1e-4):
 
 def conclusion_parametric(figs, settings) -> Item:
     """Conclusion 4: parametric excitation at Omega0 and 2 Omega0; the Fig. 9/10 transients grow."""
-    stab = _stability()
     b0 = F.B0
     w1 = {n: float(linear_frequencies(n, b0)[0]) for n in (1, 2, 64)}
-    numbers = {"omega1": w1, "floquet_available": stab is not None}
+    numbers = {"omega1": w1}
     parts = [
-        "With the exact c' = b1 Omega0 cos(Omega0 tau) (MODEL.md 5, eq. 16b corrected) the coefficients of the "
+        "With the exact c' = b1 Omega0 cos(Omega0 tau) (docs/model.md 5, eq. 16b corrected) the coefficients of the "
         "linear system carry Omega0 (through c and c') and 2 Omega0 (through c^2 = b0^2 + b1^2/2 + "
         "2 b0 b1 sin(Omega0 tau) - b1^2/2 cos(2 Omega0 tau)), as the paper says. The paper's choices "
         f"Omega0 = pi sqrt(1 - b0^2) = {F.FIG9_OMEGA0:.4f} (Fig. 9) and 2 pi sqrt(1 - b0^2) = {F.FIG10_OMEGA0:.4f} "
         f"(Fig. 10) are the one-mode frequency at b0 = 0.5 and its double; the first linear frequency is "
         f"pi (1 - b0^2) = {math.pi * (1 - b0 ** 2):.4f} (N = 64: {w1[64]:.4f}; the paper's two-term system: {w1[2]:.4f}), "
-        "so neither figure sits on a principal resonance (MODEL.md 7.1: one mode is wrong for c > 0)."]
-    if stab is not None:
-        scan_rows = []
-        omega = np.linspace(1.0, 7.0, settings.scan_points)
-        principal_found = {}
-        for n in settings.scan_modes:
-            summ = stab.summarize(stab.monodromy_batch(n, b0=b0, b1=0.1, Omega0=omega), modes=True)
-            ivs = _unstable_intervals(omega, np.asarray(summ.unstable), np.asarray(summ.growth_rate))
-            numbers[f"scan_N{n}"] = ivs
-            wn = linear_frequencies(n, b0)
-            widest = max(ivs, key=lambda iv: iv[1] - iv[0]) if ivs else None
-            principal_found[n] = bool(widest and abs(0.5 * (widest[0] + widest[1]) - 2 * wn[0]) < 0.1 * wn[0])
-            for a, b, g, at in ivs:
-                scan_rows.append([n, f"{a:.3f}-{b:.3f}", _fmt(g, 3), f"{at:.3f}", _nearest_resonance(at, wn)])
-        tongue_rows, tongues = [], {}
-        for b1 in (0.05, 0.1):
-            for label, centre, half in (("Omega0 ~ 2 omega_1 (Omega0 terms)", 2 * w1[2], 0.3),
-                                        ("Omega0 ~ omega_1 (2 Omega0 term)", w1[2], 0.05)):
-                t = _tongue(stab, 2, b1, centre, half)
-                tongues[(label, b1)] = t
-                tongue_rows.append([label, b1] + ([f"{t[0]:.4f}-{t[1]:.4f}", _fmt(t[1] - t[0], 3), _fmt(t[2], 4)]
-                                                  if t else ["none", "-", "-"]))
-        scaling = {}
-        for label in ("Omega0 ~ 2 omega_1 (Omega0 terms)", "Omega0 ~ omega_1 (2 Omega0 term)"):
-            lo, hi = tongues[(label, 0.05)], tongues[(label, 0.1)]
-            scaling[label] = (hi[2] / lo[2], (hi[1] - hi[0]) / (lo[1] - lo[0])) if lo and hi else None
-        numbers["tongue_scaling"] = scaling
-        sc_p = scaling["Omega0 ~ 2 omega_1 (Omega0 terms)"]
-        sc_s = scaling["Omega0 ~ omega_1 (2 Omega0 term)"]
-        both = bool(sc_p and sc_s and 1.5 < sc_p[0] < 2.5 and 3.0 < sc_s[0] < 5.0)
-        numbers["both_frequencies_resonate"] = both
-        parts.append(
-            "Resonance tongues of the paper's two-term linear system (Floquet multipliers, stability module, "
-            "fine scans around omega_1 and 2 omega_1 of that system):\n\n"
-            + _table(["tongue", "b1", "unstable Omega0", "width", "max growth [1/tau]"], tongue_rows)
-            + (f"\n\nDoubling b1 multiplies the growth at Omega0 ~ 2 omega_1 by {sc_p[0]:.2f} and its width by "
-               f"{sc_p[1]:.2f} (first order in b1: the Omega0 terms of c, c'), and at Omega0 ~ omega_1 the growth by "
-               f"{sc_s[0]:.2f} and the width by {sc_s[1]:.2f} (second order: the 2 Omega0 term "
-               f"-b1^2/2 cos(2 Omega0 tau) of c^2). So both frequencies do excite the string parametrically"
-               if sc_p and sc_s else "\n\nA tongue was not found; no scaling measured")
-            + f" ({'confirmed' if both else 'NOT confirmed'}).\n\n"
-            f"Wider scan, b1 = 0.1, Omega0 in [1, 7] ({settings.scan_points} points): unstable intervals\n\n"
-            + _table(["N", "Omega0 interval", "max growth [1/tau]", "at Omega0", "nearest combination"], scan_rows)
-            + "\n\nThe widest interval is the principal resonance near 2 omega_1 for N = "
-            + ", ".join(f"{n}: {'yes' if ok else 'NO'}" for n, ok in principal_found.items())
-            + "; with more modes the evenly spaced spectrum adds summation tongues (MODEL.md 7.6), and the "
-            "narrow second-order tongues fall between the scan points.")
-        rows = []
-        for fig_name, omega0, b1s in (("fig9", F.FIG9_OMEGA0, F.FIG9_B1), ("fig10", F.FIG10_OMEGA0, F.FIG10_B1)):
-            for b1 in b1s:
-                cells = []
-                for n in settings.floquet_modes:
-                    r = stab.floquet(Harmonic(b0, b1, omega0), n)
-                    numbers[f"{fig_name}_b1_{b1:g}_N{n}"] = (float(r.growth_rate), bool(r.unstable))
-                    cells.append(f"{_fmt(r.growth_rate, 3)}{' U' if r.unstable else ''}")
-                rows.append([fig_name, _fmt(b1), "yes" if b0 + b1 >= 1 else "no"] + cells)
-        parts.append(
-            "Floquet growth rates ln max|mu| / period [1/tau] of the linearized string for the figure cases "
-            "(U: unstable):\n\n"
-            + _table(["figure", "b1", "c >= 1 part of the time"] + [f"N = {n}" for n in settings.floquet_modes], rows))
-        check_n = 8
-        g_tr = _transient_growth(Harmonic(b0, 0.6, F.FIG9_OMEGA0), check_n, 20 * 2 * math.pi / F.FIG9_OMEGA0)
-        g_fl = stab.floquet(Harmonic(b0, 0.6, F.FIG9_OMEGA0), check_n).growth_rate
-        numbers["transient_vs_floquet"] = (g_tr, float(g_fl))
-        parts.append(f"Cross-check, Fig. 9 b1 = 0.6, N = {check_n}: growth of a linear transient (RK4, k1 = 0) "
-                     f"{_fmt(g_tr, 4)} against the Floquet rate {_fmt(g_fl, 4)}.")
-    else:
-        rows = []
-        for fig_name, omega0, b1s in (("fig9", F.FIG9_OMEGA0, F.FIG9_B1), ("fig10", F.FIG10_OMEGA0, F.FIG10_B1)):
-            for b1 in b1s:
-                cells = [_fmt(_transient_growth(Harmonic(b0, b1, omega0), n, 20 * 2 * math.pi / omega0), 3)
-                         for n in settings.floquet_modes if n <= 16]
-                rows.append([fig_name, _fmt(b1)] + cells)
-        parts.append("The stability module did not import: growth rates from linear transients (k1 = 0) instead "
-                     "of Floquet multipliers:\n\n"
-                     + _table(["figure", "b1"] + [f"N = {n}" for n in settings.floquet_modes if n <= 16], rows))
+        "so neither figure sits on a principal resonance (docs/model.md 7.1: one mode is wrong for c > 0)."]
+    scan_rows = []
+    omega = np.linspace(1.0, 7.0, settings.scan_points)
+    principal_found = {}
+    for n in settings.scan_modes:
+        summ = st.summarize(st.monodromy_batch(n, b0=b0, b1=0.1, Omega0=omega), modes=True)
+        ivs = _unstable_intervals(omega, np.asarray(summ.unstable), np.asarray(summ.growth_rate))
+        numbers[f"scan_N{n}"] = ivs
+        wn = linear_frequencies(n, b0)
+        widest = max(ivs, key=lambda iv: iv[1] - iv[0]) if ivs else None
+        principal_found[n] = bool(widest and abs(0.5 * (widest[0] + widest[1]) - 2 * wn[0]) < 0.1 * wn[0])
+        for a, b, g, at in ivs:
+            scan_rows.append([n, f"{a:.3f}-{b:.3f}", md.fmt(g, 3), f"{at:.3f}", _nearest_resonance(at, wn)])
+    tongue_rows, tongues = [], {}
+    for b1 in (0.05, 0.1):
+        for label, centre, half in (("Omega0 ~ 2 omega_1 (Omega0 terms)", 2 * w1[2], 0.3),
+                                    ("Omega0 ~ omega_1 (2 Omega0 term)", w1[2], 0.05)):
+            t = _tongue(2, b1, centre, half)
+            tongues[(label, b1)] = t
+            tongue_rows.append([label, b1] + ([f"{t[0]:.4f}-{t[1]:.4f}", md.fmt(t[1] - t[0], 3), md.fmt(t[2], 4)]
+                                              if t else ["none", "-", "-"]))
+    scaling = {}
+    for label in ("Omega0 ~ 2 omega_1 (Omega0 terms)", "Omega0 ~ omega_1 (2 Omega0 term)"):
+        lo, hi = tongues[(label, 0.05)], tongues[(label, 0.1)]
+        scaling[label] = (hi[2] / lo[2], (hi[1] - hi[0]) / (lo[1] - lo[0])) if lo and hi else None
+    numbers["tongue_scaling"] = scaling
+    sc_p = scaling["Omega0 ~ 2 omega_1 (Omega0 terms)"]
+    sc_s = scaling["Omega0 ~ omega_1 (2 Omega0 term)"]
+    both = bool(sc_p and sc_s and 1.5 < sc_p[0] < 2.5 and 3.0 < sc_s[0] < 5.0)
+    numbers["both_frequencies_resonate"] = both
+    parts.append(
+        "Resonance tongues of the paper's two-term linear system (Floquet multipliers, stability module, "
+        "fine scans around omega_1 and 2 omega_1 of that system):\n\n"
+        + md.table(["tongue", "b1", "unstable Omega0", "width", "max growth [1/tau]"], tongue_rows)
+        + (f"\n\nDoubling b1 multiplies the growth at Omega0 ~ 2 omega_1 by {sc_p[0]:.2f} and its width by "
+           f"{sc_p[1]:.2f} (first order in b1: the Omega0 terms of c, c'), and at Omega0 ~ omega_1 the growth by "
+           f"{sc_s[0]:.2f} and the width by {sc_s[1]:.2f} (second order: the 2 Omega0 term "
+           f"-b1^2/2 cos(2 Omega0 tau) of c^2). So both frequencies do excite the string parametrically"
+           if sc_p and sc_s else "\n\nA tongue was not found; no scaling measured")
+        + f" ({'confirmed' if both else 'NOT confirmed'}).\n\n"
+        f"Wider scan, b1 = 0.1, Omega0 in [1, 7] ({settings.scan_points} points): unstable intervals\n\n"
+        + md.table(["N", "Omega0 interval", "max growth [1/tau]", "at Omega0", "nearest combination"], scan_rows)
+        + "\n\nThe widest interval is the principal resonance near 2 omega_1 for N = "
+        + ", ".join(f"{n}: {'yes' if ok else 'NO'}" for n, ok in principal_found.items())
+        + "; with more modes the evenly spaced spectrum adds summation tongues (docs/model.md 7.6), and the "
+        "narrow second-order tongues fall between the scan points.")
+    rows = []
+    for fig_name, omega0, b1s in (("fig9", F.FIG9_OMEGA0, F.FIG9_B1), ("fig10", F.FIG10_OMEGA0, F.FIG10_B1)):
+        for b1 in b1s:
+            cells = []
+            for n in settings.floquet_modes:
+                r = st.floquet(Harmonic(b0, b1, omega0), n)
+                numbers[f"{fig_name}_b1_{b1:g}_N{n}"] = (float(r.growth_rate), bool(r.unstable))
+                cells.append(f"{md.fmt(r.growth_rate, 3)}{' U' if r.unstable else ''}")
+            rows.append([fig_name, md.fmt(b1), "yes" if b0 + b1 >= 1 else "no"] + cells)
+    parts.append(
+        "Floquet growth rates ln max|mu| / period [1/tau] of the linearized string for the figure cases "
+        "(U: unstable):\n\n"
+        + md.table(["figure", "b1", "c >= 1 part of the time"] + [f"N = {n}" for n in settings.floquet_modes], rows))
+    check_n = 8
+    g_tr = _transient_growth(Harmonic(b0, 0.6, F.FIG9_OMEGA0), check_n, 20 * 2 * math.pi / F.FIG9_OMEGA0)
+    g_fl = st.floquet(Harmonic(b0, 0.6, F.FIG9_OMEGA0), check_n).growth_rate
+    numbers["transient_vs_floquet"] = (g_tr, float(g_fl))
+    parts.append(f"Cross-check, Fig. 9 b1 = 0.6, N = {check_n}: growth of a linear transient (RK4, k1 = 0) "
+                 f"{md.fmt(g_tr, 4)} against the Floquet rate {md.fmt(g_fl, 4)}.")
     nl_rows = []
     for name in ("fig9", "fig10", "fig9_converged", "fig10_converged"):
         data = figs.get(name)
@@ -444,10 +390,10 @@ def conclusion_parametric(figs, settings) -> Item:
             q = max(2, len(f1) // 5)
             ratio = float(np.abs(f1[-q:]).max() / np.abs(f1[:q]).max())
             s.info["growth_ratio"] = ratio
-            if name.endswith("converged") and s is not _case_runs(data, s.case)[-1]:
+            if name.endswith("converged") and s is not case_runs(data, s.case)[-1]:
                 continue
-            nl_rows.append([name.replace("_converged", ""), s.case, s.n_modes, _fmt(ratio, 3),
-                            _fmt(s.info.get("converged"))])
+            nl_rows.append([name.replace("_converged", ""), s.case, s.n_modes, md.fmt(ratio, 3),
+                            md.fmt(s.info.get("converged"))])
     numbers["nonlinear_growth"] = nl_rows
     grows = [r for r in nl_rows if float(r[3]) > 1.0]
     numbers["n_growing"] = len(grows)
@@ -458,12 +404,12 @@ def conclusion_parametric(figs, settings) -> Item:
     parts.append(
         "The nonlinear transients of the figures (f1(0) = 0.05, k1 = 20): max|f1| in the last fifth of the span "
         "over that in the first fifth:\n\n"
-        + _table(["figure", "case", "N", "growth ratio", "converged"], nl_rows)
+        + md.table(["figure", "case", "N", "growth ratio", "converged"], nl_rows)
         + f"\n\n{len(grows)} of {len(nl_rows)} runs grow. At this amplitude the one-mode hardening stiffness "
         f"3/8 k1^2 pi^4 f1(0)^2 = {k_nl:.1f} exceeds the linear one pi^2 (1 - b0^2) = {k_lin:.2f}: the string is "
         "detuned from the linear resonances and the viscoelastic dissipation removes energy, so over this span "
         "the nonlinear amplitudes do not grow as the paper says; these runs are also outside the converged "
-        "regime (MODEL.md 6). The linearized string (Floquet) is unstable for "
+        "regime (docs/model.md 6). The linearized string (Floquet) is unstable for "
         + _floquet_summary(numbers, settings.floquet_modes) + "; stable otherwise.")
     numbers["unstable_linear_cases"] = unstable_cases
     verdict = ("Omega0 and 2 Omega0 both excite: " + ("holds" if numbers.get("both_frequencies_resonate") else "not shown")
@@ -495,7 +441,7 @@ def _floquet_summary(numbers, modes) -> str:
                 text += " (all N)"
             growth = [g for _, g in uns]
             if _max_speed(b1) >= 1.0 and len(growth) > 1 and all(b > a for a, b in zip(growth, growth[1:])):
-                text += (f", growth rising with N ({_fmt(growth[0], 2)} -> {_fmt(growth[-1], 2)}): the supercritical "
+                text += (f", growth rising with N ({md.fmt(growth[0], 2)} -> {md.fmt(growth[-1], 2)}): the supercritical "
                          "excursions (c >= 1) make the linear problem ill-posed, no N converges")
             elif len(uns) < len(res):
                 text += ", not at the other N: the instability is not converged in N"
@@ -508,11 +454,11 @@ def _max_speed(b1):
     return F.B0 + abs(b1)
 
 
-def _tongue(stab, n_modes, b1, centre, half_width, points=1001):
+def _tongue(n_modes, b1, centre, half_width, points=1001):
     """(low, high, max growth) of the unstable interval holding the fastest growth within
     centre +- half_width (b0 = 0.5), from a scan of ``points``; None if all stable."""
     omega = np.linspace(centre - half_width, centre + half_width, points)
-    summ = stab.summarize(stab.monodromy_batch(n_modes, b0=F.B0, b1=b1, Omega0=omega), modes=False)
+    summ = st.summarize(st.monodromy_batch(n_modes, b0=F.B0, b1=b1, Omega0=omega), modes=False)
     g, u = np.asarray(summ.growth_rate), np.asarray(summ.unstable)
     i = int(np.argmax(g))
     if not u[i]:
@@ -557,20 +503,20 @@ def trend_modes(figs, settings: ReportSettings) -> Item:
             continue
         err = float(np.abs(s.values["f1"] - fin.values["f1"]).max() / F.F1_SMALL)
         numbers[f"N{s.n_modes}"] = err
-        rows.append([s.n_modes, _fmt(err, 3)])
+        rows.append([s.n_modes, md.fmt(err, 3)])
     for s in (conv.series if conv else []):
         if s.n_modes > 4:
             err = float(np.abs(s.values["f1"] - fin.values["f1"]).max() / F.F1_SMALL)
             rows.append([f"{s.n_modes}{' (finest)' if s is fin else ''}",
-                         _fmt(err, 3) if s is not fin else f"{_fmt(s.info['diff_to_next_finest'], 2)} (vs N = {conv.series[-2].n_modes})"])
+                         md.fmt(err, 3) if s is not fin else f"{md.fmt(s.info['diff_to_next_finest'], 2)} (vs N = {conv.series[-2].n_modes})"])
     improves = all(numbers[f"N{a}"] > numbers[f"N{b}"] for a, b in zip((2, 3), (3, 4))) if numbers else False
-    text = ("Max |f1 - f1(finest N)| over the span, relative to f1(0) = 0.01:\n\n" + _table(["N", "error"], rows))
+    text = ("Max |f1 - f1(finest N)| over the span, relative to f1(0) = 0.01:\n\n" + md.table(["N", "error"], rows))
     if fin is not None:
         text += (f"\n\nThe finest run (N = {fin.n_modes}) is "
                  + ("converged by the indicator over the whole span." if fin.info["converged"] else
                     f"flagged by the indicator from tau = {fin.info['unconverged_from']:.2f} (top-mode energy "
-                    f"{_fmt(fin.info['top_max'], 2)} > {CONVERGENCE_THRESHOLD:g}): the local-strain solution steepens "
-                    "slowly even at f1(0) = 0.01 (MODEL.md 6)."))
+                    f"{md.fmt(fin.info['top_max'], 2)} > {CONVERGENCE_THRESHOLD:g}): the local-strain solution steepens "
+                    "slowly even at f1(0) = 0.01 (docs/model.md 6)."))
     if settings.reference_check and fin is not None:
         from ..reference.solver import solve_reference_extrapolated
         import warnings
@@ -583,11 +529,11 @@ def trend_modes(figs, settings: ReportSettings) -> Item:
         numbers["reference"] = {"finest": d_fin, "paper_N4": d_paper,
                                 "reference_error": float(ref.error_estimate[0] / F.F1_SMALL)}
         text += (f"\n\nIndependent check: the finite-difference reference (`viscostring.reference.solver`, J = 256/512 "
-                 f"Richardson-extrapolated, its error estimate {_fmt(numbers['reference']['reference_error'], 2)} of f1(0)) "
-                 f"differs from N = {fin.n_modes} by {_fmt(d_fin, 2)} and from the paper's N = 4 by {_fmt(d_paper, 2)} "
+                 f"Richardson-extrapolated, its error estimate {md.fmt(numbers['reference']['reference_error'], 2)} of f1(0)) "
+                 f"differs from N = {fin.n_modes} by {md.fmt(d_fin, 2)} and from the paper's N = 4 by {md.fmt(d_paper, 2)} "
                  "of f1(0) over the span.")
     text += ("\n\nSo two to four terms agree qualitatively and each added term helps, as the paper says, but "
-             f"N = 4 is still off by {_fmt(numbers.get('N4'), 2)} of the amplitude by the end of the span.")
+             f"N = 4 is still off by {md.fmt(numbers.get('N4'), 2)} of the amplitude by the end of the span.")
     return Item("trend-fig4", "Fig. 4: two-, three- and four-term approximations",
                 "“While a qualitative agreement is evident among the two-term approximations, increasing the "
                 "number of terms in the approximation improves the quantitative results.”",
@@ -599,13 +545,13 @@ def trend_step(figs) -> Item:
     """Fig. 5: the integral method's error grows with the step."""
     m = figs["fig5"].metrics
     e1, e2, lin = m["lee_rogers_0.01"]["max_error_f1"], m["lee_rogers_0.001"]["max_error_f1"], m["linear_0.01"]["max_error_f1"]
-    rows = [[k.replace("_", " "), m[k]["step"], _fmt(m[k]["max_error_f1"], 3), _fmt(m[k]["max_error_f2"], 3)]
+    rows = [[k.replace("_", " "), m[k]["step"], md.fmt(m[k]["max_error_f1"], 3), md.fmt(m[k]["max_error_f2"], 3)]
             for k in ("lee_rogers_0.01", "lee_rogers_0.001", "linear_0.01")]
     text = ("Max error against the differential method (ETDRK4) over the span, four modes, Fig. 4 case:\n\n"
-            + _table(["integral rule", "step", "error f1", "error f2"], rows)
+            + md.table(["integral rule", "step", "error f1", "error f2"], rows)
             + f"\n\nThe Lee-Rogers error falls by {e1 / e2:.0f}x from step 0.01 to 0.001 (second order: 100x once "
-            f"k3 d << 1; at k3 d = 10 the rule is outside its asymptotic range, MODEL.md 4). The reference's own "
-            f"error: {_fmt(m.get('reference_error_f1'), 1) if math.isfinite(m.get('reference_error_f1', float('nan'))) else 'not measured (quick)'}. The linear product-integration rule (our default) at "
+            f"k3 d << 1; at k3 d = 10 the rule is outside its asymptotic range, docs/model.md 4). The reference's own "
+            f"error: {md.fmt(m.get('reference_error_f1'), 1) if math.isfinite(m.get('reference_error_f1', float('nan'))) else 'not measured (quick)'}. The linear product-integration rule (our default) at "
             f"step 0.01 is {e1 / lin:.0f}x more accurate than Lee-Rogers at the same step.")
     return Item("trend-fig5", "Fig. 5: integral method against the differential method",
                 "“The result clearly indicates that the error increases with increasing time step size.”",
@@ -619,20 +565,20 @@ def trend_speed(figs) -> Item:
     conv = figs.get("fig6_converged")
     rows, w_p, w_f = [], [], []
     for s, c in zip(paper.series, F.FIG6_SPEEDS):
-        fin = _case_runs(conv, s.case)[-1] if conv else None
+        fin = case_runs(conv, s.case)[-1] if conv else None
         w_p.append(s.info["frequency"])
         if fin:
             w_f.append(fin.info["frequency"])
-        rows.append([f"{c:g}", _fmt(s.info["frequency"], 5), _fmt(fin.info["frequency"], 5) if fin else "-",
-                     _fmt(math.pi * (1 - c * c), 5), _fmt(math.pi * math.sqrt(1 - c * c), 5),
-                     f"{fin.n_modes}: {_case_status(fin)} ({_fmt(fin.info['diff_to_next_finest'], 2)})" if fin else "-"])
+        rows.append([f"{c:g}", md.fmt(s.info["frequency"], 5), md.fmt(fin.info["frequency"], 5) if fin else "-",
+                     md.fmt(math.pi * (1 - c * c), 5), md.fmt(math.pi * math.sqrt(1 - c * c), 5),
+                     f"{fin.n_modes}: {case_status(fin)} ({md.fmt(fin.info['diff_to_next_finest'], 2)})" if fin else "-"])
     falls = _monotone(w_p, increasing=False) and (not w_f or _monotone(w_f, increasing=False))
     text = ("Mean frequency of f1 (zero crossings), f1(0) = 0.01:\n\n"
-            + _table(["c", f"omega, N = {paper.series[0].n_modes}", "omega, finest N", "linear pi (1 - c^2)",
+            + md.table(["c", f"omega, N = {paper.series[0].n_modes}", "omega, finest N", "linear pi (1 - c^2)",
                       "one-mode pi sqrt(1 - c^2)", "finest N: status (N-difference of f1)"], rows)
             + "\n\nThe frequency falls with speed, following the linear value pi (1 - c^2) plus a hardening shift "
             "from the amplitude; the shift grows with c because the linear stiffness pi^2 (1 - c^2) shrinks while "
-            "the nonlinear one does not. The one-mode value pi sqrt(1 - c^2) is wrong for c > 0 (MODEL.md 7.1). "
+            "the nonlinear one does not. The one-mode value pi sqrt(1 - c^2) is wrong for c > 0 (docs/model.md 7.1). "
             "At c = 0.5 and 0.8 the amplitudes are not converged in N over tau <= 10 (slope shocks form sooner "
             "at high speed), but the frequency trend is far larger than its N-dependence.")
     return Item("trend-speed", "Section 6.1 (Fig. 6): speed lowers the frequency",
@@ -642,7 +588,7 @@ def trend_speed(figs) -> Item:
 
 
 # =============================================================================================
-# MODEL.md section 7
+# docs/model.md section 7
 # =============================================================================================
 
 def check_linear_frequencies() -> Item:
@@ -656,11 +602,11 @@ def check_linear_frequencies() -> Item:
             above &= bool(np.all(err >= -1e-12))
             worst[(c, n)] = float(np.abs(err).max())
             rows.append([f"{c:g}", n, ", ".join(f"{x:.6f}" for x in w), ", ".join(f"{x:.6f}" for x in exact[:w.size]),
-                         _fmt(np.abs(err).max(), 2)])
-    text = _table(["c", "N", "omega_1..3 (Galerkin)", "n pi (1 - c^2)", "max rel. error"], rows)
+                         md.fmt(np.abs(err).max(), 2)])
+    text = md.table(["c", "N", "omega_1..3 (Galerkin)", "n pi (1 - c^2)", "max rel. error"], rows)
     ok = above and worst[(0.8, 64)] < 1e-3
     text += (f"\n\nAll Galerkin frequencies lie above the exact ones ({'yes' if above else 'NO'}); N = 64 is within "
-             f"{_fmt(max(worst[(c, 64)] for c in (0.2, 0.5, 0.8)), 2)}; one mode gives pi sqrt(1 - c^2).")
+             f"{md.fmt(max(worst[(c, 64)] for c in (0.2, 0.5, 0.8)), 2)}; one mode gives pi sqrt(1 - c^2).")
     return Item("check-7.1", "7.1 Linear frequencies", "omega_n = n pi (1 - c^2); Galerkin converges from above.",
                 text, "passes" if ok else "FAILS", ["fig6"], {"errors": {f"{k[0]}_{k[1]}": v for k, v in worst.items()}})
 
@@ -684,12 +630,12 @@ def check_energy(settings: ReportSettings) -> Item:
     loss = float(1 - W[-1] / W[0])
     ratios = [drifts[i] / drifts[i + 1] for i in range(len(drifts) - 1)]
     text = (f"7.2, elastic, local strain, k1 = 20, c = 0.3, f1(0) = 0.01, N = {n}, tau <= {span:g}: relative drift "
-            f"of H {', '.join(_fmt(x, 2) for x in drifts)} at steps {', '.join(str(d) for d in steps)} (ratios "
+            f"of H {', '.join(md.fmt(x, 2) for x in drifts)} at steps {', '.join(str(d) for d in steps)} (ratios "
             f"{', '.join(f'{r:.1f}' for r in ratios)} per halving; RK4 is fourth order, >= 16): the semi-discrete "
             "system conserves H, the drift is the integrator's alone.\n\n"
             f"7.3, three-parameter (differential form), k3 = 10, c = 0.2: W falls by {100 * loss:.2f} % over the "
-            f"span, its largest rise between outputs is {_fmt(rise, 2)} of W(0), and W + dissipated - W(0) stays "
-            f"within {_fmt(budget, 2)} of W(0).")
+            f"span, its largest rise between outputs is {md.fmt(rise, 2)} of W(0), and W + dissipated - W(0) stays "
+            f"within {md.fmt(budget, 2)} of W(0).")
     ok = drifts[-1] < 1e-6 and all(r > 12.0 for r in ratios) and budget < 1e-7 and rise < 1e-10
     return Item("check-7.2-7.3", "7.2 / 7.3 Energy H and dissipation identity W",
                 "H conserved for the elastic law at constant c, T; dW/dtau = -k1^2 k2 k3 int (e - z)^2 dx <= 0.",
@@ -732,8 +678,8 @@ def check_elliptic() -> Item:
             got = _period(StringModel(1, Elastic(20.0), strain=strain), a, exact)
             err = abs(got - exact) / exact
             worst = max(worst, err)
-            rows.append([strain, f"{coeff:g}", a, f"{exact:.10f}", f"{got:.10f}", _fmt(err, 2)])
-    text = (_table(["strain", "cubic coefficient / (k1^2 pi^4)", "f1(0)", "4 K(m) / lam", "measured period", "rel. error"], rows)
+            rows.append([strain, f"{coeff:g}", a, f"{exact:.10f}", f"{got:.10f}", md.fmt(err, 2)])
+    text = (md.table(["strain", "cubic coefficient / (k1^2 pi^4)", "f1(0)", "4 K(m) / lam", "measured period", "rel. error"], rows)
             + "\n\nk1 = 20, c = 0; period = time of the second zero of f' (bisection on restored states, RK4 step 1e-3).")
     return Item("check-7.4", "7.4 One-mode period (elliptic integral)", "Period 4 K(m)/lam, lam^2 = w0^2 + alpha a^2, "
                 "m = alpha a^2 / (2 lam^2); alpha = 3/8 k1^2 pi^4 (local), 1/4 k1^2 pi^4 (averaged).",
@@ -742,21 +688,17 @@ def check_elliptic() -> Item:
 
 def check_tension_floquet() -> Item:
     """7.5: tension tongue at Omega = 2 n pi (1 - b0^2)."""
-    stab = _stability()
     b0, nu, n_modes = 0.3, 0.01, 12
     centre = 2 * math.pi * (1 - b0 * b0)
     half = nu * abs(math.sin(math.pi * b0)) / (2 * b0)
     growth_theory = nu * abs(math.sin(math.pi * b0)) / (4 * b0)
     offsets = np.array([0.0, -0.8, 0.8, -1.2, 1.2])
-    if stab is None:
-        return Item("check-7.5", "7.5 Tension fluctuation (Floquet)", "see MODEL.md 7.5",
-                    "The stability module did not import; not measured.", "not measured")
-    summ = stab.summarize(stab.monodromy_batch(n_modes, b0=b0, nu=nu, Omega_f=centre + offsets * half), modes=False)
+    summ = st.summarize(st.monodromy_batch(n_modes, b0=b0, nu=nu, Omega_f=centre + offsets * half), modes=False)
     g = np.asarray(summ.growth_rate)
     u = np.asarray(summ.unstable)
-    text = (f"b0 = {b0}, nu = {nu}, N = {n_modes}, n = 1: growth at the centre Omega_f = {centre:.5f}: {_fmt(g[0], 4)} "
-            f"against nu |sin(pi b0)| / (4 b0) = {_fmt(growth_theory, 4)} ({100 * (g[0] / growth_theory - 1):+.1f} %); "
-            f"at +-0.8 half-widths: {'unstable' if u[1] and u[2] else 'NOT unstable'} (growth {_fmt(g[1], 3)}, {_fmt(g[2], 3)}); "
+    text = (f"b0 = {b0}, nu = {nu}, N = {n_modes}, n = 1: growth at the centre Omega_f = {centre:.5f}: {md.fmt(g[0], 4)} "
+            f"against nu |sin(pi b0)| / (4 b0) = {md.fmt(growth_theory, 4)} ({100 * (g[0] / growth_theory - 1):+.1f} %); "
+            f"at +-0.8 half-widths: {'unstable' if u[1] and u[2] else 'NOT unstable'} (growth {md.fmt(g[1], 3)}, {md.fmt(g[2], 3)}); "
             f"at +-1.2 half-widths: {'stable' if not (u[3] or u[4]) else 'NOT stable'}.")
     ok = abs(g[0] / growth_theory - 1) < 0.05 and u[1] and u[2] and not u[3] and not u[4]
     return Item("check-7.5", "7.5 Tension fluctuation (Floquet)",
@@ -767,15 +709,12 @@ def check_tension_floquet() -> Item:
 
 def check_speed_floquet(parametric: Item) -> Item:
     """7.6: principal speed resonance near 2 omega_n (read from the scan of conclusion 4)."""
-    scan = parametric.numbers.get("scan_N2")
-    if scan is None:
-        return Item("check-7.6", "7.6 Speed fluctuation (Floquet)", "see MODEL.md 7.6",
-                    "The stability module did not import; not measured.", "not measured")
+    scan = parametric.numbers["scan_N2"]
     w = linear_frequencies(2, F.B0)
     widest = max(scan, key=lambda iv: iv[1] - iv[0])
     inside = widest[0] <= 2 * w[0] <= widest[1]
     text = (f"Two modes, b0 = 0.5, b1 = 0.1: the widest unstable interval is Omega0 in [{widest[0]:.3f}, {widest[1]:.3f}] "
-            f"(max growth {_fmt(widest[2], 3)}), which {'contains' if inside else 'does NOT contain'} 2 omega_1 = "
+            f"(max growth {md.fmt(widest[2], 3)}), which {'contains' if inside else 'does NOT contain'} 2 omega_1 = "
             f"{2 * w[0]:.4f}. Further (narrow) intervals: "
             + ", ".join(f"[{a:.3f}, {b:.3f}]" for a, b, _, _ in scan if (a, b) != (widest[0], widest[1]))
             + ". With many modes the evenly spaced spectrum couples ladders of modes (the N = 8 scan of "
@@ -802,11 +741,11 @@ def check_decay() -> Item:
     r_alg = resid(amp ** -2, t_mid)
     r_exp = resid(np.log(amp), t_mid)
     rates = -np.diff(np.log(amp))
-    text = (f"k1 = 0 (linear, k3 = 10): after tau = 30 the amplitude is 0.01 x (1 {'+' if lin_dev >= 0 else ''}{_fmt(lin_dev, 2)}), "
+    text = (f"k1 = 0 (linear, k3 = 10): after tau = 30 the amplitude is 0.01 x (1 {'+' if lin_dev >= 0 else ''}{md.fmt(lin_dev, 2)}), "
             f"no decay. Nonlinear (k1 = 20, k2 = 0.5, k3 = 10, averaged strain, one mode, f1(0) = 0.05, tau <= 40): "
             f"window amplitudes {', '.join(f'{a:.4f}' for a in amp[::3])} ...; the decay rate per window falls from "
-            f"{_fmt(rates[0], 3)} to {_fmt(rates[-1], 3)}. A straight-line fit of 1/A^2 against tau (algebraic law "
-            f"a0 / sqrt(1 + kappa a0^2 tau)) leaves a max residual {_fmt(r_alg, 2)}, of log A (exponential) {_fmt(r_exp, 2)}.")
+            f"{md.fmt(rates[0], 3)} to {md.fmt(rates[-1], 3)}. A straight-line fit of 1/A^2 against tau (algebraic law "
+            f"a0 / sqrt(1 + kappa a0^2 tau)) leaves a max residual {md.fmt(r_alg, 2)}, of log A (exponential) {md.fmt(r_exp, 2)}.")
     ok = lin_dev < 1e-6 and rates[-1] < 0.6 * rates[0]
     return Item("check-7.7", "7.7 Algebraic decay", "The linear part is undamped; free vibration decays like "
                 "a0 / sqrt(1 + const a0^2 tau), not exponentially.", text, "passes" if ok else "FAILS", [],
@@ -847,18 +786,18 @@ def erratum_coefficients() -> Item:
     vi1, r3 = _fit(q_vis[:, 0], vis_terms)
     vi2, r4 = _fit(q_vis[:, 1], vis_terms)
     el_rows = [
-        ["Q1: f1^3", _fmt(el1[0], 6), "3/8", "3/4 (eq. 15: 3/2 x 1/2)", "3/16"],
-        ["Q1: f1 f2^2", _fmt(el1[1], 6), "3", "6 (3/2 x 4)", "3/2"],
-        ["Q2: f1^2 f2", _fmt(el2[2], 6), "3", "6 (3/2 x 4)", "3/2"],
-        ["Q2: f2^3", _fmt(el2[3], 6), "6", "12 (3/2 x 8)", "3"],
+        ["Q1: f1^3", md.fmt(el1[0], 6), "3/8", "3/4 (eq. 15: 3/2 x 1/2)", "3/16"],
+        ["Q1: f1 f2^2", md.fmt(el1[1], 6), "3", "6 (3/2 x 4)", "3/2"],
+        ["Q2: f1^2 f2", md.fmt(el2[2], 6), "3", "6 (3/2 x 4)", "3/2"],
+        ["Q2: f2^3", md.fmt(el2[3], 6), "6", "12 (3/2 x 8)", "3"],
     ]
     vis_rows = [
-        ["Q1: f1 g1^2", _fmt(vi1[0], 6), "3/8", "3/4 f1^2 g1^2 (extra f1)"],
-        ["Q1: f2 g1 g2", _fmt(vi1[1], 6), "2", "4"],
-        ["Q1: f1 g2^2", _fmt(vi1[2], 6), "1", "2"],
-        ["Q2: f2 g1^2", _fmt(vi2[3], 6), "1", "2"],
-        ["Q2: f1 g1 g2", _fmt(vi2[4], 6), "2", "4"],
-        ["Q2: f2 g2^2", _fmt(vi2[5], 6), "6", "12"],
+        ["Q1: f1 g1^2", md.fmt(vi1[0], 6), "3/8", "3/4 f1^2 g1^2 (extra f1)"],
+        ["Q1: f2 g1 g2", md.fmt(vi1[1], 6), "2", "4"],
+        ["Q1: f1 g2^2", md.fmt(vi1[2], 6), "1", "2"],
+        ["Q2: f2 g1^2", md.fmt(vi2[3], 6), "1", "2"],
+        ["Q2: f1 g1 g2", md.fmt(vi2[4], 6), "2", "4"],
+        ["Q2: f2 g2^2", md.fmt(vi2[5], 6), "6", "12"],
     ]
     others = max(abs(el1[2]), abs(el1[3]), abs(el2[0]), abs(el2[1]), abs(vi1[3]), abs(vi1[4]), abs(vi1[5]),
                  abs(vi2[0]), abs(vi2[1]), abs(vi2[2]))
@@ -866,15 +805,15 @@ def erratum_coefficients() -> Item:
     got = np.array([el1[0], el1[1], el2[2], el2[3], vi1[0], vi1[1], vi1[2], vi2[3], vi2[4], vi2[5]])
     dev = float(np.abs(got - expected).max())
     text = ("Least-squares fit of the model's generalized force (exact quadrature of the pointwise stress, "
-            "MODEL.md 3) on 40 random two-mode states, elastic part Q / (-k1^2 pi^4):\n\n"
-            + _table(["term", "fitted", "correct", "printed eq. 15", "printed eq. 17"], el_rows)
+            "docs/model.md 3) on 40 random two-mode states, elastic part Q / (-k1^2 pi^4):\n\n"
+            + md.table(["term", "fitted", "correct", "printed eq. 15", "printed eq. 17"], el_rows)
             + "\n\nHereditary part: with s = k1^2 e - k1^2 k2 h and h the Lee-Rogers sum of the history strain "
             "e(g) = V_x(g)^2 / 2 (g = the amplitudes at the history points, the sum's weights "
             "exp(-k3(tau - tau_{r+1})) - exp(-k3(tau - tau_r)) and the average (e_{r+1} + e_r)/2), the force is "
             "+k1^2 k2 pi^4 times\n\n"
-            + _table(["term", "fitted", "correct", "printed eq. 15 (per [x(r+1) + x(r)] = 2 x average)"], vis_rows)
-            + f"\n\nFit residuals <= {_fmt(max(r1, r2, r3, r4), 2)}; the terms absent from the correct forms fit to "
-            f"<= {_fmt(others, 2)}; max deviation of the fitted from the correct coefficients {_fmt(dev, 2)}. "
+            + md.table(["term", "fitted", "correct", "printed eq. 15 (per [x(r+1) + x(r)] = 2 x average)"], vis_rows)
+            + f"\n\nFit residuals <= {md.fmt(max(r1, r2, r3, r4), 2)}; the terms absent from the correct forms fit to "
+            f"<= {md.fmt(others, 2)}; max deviation of the fitted from the correct coefficients {md.fmt(dev, 2)}. "
             "So eq. 15 is twice too large in both its elastic and its hereditary part (its bracket "
             "[f(tau_{r+1}) f(tau_{r+1}) + f(tau_r) f(tau_r)] lacks the 1/2 of eq. 11), and its first row has one "
             "f1 too many in the 3/8 term; eq. 17 is twice too small. The correct two-mode right sides: "
@@ -907,12 +846,12 @@ def erratum_relaxation() -> Item:
     text = ("Eq. 13 as printed, exp(-(E1+E2) t / eta2^2), has an exponent with units (Pa x s) / (Pa s)^2 = "
             "1/(Pa s): not dimensionless. The corrected exp(-(E1+E2) t / eta2) (as eq. A8) is what the model "
             f"uses: E(t)/E(0) from eq. A8 in SI units against the model's (1 - k2) + k2 exp(-k3 tau) after the "
-            f"scaling of MODEL.md 1: max difference {_fmt(dev13, 2)}. With the paper's E1 = E2 = 30 000 MPa, "
+            f"scaling of docs/model.md 1: max difference {md.fmt(dev13, 2)}. With the paper's E1 = E2 = 30 000 MPa, "
             f"eta2 = 300 MPa day the relaxation time is eta2/(E1+E2) = {300 / 60000:g} day = {300 / 60000 * 1440:.1f} min.\n\n"
             "Eq. A3 written as sigma + p sigma' = q0 e + q1 e' has the unit-step relaxation "
             "sigma(t) = q0 + (q1/p - q0) exp(-t/p):\n\n"
-            + _table(["form", "p", "E(0+) = q1/p", "E(inf) = q0", "relaxation rate 1/p"],
-                     [["printed: sigma + (E1+E2)/eta2 sigma' = E1 e + E1 E2/eta2 e'", f"{_fmt(p_pr, 3)} 1/s (not a time)",
+            + md.table(["form", "p", "E(0+) = q1/p", "E(inf) = q0", "relaxation rate 1/p"],
+                     [["printed: sigma + (E1+E2)/eta2 sigma' = E1 e + E1 E2/eta2 e'", f"{md.fmt(p_pr, 3)} 1/s (not a time)",
                        f"{q1_pr / p_pr / 1e6:.0f} MPa", f"{q0_pr / 1e6:.0f} MPa", "-"],
                       ["corrected: sigma + eta2/(E1+E2) sigma' = E1E2/(E1+E2) e + E1 eta2/(E1+E2) e'",
                        f"{p_ok:.0f} s", f"{q1_ok / p_ok / 1e6:.0f} MPa", f"{q0_ok / 1e6:.0f} MPa",
@@ -936,8 +875,8 @@ def erratum_acceleration() -> Item:
     printed = 0.5 * b1 ** 2 * om * np.sin(2 * om * tau)
     e_ok = float(np.abs(exact - fd).max())
     e_pr = float(np.abs(printed - fd).max())
-    text = (f"b0 = 0.5, b1 = 0.4, Omega0 = {om:.4f}: max |c' - central difference of c| = {_fmt(e_ok, 2)} for "
-            f"b1 Omega0 cos(Omega0 tau) (the model's), {_fmt(e_pr, 3)} for the printed 1/2 b1^2 Omega0 sin(2 Omega0 tau) "
+    text = (f"b0 = 0.5, b1 = 0.4, Omega0 = {om:.4f}: max |c' - central difference of c| = {md.fmt(e_ok, 2)} for "
+            f"b1 Omega0 cos(Omega0 tau) (the model's), {md.fmt(e_pr, 3)} for the printed 1/2 b1^2 Omega0 sin(2 Omega0 tau) "
             f"(amplitude of c' is b1 Omega0 = {b1 * om:.3f}). The printed form looks like the derivative of "
             "part of c^2 (eq. 16c), not of c.")
     return Item("erratum-eq16b", "Eq. 16b: the acceleration", "Printed: xi_tautau = 1/2 beta1^2 Omega0 sin(2 Omega0 tau).",
@@ -956,7 +895,7 @@ def erratum_values() -> Item:
     eta_needed = (E1 + E2) * L / (1000.0 * phys.wave_speed)
     text = (f"With T = 100 N, rho = 7860 kg/m^3, L = 1 m, E1 = E2 = 30 000 MPa, eta2 = 300 MPa day and the area "
             f"that gives k1 = 20 (A = {A:.3g} m^2, the paper gives none): c2 = {phys.wave_speed:.2f} m/s, "
-            f"k1 = {nd.k1:.3g}, k2 = {nd.k2:.3g}, k3 = {_fmt(nd.k3, 3)}; k3 = 1000 would need eta2 = {eta_needed:.3g} Pa s "
+            f"k1 = {nd.k1:.3g}, k2 = {nd.k2:.3g}, k3 = {md.fmt(nd.k3, 3)}; k3 = 1000 would need eta2 = {eta_needed:.3g} Pa s "
             f"= {eta_needed / 86400e6:.3g} MPa day. The figures therefore use the nondimensional values (k1 = 20, "
             f"k2 = 0.5, k3 = 1000) and so does this report.")
     return Item("erratum-values", "Section 6 values vs k3 = 1000",
@@ -979,7 +918,7 @@ def erratum_tension() -> Item:
 # Regime of validity
 # =============================================================================================
 
-def _case_status(fin) -> str:
+def case_status(fin) -> str:
     """'converged', 'plot-accurate' (indicator flags late, N-difference <= PLOT_ACCURACY) or 'not converged'."""
     if fin.info["converged"]:
         return "converged"
@@ -996,61 +935,21 @@ def regime_table(figs) -> tuple:
     for name, data in figs.items():
         if not data.converged_variant:
             continue
-        for case in _cases(data):
-            runs = _case_runs(data, case)
+        for case in cases(data):
+            runs = case_runs(data, case)
             paper, fin = runs[0], runs[-1]
-            kind = _case_status(fin)
+            kind = case_status(fin)
             within = fin.info["diff_to_next_finest"]
             status = {"converged": "converged",
-                      "plot-accurate": (f"converged to {_fmt(within, 1)}; indicator flags slow steepening from "
-                                        f"tau = {_fmt(fin.info['unconverged_from'], 3)}"),
+                      "plot-accurate": (f"converged to {md.fmt(within, 1)}; indicator flags slow steepening from "
+                                        f"tau = {md.fmt(fin.info['unconverged_from'], 3)}"),
                       "not converged": (f"NOT converged (N = {fin.n_modes} vs {runs[-2].n_modes} differ by "
-                                        f"{_fmt(within, 2)}; indicator from tau = {_fmt(fin.info['unconverged_from'], 3)})")}[kind]
-            rows.append([name.replace("_converged", ""), case, paper.n_modes, _fmt(paper.info["diff_to_finest"], 2),
-                         fin.n_modes, _fmt(within, 2), _fmt(fin.info["top_max"], 2), status])
+                                        f"{md.fmt(within, 2)}; indicator from tau = {md.fmt(fin.info['unconverged_from'], 3)})")}[kind]
+            rows.append([name.replace("_converged", ""), case, paper.n_modes, md.fmt(paper.info["diff_to_finest"], 2),
+                         fin.n_modes, md.fmt(within, 2), md.fmt(fin.info["top_max"], 2), status])
             if kind == "not converged":
                 outside.append((name, case, within, fin.info["top_max"]))
     return rows, outside
-
-
-def _regime_text(figs, rows, outside) -> str:
-    """Plain statement of which of the paper's cases are outside the converged regime."""
-    groups = {"large": [], "small": []}
-    for name, data in figs.items():
-        if not data.converged_variant:
-            continue
-        for case in _cases(data):
-            runs = _case_runs(data, case)
-            amp = abs(runs[-1].values["f1"][0])
-            groups["large" if amp > 0.5 * (F.F1_SMALL + F.F1_LARGE) else "small"].append(
-                (name.replace("_converged", ""), case, runs))
-    out_keys = {(n.replace("_converged", ""), c) for n, c, _, _ in outside}
-
-    def describe(group):
-        bad = [f"{n} {c}" for n, c, _ in group if (n, c) in out_keys]
-        late = [f"{n} {c}" for n, c, r in group if _case_status(r[-1]) == "plot-accurate"]
-        errs = [r[0].info["diff_to_finest"] for _, _, r in group]
-        return bad, late, ((min(errs), max(errs)) if errs else (float("nan"), float("nan")))
-
-    bad_l, late_l, err_l = describe(groups["large"])
-    bad_s, late_s, err_s = describe(groups["small"])
-    n_max = max((r[-1].n_modes for g in groups.values() for _, _, r in g), default=0)
-    return (f"Outside the converged regime (the two finest N differ by more than {PLOT_ACCURACY:g} of max|f1|): "
-            f"{len(outside)} of {len(rows)} cases.\n\n"
-            f"- f1(0) = 0.05 (Figs. 8-10): {len(bad_l)} of {len(groups['large'])} cases outside "
-            f"({'; '.join(bad_l) if bad_l else 'none'}). This is the wave-steepening regime of the local-strain "
-            f"model (MODEL.md 6): the top-mode energy does not fall below the threshold at any N <= {n_max} and the "
-            "answer keeps changing with N, so neither the paper's curves nor ours are converged solutions there; "
-            f"the paper's 2-4 modes differ from N = {n_max} by {_fmt(err_l[0], 2)}-{_fmt(err_l[1], 2)} of max|f1| "
-            "(the small value is the linear string).\n"
-            f"- f1(0) = 0.01 (Figs. 4-7): {len(bad_s)} of {len(groups['small'])} cases outside "
-            f"({'; '.join(bad_s) if bad_s else 'none'}); {len(late_s)} converged to plotting accuracy but flagged "
-            f"by the indicator late in the span ({'; '.join(late_s) if late_s else 'none'}). The indicator flags "
-            "earlier at higher speed (the linear stiffness 1 - c^2 shrinks against the nonlinear one) and with the "
-            f"stiffer glassy modulus (small k3). The paper's four modes differ from N = {n_max} by "
-            f"{_fmt(err_s[0], 2)}-{_fmt(err_s[1], 2)} of max|f1|.\n\n"
-            "The span-averaged strain (`StringModel(strain=\"averaged\")`) has no steepening and is the "
-            "converged alternative at large amplitude (a different model: uniform stress along the span).")
 
 
 # =============================================================================================
@@ -1103,180 +1002,3 @@ def measure(quick: bool = False, progress=None) -> dict:
             "regime": regime_table(figs), "quick": quick, "fig_settings": fig_settings, "settings": settings,
             "timing": {"figures_wall": fig_wall, "figures_cpu": fig_cpu,
                        "total_wall": time.perf_counter() - start, "total_cpu": time.process_time() - cpu}}
-
-
-def _omegas(values):
-    return ", ".join(f"{w:.4f}" for w in values)
-
-
-#: One-line summaries of each item from its measured numbers (summary table of the page).
-HEADLINES = {
-    "conclusion-1": lambda n: (f"full history sum = recursion to {_fmt(n['kernel_vs_recursion'], 2)}; power-law kernel "
-                               f"error ratios {', '.join(f'{r:.2f}' for r in n['power_law_ratios'])} per halved step"),
-    "conclusion-2": lambda n: ("omega(k3 = 0.1, 1, 10) = "
-                               + _omegas(n["finest_frequencies"].get(c, n["paper_frequencies"][c])
-                                         for c in ("k3 = 0.1", "k3 = 1", "k3 = 10"))
-                               + f"; elastic {n['finest_frequencies'].get(_ELASTIC_CASE, n['paper_frequencies'][_ELASTIC_CASE]):.4f}"),
-    "conclusion-3": lambda n: (f"omega(k1 = 0, 20, 25) = {_omegas(n['paper_frequencies'])} (f1(0) = 0.05, N = 4); "
-                               f"{_omegas(r[1] for r in n['small_amplitude'] if r[0] in (0.0, 20.0, 25.0))} (f1(0) = 0.01)"),
-    "trend-fig4": lambda n: (f"max |f1 - f1(finest)| / f1(0): N = 2 {_fmt(n.get('N2'), 2)}, 3 {_fmt(n.get('N3'), 2)}, "
-                             f"4 {_fmt(n.get('N4'), 2)}"
-                             + (f"; finest vs FD reference {_fmt(n['reference']['finest'], 2)}" if "reference" in n else "")),
-    "trend-fig5": lambda n: (f"max error f1: Lee-Rogers {_fmt(n['lee_rogers_0.01'], 2)} (step 0.01), "
-                             f"{_fmt(n['lee_rogers_0.001'], 2)} (0.001); linear rule {_fmt(n['linear_0.01'], 2)} (0.01)"),
-    "trend-speed": lambda n: f"omega(c = 0.2, 0.5, 0.8) = {_omegas(n['finest'] or n['paper'])}",
-    "check-7.1": lambda n: f"N = 64: max rel. error {_fmt(max(v for k, v in n['errors'].items() if k.endswith('_64')), 2)}",
-    "check-7.2-7.3": lambda n: (f"H drift {_fmt(n['H_drift'][-1], 2)}; W budget closes to {_fmt(n['W_budget'], 2)}, "
-                                f"largest W rise {_fmt(n['W_rise'], 2)}"),
-    "check-7.4": lambda n: f"period rel. error <= {_fmt(n['worst'], 2)}",
-    "check-7.5": lambda n: (f"growth {_fmt(n['growth'], 4)} vs {_fmt(n['theory'], 4)} predicted" if "growth" in n else "-"),
-    "check-7.6": lambda n: (f"principal tongue [{n['widest'][0]:.3f}, {n['widest'][1]:.3f}] "
-                            f"{'contains' if n['contains'] else 'misses'} 2 omega_1" if "widest" in n else "-"),
-    "check-7.7": lambda n: (f"k1 = 0: no decay ({_fmt(n['linear_deviation'], 2)}); decay rate {_fmt(n['rates'][0], 3)} -> "
-                            f"{_fmt(n['rates'][-1], 3)} per window; fit residual algebraic {_fmt(n['residual_algebraic'], 2)} "
-                            f"vs exponential {_fmt(n['residual_exponential'], 2)}"),
-    "erratum-eq13-A3": lambda n: f"corrected eq. 13 = model's kernel to {_fmt(n['eq13_deviation'], 2)}",
-    "erratum-eq15-17": lambda n: (f"fitted coefficients 3/8, 3; 3, 6 (elastic) to {_fmt(n['deviation'], 2)}; "
-                                  "eq. 15 x2, eq. 17 x1/2"),
-    "erratum-eq16b": lambda n: (f"c' error {_fmt(n['exact_error'], 2)} (corrected) vs {_fmt(n['printed_error'], 3)} (printed)"),
-    "erratum-values": lambda n: f"the printed values give k3 = {_fmt(n['k3_from_values'], 2)}",
-    "erratum-tension": lambda n: "nu = 0 in all figures",
-}
-
-_ELASTIC_CASE = "elastic (k3 -> inf, modulus k1^2 (1-k2))"
-
-
-def _headline(item: Item) -> str:
-    if item.headline:
-        return item.headline
-    fn = HEADLINES.get(item.ident)
-    if fn is None:
-        return "-"
-    try:
-        return fn(item.numbers)
-    except (KeyError, TypeError, ValueError, IndexError):
-        return "-"
-
-
-def _link(name, fig_rel):
-    return f"[{name}]({(fig_rel / (name + '.png')).as_posix()})"
-
-
-def _render_item(item: Item, fig_rel) -> str:
-    figs = ", ".join(_link(n, fig_rel) for n in item.figures) or "-"
-    return (f'<a id="{item.ident}"></a>\n### {item.title}\n\n**Paper / model note:** {item.source}\n\n'
-            f"**This model:**\n\n{item.measured}\n\n**In short:** {_headline(item)}. **Verdict:** {item.verdict}. "
-            f"**Figures:** {figs}\n")
-
-
-def render(results: dict, fig_rel: Path = DEFAULT_FIGURES_DIR) -> str:
-    """Markdown of :func:`measure`'s results; figure links are relative to the page (``fig_rel``)."""
-    figs = results["figures"]
-    fs = results["fig_settings"]
-    t = results["timing"]
-    quick = results["quick"]
-    lines = [
-        "# Validation of viscostring against Fung, Huang & Chen (1997)",
-        "",
-        "Generated by `viscostring.studies.report.write_validation_report` "
-        f"({'QUICK settings: short span and few modes, numbers NOT representative' if quick else 'full settings'}) "
-        f"on {datetime.now(timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}, Python {platform.python_version()}, "
-        f"numpy {np.__version__}. Every number on this page is measured when the page is written. "
-        "The model, its scaling and the paper's misprints: `../shared/physics/MODEL.md` (beside the repository) (sections cited as "
-        "MODEL.md n).",
-        "",
-        f"Runs: tau in [0, {fs.tau_end:g}] (the paper states no span), outputs every {fs.output_step:g}; the paper's "
-        f"mode counts (2/3/4 in Fig. 4, {fs.paper_modes} in Figs. 5-8, {fs.harmonic_modes} in Figs. 9-10) and the "
-        f"converged variants at N = {', '.join(str(n) for n in fs.converged_modes)}; integral three-parameter law "
-        "with the linear product-integration rule in RK4 unless stated; Fig. 5 uses the paper's Lee-Rogers rule. "
-        f"Convergence indicator: energy share of the top quarter of the modes, threshold {CONVERGENCE_THRESHOLD:g} "
-        "(`integrate.CONVERGENCE_THRESHOLD`).",
-        "",
-        f"Runtime: figures {t['figures_wall']:.0f} s wall / {t['figures_cpu']:.0f} s CPU, whole report "
-        f"{t['total_wall']:.0f} s wall / {t['total_cpu']:.0f} s CPU (2-core machine shared with other jobs; "
-        "the CPU time is the figure to compare).",
-        "",
-        "## Summary",
-        "",
-    ]
-    summary = []
-    for group in ("conclusions", "trends", "checks", "errata"):
-        for it in results[group]:
-            summary.append([f"[{it.title}](#{it.ident})", _headline(it), it.verdict,
-                            ", ".join(_link(n, fig_rel) for n in it.figures) or "-"])
-    lines += [_table(["item", "this model gives", "verdict", "figures"], summary), ""]
-    rows, outside = results["regime"]
-    lines += [
-        '<a id="regime"></a>',
-        "## Where the paper's cases are outside the converged regime",
-        "",
-        "Each case at the paper's N and at increasing N (the converged variants of the figures). "
-        "'paper N error' = max |f1(paper N) - f1(finest N)| / max |f1(finest N)|; 'finest N estimate' = the "
-        "same between the two finest N; 'top energy' = max of the indicator over the span for the finest N.",
-        "",
-        _table(["figure", "case", "paper N", "paper N error", "finest N", "finest N estimate", "top energy", "status"], rows),
-        "",
-        _regime_text(results["figures"], rows, outside),
-        "",
-        "## The paper's conclusions",
-        "",
-    ]
-    lines += [_render_item(it, fig_rel) for it in results["conclusions"]]
-    lines += ["## Trends stated in section 6", ""]
-    lines += [_render_item(it, fig_rel) for it in results["trends"]]
-    lines += ["The k3, k1 and parametric-excitation trends of section 6 are conclusions 2, 3 and 4 above.", "",
-              "## Analytic checks (MODEL.md 7)", ""]
-    lines += [_render_item(it, fig_rel) for it in results["checks"]]
-    lines += ["## Misprints in the paper and the corrected forms (MODEL.md 5)", "",
-              "The rows of MODEL.md 5, each verified here. (The k3 contradiction between conclusion 2 and "
-              "section 6.1 is [conclusion 2](#conclusion-2).)", ""]
-    lines += [_render_item(it, fig_rel) for it in results["errata"]]
-    lines += ['<a id="figures"></a>', "## Figures", "",
-              "PNG and CSV (first column the abscissa, then `<case>_<quantity>`; `top` = convergence "
-              "indicator) per figure. Recompute with `viscostring.studies.figures.reproduce_figures(out_dir)`.", ""]
-    for name, data in figs.items():
-        lines.append(f"- **{name}** — {data.title}: [png]({(fig_rel / (name + '.png')).as_posix()}), "
-                     f"[csv]({(fig_rel / (name + '.csv')).as_posix()}); {data.metrics.get('cpu_time', 0):.1f} s CPU.")
-        for note in data.notes:
-            lines.append(f"  - {note}")
-    lines += ["", "## Regenerate", "",
-              "```python",
-              "from viscostring.studies.report import write_validation_report",
-              "write_validation_report(\"VALIDATION.md\")            # full settings, writes validation/figures/",
-              "```", ""]
-    return "\n".join(lines)
-
-
-def write_validation_report(path="VALIDATION.md", figures_dir=None, quick: bool = False, progress=None,
-                            results: dict | None = None) -> Path:
-    """Measure everything, write the figures and the Markdown report.
-
-    Parameters
-    ----------
-    path : str or Path
-        The Markdown file to write (the repository's is ``VALIDATION.md`` at the top level).
-    figures_dir : str or Path, optional
-        Where the figures (PNG + CSV) go; default ``validation/figures`` next to ``path``. The page
-        links to them relative to its own folder.
-    quick : bool
-        Short spans and few modes (seconds, for tests and smoke runs); the page says so.
-    progress : callable, optional
-        ``progress(step_name, done, total)`` after each figure and check group.
-    results : dict, optional
-        Output of :func:`measure` to write instead of measuring again (``quick`` is then ignored).
-
-    Returns
-    -------
-    Path
-        ``path``.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figures_dir = path.parent / DEFAULT_FIGURES_DIR if figures_dir is None else Path(figures_dir)
-    if results is None:
-        results = measure(quick=quick, progress=progress)
-    for data in results["figures"].values():
-        F.save_figure(data, figures_dir)
-    rel = Path(os.path.relpath(figures_dir.resolve(), path.parent.resolve()))
-    path.write_text(render(results, rel), encoding="utf-8")
-    return path

@@ -12,14 +12,9 @@ distributes, measures, writes and draws.
 
 from __future__ import annotations
 
-import argparse
-import csv
-import json
 import math
-import sys
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -164,128 +159,6 @@ def _finish(spec, pieces, failures, allow_partial):
 
 
 # --------------------------------------------------------------------------------------------
-# Tables
-# --------------------------------------------------------------------------------------------
-
-def save_chart_csv(chart: st.Chart, path) -> Path:
-    """One row per grid point: the two axes and CHART_FIELDS; '#' header lines hold the spec."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    spec = chart.spec
-    meta = {"x": spec.x, "y": spec.y, "fixed": dict(spec.fixed), "n_modes": spec.n_modes,
-            "nx": len(spec.x_values), "ny": len(spec.y_values),
-            "growth_rate": "ln max|mu| / period [1/tau]",
-            "mode": "travelling mode (1-based) with the largest energy share; 0 = stable"}
-    yy, xx = np.meshgrid(spec.y_values, spec.x_values, indexing="ij")
-    with path.open("w", newline="") as fh:
-        fh.write("# viscostring stability chart " + json.dumps(meta) + "\n")
-        w = csv.writer(fh)
-        w.writerow([spec.y, spec.x, *st.CHART_FIELDS])
-        for i in range(yy.shape[0]):
-            for j in range(yy.shape[1]):
-                vals = []
-                for k in st.CHART_FIELDS:
-                    v = chart[k][i, j]
-                    vals.append(int(v) if chart[k].dtype.kind in "bi" else repr(float(v)))
-                w.writerow([repr(float(yy[i, j])), repr(float(xx[i, j])), *vals])
-    return path
-
-
-def load_chart_csv(path) -> st.Chart:
-    """Inverse of :func:`save_chart_csv` (values round-trip exactly)."""
-    path = Path(path)
-    with path.open() as fh:
-        first = fh.readline()
-        if not first.startswith("# viscostring stability chart "):
-            raise ValueError(f"{path} is not a stability chart table (header {first[:40]!r})")
-        meta = json.loads(first[len("# viscostring stability chart "):])
-        rows = list(csv.DictReader(fh))
-    ny, nx = meta["ny"], meta["nx"]
-    if len(rows) != nx * ny:
-        raise ValueError(f"{path}: expected {nx * ny} rows, found {len(rows)}")
-    y_vals = [float(rows[i * nx][meta["y"]]) for i in range(ny)]
-    x_vals = [float(rows[j][meta["x"]]) for j in range(nx)]
-    spec = st.ChartSpec(x=meta["x"], x_values=x_vals, y=meta["y"], y_values=y_vals,
-                        fixed=meta["fixed"], n_modes=meta["n_modes"])
-    fields = {}
-    for k in st.CHART_FIELDS:
-        kind = bool if k == "unstable" else (int if k in ("mode", "second_mode", "sine_mode", "steps") else float)
-        vals = [float(r[k]) for r in rows]
-        fields[k] = np.array(vals, dtype=float).astype(kind).reshape(ny, nx)
-    return st.Chart(spec, fields)
-
-
-# --------------------------------------------------------------------------------------------
-# Plots (matplotlib, Agg)
-# --------------------------------------------------------------------------------------------
-
-_FREQUENCY_AXES = ("Omega0", "Omega_f")
-_LABELS = {"b0": "mean speed $b_0$", "b1": "speed amplitude $b_1$", "Omega0": r"speed frequency $\Omega_0$",
-           "nu": r"tension amplitude $\nu$", "Omega_f": r"tension frequency $\Omega_f$"}
-
-
-def _pyplot():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
-
-def plot_chart(chart: st.Chart, path, title: str | None = None, resonances: int = 3,
-               continuum: dict | None = None) -> Path:
-    """Growth-rate map with the stability boundary and the resonance lines 2 omega_n, omega_m + omega_n.
-
-    The resonance lines use the Galerkin natural frequencies at the mean speed b0 (a row value if
-    b0 is the y axis) and are drawn when x is an excitation frequency. ``continuum`` (from
-    stability.continuum_chart) adds the boundary of the continuum's locked, unstable zones
-    (speed fluctuation only) as a dashed cyan line.
-    """
-    plt = _pyplot()
-    spec = chart.spec
-    x = np.asarray(spec.x_values)
-    y = np.asarray(spec.y_values)
-    g = np.where(chart["unstable"], chart["growth_rate"], np.nan)
-    fig, ax = plt.subplots(figsize=(7.5, 5.0), dpi=120)
-    ax.set_facecolor("#f4f4f4")
-    mesh = ax.pcolormesh(x, y, g, shading="nearest", cmap="magma_r")
-    fig.colorbar(mesh, ax=ax, label=r"growth rate $\ln\max|\mu| / T$  [1/$\tau$]")
-    if chart["unstable"].any() and not chart["unstable"].all() and min(x.size, y.size) > 1:
-        ax.contour(x, y, chart["unstable"].astype(float), levels=[0.5], colors="k", linewidths=0.6)
-    if continuum is not None and continuum["unstable"].any() and min(x.size, y.size) > 1:
-        ax.contour(x, y, continuum["unstable"].astype(float), levels=[0.5], colors="c",
-                   linewidths=1.0, linestyles="--")
-        ax.plot([], [], "c--", lw=1.0, label="continuum (round-trip map) unstable")
-    if spec.x in _FREQUENCY_AXES and resonances > 0:
-        fixed = dict(spec.fixed)
-        system = st.LinearizedString(spec.n_modes)
-        speeds = y if spec.y == "b0" else np.full(y.size, fixed.get("b0", 0.0))
-        sub = np.abs(speeds) < 1.0
-        if sub.any():
-            w = np.array([system.natural_frequencies(c) if s else np.full(spec.n_modes, np.nan)
-                          for c, s in zip(speeds, sub)])
-            for m in range(resonances):
-                for n in range(m, resonances):
-                    line = w[:, m] + w[:, n]
-                    style = "-" if m == n else "--"
-                    label = (rf"$2\omega_{m + 1}$" if m == n else rf"$\omega_{m + 1}+\omega_{n + 1}$")
-                    ax.plot(line, y, style, color="tab:blue" if m == n else "tab:green", lw=0.8,
-                            alpha=0.8, label=label)
-            ax.set_xlim(x.min(), x.max())
-            ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
-    ax.set_xlabel(_LABELS.get(spec.x, spec.x))
-    ax.set_ylabel(_LABELS.get(spec.y, spec.y))
-    fixed_txt = ", ".join(f"{k} = {v:g}" for k, v in spec.fixed)
-    ax.set_title(title or f"Floquet stability, N = {spec.n_modes}" + (f" ({fixed_txt})" if fixed_txt else ""),
-                 fontsize=10)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
-
-
-# --------------------------------------------------------------------------------------------
 # Nonlinear saturation
 # --------------------------------------------------------------------------------------------
 
@@ -322,7 +195,7 @@ class SaturationResult:
     tau, amplitude, displacement : ndarray
         Output times, energy-like modal amplitude, max_x |V|.
     converged : bool
-        The solver's modal-convergence verdict (MODEL.md section 6).
+        The solver's modal-convergence verdict (docs/model.md section 6).
     top_energy_fraction : float
         Worst share of modal energy in the top modes.
     saturated : bool
@@ -487,34 +360,6 @@ class _SaturationTask:
         return saturation_point({**self.fixed, **point}, **shared)
 
 
-def plot_saturation(spec: st.ChartSpec, arrays: dict, path, chart: st.Chart | None = None) -> Path:
-    """Map of the saturated displacement max|w|/L (grey: linearly stable; hatched: not converged)."""
-    plt = _pyplot()
-    x, y = np.asarray(spec.x_values), np.asarray(spec.y_values)
-    sat = np.where(arrays["peak_displacement"] > 0, arrays["saturated_displacement"], np.nan)
-    fig, ax = plt.subplots(figsize=(7.0, 4.8), dpi=120)
-    ax.set_facecolor("#e8e8e8")
-    mesh = ax.pcolormesh(x, y, sat, shading="nearest", cmap="viridis")
-    fig.colorbar(mesh, ax=ax, label="saturated displacement max$_x|w|/L$ (last third)")
-    bad = (arrays["converged"] == 0.0) & np.isfinite(sat)
-    if bad.any():
-        yy, xx = np.meshgrid(y, x, indexing="ij")
-        ax.plot(xx[bad], yy[bad], "rx", ms=4, label="modal series not converged")
-        ax.legend(loc="upper right", fontsize=7)
-    if chart is not None and chart["unstable"].any() and min(x.size, y.size) > 1:
-        cx, cy = np.asarray(chart.spec.x_values), np.asarray(chart.spec.y_values)
-        ax.contour(cx, cy, chart["unstable"].astype(float), levels=[0.5], colors="w", linewidths=0.7)
-    ax.set_xlabel(_LABELS.get(spec.x, spec.x))
-    ax.set_ylabel(_LABELS.get(spec.y, spec.y))
-    ax.set_title(f"Nonlinear saturation, N = {spec.n_modes}", fontsize=10)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
-
-
 # --------------------------------------------------------------------------------------------
 # The paper's Figs. 9 and 10
 # --------------------------------------------------------------------------------------------
@@ -577,117 +422,3 @@ def _verdict(b1, c_max, growth, unstable, rot, cg):
                 f"converge (N = {', '.join(map(str, ns))}: {flags})"), True
     return (f"stable (linear): round trip {rot:.4f} periods, not locked; N-mode Floquet "
             f"N = {', '.join(map(str, ns))}: {flags}"), False
-
-
-def write_paper_verdicts(rows: list[dict], path) -> Path:
-    """CSV of :func:`paper_verdicts` (one row per case, one growth/flag column per N)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    ns = sorted(rows[0]["growth"])
-    cols = ["figure", "b0", "b1", "Omega0", "c_max", *[f"growth_N{n}" for n in ns],
-            *[f"unstable_N{n}" for n in ns], *[f"mode_N{n}" for n in ns],
-            "continuum_rotation", "continuum_growth", "agrees_with_paper", "verdict"]
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(cols)
-        for r in rows:
-            w.writerow([r["figure"], r["b0"], r["b1"], repr(r["Omega0"]), r["c_max"],
-                        *[repr(r["growth"][n]) for n in ns], *[int(r["unstable"][n]) for n in ns],
-                        *[r["modes"][n] for n in ns], repr(r["continuum_rotation"]),
-                        repr(r["continuum_growth"]), r["agrees_with_paper"], r["verdict"]])
-    return path
-
-
-# --------------------------------------------------------------------------------------------
-# Command line
-# --------------------------------------------------------------------------------------------
-
-def _parse_fixed(items):
-    out = {}
-    for item in items or []:
-        name, _, value = item.partition("=")
-        if name not in st.PARAMETERS or not value:
-            raise ValueError(f"--fixed expects NAME=VALUE with NAME in {st.PARAMETERS}, got {item!r}")
-        out[name] = float(value)
-    return out
-
-
-def _spec_from_args(a) -> st.ChartSpec:
-    return st.ChartSpec(x=a.x, x_values=np.linspace(a.x_range[0], a.x_range[1], a.grid[0]), y=a.y,
-                        y_values=np.linspace(a.y_range[0], a.y_range[1], a.grid[1]),
-                        fixed=_parse_fixed(a.fixed), n_modes=a.modes)
-
-
-_PARAMETER_UNITS = ("nondimensional: b0, b1 speeds in units of the wave speed c2; Omega0, Omega_f "
-                    "frequencies in rad per unit tau = c2 t / L; nu tension amplitude as a fraction of T0")
-
-
-def build_parser(prog: str = "python -m viscostring.studies.stability_maps",
-                 parser_class=argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """The command-line parser (also mounted as ``viscostring stability``)."""
-    p = parser_class(prog=prog, description="Floquet stability charts, nonlinear saturation maps and the "
-                                            "paper's Figs. 9-10 verdicts (CSV + PNG). Parameters are "
-                                            + _PARAMETER_UNITS + ".")
-    sub = p.add_subparsers(dest="cmd", required=True, parser_class=parser_class)
-    for name in ("chart", "saturation"):
-        q = sub.add_parser(name, help=f"{name} over a plane of Harmonic parameters")
-        q.add_argument("--x", default="Omega0", choices=st.PARAMETERS, help="parameter on the x axis (default Omega0)")
-        q.add_argument("--x-range", type=float, nargs=2, default=(2.0, 12.0), metavar=("LO", "HI"),
-                       help="x range (default 2 12; " + _PARAMETER_UNITS + ")")
-        q.add_argument("--y", default="b1", choices=st.PARAMETERS, help="parameter on the y axis (default b1)")
-        q.add_argument("--y-range", type=float, nargs=2, default=(0.0, 0.2), metavar=("LO", "HI"),
-                       help="y range (default 0 0.2)")
-        q.add_argument("--fixed", nargs="*", default=["b0=0.3"],
-                       help="the other parameters, NAME=VALUE (default b0=0.3; unset ones are 0)")
-        q.add_argument("--modes", type=int, default=8, help="number of sine modes N (default 8)")
-        q.add_argument("--grid", type=int, nargs=2, default=(100, 100) if name == "chart" else (8, 6),
-                       metavar=("NX", "NY"), help="grid points per axis")
-        q.add_argument("--scheduler", default=None,
-                       help="'serial', a Dask scheduler address tcp://host:port, or omit for a local cluster")
-        q.add_argument("--workers", type=int, default=None, help="local cluster workers (default: one per core)")
-        q.add_argument("--out", default="out/stability", help="output folder (default out/stability)")
-        if name == "chart":
-            q.add_argument("--continuum", action="store_true",
-                           help="overlay the continuum round-trip-map verdict (speed fluctuation only)")
-    q = sub.add_parser("paper", help="Figs. 9 and 10: multipliers for N = 2..32 and the continuum verdict")
-    q.add_argument("--out", default="out/stability", help="output folder (default out/stability)")
-    return p
-
-
-def main(argv=None, prog: str = "python -m viscostring.studies.stability_maps",
-         parser_class=argparse.ArgumentParser) -> int:
-    """``python -m viscostring.studies.stability_maps {chart,saturation,paper}``; exit 0 ok, 1 failed, 2 usage."""
-    p = build_parser(prog, parser_class)
-    a = p.parse_args(argv)
-    out = Path(a.out)
-    try:
-        if a.cmd == "chart":
-            spec = _spec_from_args(a)
-            run = run_chart(spec, scheduler=a.scheduler, n_workers=a.workers, progress=True)
-            csv_path = save_chart_csv(run.chart, out / "chart.csv")
-            cont = st.continuum_chart(spec) if a.continuum else None
-            png = plot_chart(run.chart, out / "chart.png", continuum=cont)
-            print(f"{csv_path}\n{png}\n{run.n_tasks} tasks on {run.n_workers} worker(s), "
-                  f"{run.compute_time:.2f} s compute, {run.wall_time:.2f} s wall")
-        elif a.cmd == "saturation":
-            spec = _spec_from_args(a)
-            report, arrays = saturation_map(spec, out / "saturation.csv", scheduler=a.scheduler,
-                                            n_workers=a.workers, progress=True)
-            chart = run_chart(spec, scheduler="serial").chart
-            png = plot_saturation(spec, arrays, out / "saturation.png", chart)
-            print(f"{report.path}\n{png}\n{len(report.failed)} failed point(s)")
-            return 1 if report.failed else 0
-        else:
-            rows = paper_verdicts()
-            path = write_paper_verdicts(rows, out / "paper_figs_9_10.csv")
-            for r in rows:
-                print(f"{r['figure']} b1 = {r['b1']}: {r['verdict']}")
-            print(path)
-    except (ValueError, RuntimeError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
