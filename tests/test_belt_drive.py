@@ -143,3 +143,32 @@ def test_band_moves_with_tension_and_span_length_and_width_scales_with_fluctuati
 def test_invalid_parameters_are_named(kwargs, word):
     with pytest.raises(ValueError, match=word):
         DriveParameters(**kwargs)
+
+
+def test_belt_floquet_growth_equals_an_independent_monodromy():
+    """studies.belt.floquet_growth (the stability package's Magnus monodromy under the drive's
+    periodic programme) against the monodromy of the same linear span integrated column by
+    column with scipy's DOP853 (stability.linear_transient). Measured: 2.8e-8 relative in the band
+    at 4632 rpm, 5e-8 on the third-order tongue at 2050 rpm; allowed 1e-6 (DOP853 at rtol 1e-10)."""
+    import math
+
+    from viscostring.core.excitation import Programme
+    from viscostring.stability import linear_transient
+    from viscostring.studies.belt import BeltStudyConfig, floquet_growth, span_programme
+
+    n = 4
+    for rpm in (4632.0, 2050.0):
+        cfg = BeltStudyConfig().at_rpm(rpm)
+        phys = cfg.span_parameters("tight")
+        period = phys.tau(2.0 * math.pi / cfg.drive.excitation_frequency)
+        exc = Programme(phys, span_programme(cfg, "tight"))
+        columns = []
+        for j in range(2 * n):
+            y0 = np.eye(2 * n)[j]
+            f, df = linear_transient(exc, n, y0[:n], y0[n:], [0.0, period])
+            columns.append(np.concatenate([f[-1], df[-1]]))
+        mu = np.linalg.eigvals(np.array(columns).T)
+        reference = math.log(np.abs(mu).max()) / period / phys.time_scale
+        growth = floquet_growth(cfg, rpm)
+        assert growth > 1.0, f"{rpm} rpm should be inside a band (growth {growth:.3g} 1/s)"
+        assert abs(growth / reference - 1) < 1e-6, f"{rpm} rpm: Magnus {growth!r} vs DOP853 {reference!r} 1/s"

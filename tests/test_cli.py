@@ -21,6 +21,17 @@ def run_cli(*args, cwd=None):
                           text=True, cwd=cwd, timeout=600)
 
 
+def cli(capsys, *args):
+    """The CLI's main() in this process (fast, same code as the console script): (code, out, err)."""
+    from viscostring.app.cli import main
+    try:
+        code = main([str(a) for a in args])
+    except SystemExit as exc:           # argparse's usage errors and --help
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
 def read_csv(path):
     with open(path) as fh:
         rows = list(csv.reader(fh))
@@ -100,15 +111,15 @@ def test_readme_generated_blocks_are_current():
     (["frobnicate"], "invalid choice"),
     ([], "required"),
 ])
-def test_usage_errors_give_one_line_and_exit_2(args, message):
+def test_usage_errors_give_one_line_and_exit_2(capsys, args, message):
     """argparse's convention for everything wrong on the command line, in one prefix style."""
     simulate = bool(args) and args[0] == "simulate"
     engine = ["--engine", "core"] if simulate and "--engine" not in args else []
     rest = [*SMALL, *engine] if simulate else []
-    proc = run_cli(*args[:1], *rest, *args[1:])      # the options under test come last and win
-    assert proc.returncode == 2, (proc.returncode, proc.stderr)
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and message in lines[0] and "error: " in lines[0], proc.stderr
+    code, _, err = cli(capsys, *args[:1], *rest, *args[1:])      # the options under test come last and win
+    assert code == 2, (code, err)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0] and "error: " in lines[0], err
     assert lines[0].startswith("viscostring"), f"one prefix style: {lines[0]}"
 
 
@@ -117,13 +128,13 @@ def test_usage_errors_give_one_line_and_exit_2(args, message):
     ("[excitation]\nspeeed = 3.0\n", "excitation.speeed is unknown"),
     ("[initial]\nf0 = \"0.01\"\n", "f0 must be a number (mode 1) or a list of numbers, got the string '0.01'"),
 ])
-def test_bad_case_files_are_runtime_failures_naming_the_key(tmp_path, body, message):
+def test_bad_case_files_are_runtime_failures_naming_the_key(capsys, tmp_path, body, message):
     path = tmp_path / "bad.toml"
     path.write_text(body)
-    proc = run_cli("simulate", "--engine", "core", "--case", path, *SMALL)
-    assert proc.returncode == 1, (proc.returncode, proc.stderr)
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("viscostring simulate: error: ") and message in lines[0], proc.stderr
+    code, _, err = cli(capsys, "simulate", "--engine", "core", "--case", path, *SMALL)
+    assert code == 1, (code, err)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("viscostring simulate: error: ") and message in lines[0], err
 
 
 @pytest.mark.parametrize("key, value, expected", [("f0", "0.02", [0.02]), ("df0", "1", [1.0]),
@@ -203,10 +214,61 @@ def test_belt_subcommand_run_writes_plot_and_table(tmp_path, belt_ssp):
     header, data = read_csv(tmp_path / "belt_run_3000rpm.csv")
     assert data.shape[0] >= 100 and any("tension" in h for h in header), header
     assert (tmp_path / "belt_run_3000rpm.png").stat().st_size > 1000
+    out = proc.stdout
+    assert "{" not in out and "tight span (L = 0.3 m)" in out and "slack span (L = 0.25 m)" in out, out
+    assert "mode 1" in out and "growth" in out and "tension" in out and "3000 rpm" in out, out
     missing = run_cli("belt", "run", "--ssp", tmp_path / "none.ssp")
     assert missing.returncode == 2 and "viscostring build" in missing.stderr
     assert len(missing.stderr.strip().splitlines()) == 1 and "Traceback" not in missing.stderr
+    assert missing.stderr.startswith("viscostring belt run: error: "), missing.stderr
+    bad = run_cli("belt", "run", "--ssp", belt_ssp, "--T-pre", "-1")
+    assert bad.returncode == 2 and "T_pre = -1.0 N is not allowed" in bad.stderr, bad.stderr
     assert "[rpm]" in run_cli("belt", "sweep", "--help").stdout
+
+
+#: Runs the CLI where dask.distributed cannot be imported (as without the 'dask' extra).
+NO_DASK = ("import sys; sys.modules['distributed'] = None; "
+           "from viscostring.app.cli import main; sys.exit(main(sys.argv[1:]))")
+
+
+@pytest.mark.parametrize("args", [["stability", "chart", "--grid", "3", "2"], ["belt", "sweep", "--rpm-start", "3000",
+                                                                            "--rpm-stop", "3000", "--t-end", "0.01"]])
+def test_dask_commands_without_dask_name_the_extra(tmp_path, belt_ssp, args):
+    extra = ["--ssp", str(belt_ssp)] if args[0] == "belt" else []
+    proc = subprocess.run([sys.executable, "-c", NO_DASK, *args, *extra, "--out", str(tmp_path)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 1, (proc.returncode, proc.stderr)
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert "viscostring[dask]" in lines[0] and "--scheduler serial" in lines[0], lines[0]
+    assert lines[0].startswith(f"viscostring {args[0]} {args[1]}: error: "), lines[0]
+
+
+def test_simulate_takes_the_mode_count_from_the_fmu(tmp_path, build_string_fmu):
+    fmu8 = build_string_fmu(8)
+    proc = run_cli("simulate", "--engine", "fmu", "--fmu", fmu8, *SMALL, "--out", tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    header, _ = read_csv(tmp_path / "simulate.csv")
+    assert header[1:9] == [f"f{i}" for i in range(1, 9)], header
+    clash = run_cli("simulate", "--engine", "fmu", "--fmu", fmu8, "--modes", "4", *SMALL, "--out", tmp_path)
+    assert clash.returncode == 2 and "built with 8 modes" in clash.stderr, clash.stderr
+
+
+def test_stability_chart_says_all_stable_and_warns_of_supercritical_speed(tmp_path):
+    """A plane without any unstable point says so in the output and on the plot; a supercritical
+    mean speed in --fixed is computed but warned about."""
+    args = ["stability", "chart", "--x", "Omega_f", "--x-range", "1", "2", "--y", "nu", "--y-range", "0", "0.01",
+            "--grid", "3", "2", "--modes", "2", "--scheduler", "serial", "--out", tmp_path]
+    proc = run_cli(*args)
+    assert proc.returncode == 0, proc.stderr
+    assert "all stable" in proc.stdout, proc.stdout
+    from viscostring.studies.stability_output import chart_figure, load_chart_csv
+    chart = load_chart_csv(tmp_path / "chart.csv")
+    fig = chart_figure(chart)
+    texts = [t.get_text() for ax in fig.axes for t in ax.texts]
+    assert any("all stable" in t for t in texts) and len(fig.axes) == 1, (texts, len(fig.axes))
+    fast = run_cli(*args, "--fixed", "b0=1.2")
+    assert fast.returncode == 0 and "warning" in fast.stderr and "supercritical" in fast.stderr, fast.stderr
 
 
 def test_build_subcommand_builds_a_valid_fmu(tmp_path):
@@ -231,3 +293,27 @@ def test_build_checks_its_options_before_writing_anything(tmp_path):
     assert proc.returncode == 2 and "modes" in proc.stderr, proc.stderr
     written = sorted(p.name for p in folder.rglob("*")) if folder.exists() else []
     assert not written, f"a refused build wrote {written}"
+
+
+def test_every_option_of_every_subcommand_shows_its_default():
+    import argparse
+    from viscostring.app.cli import build_parser
+
+    def options(parser, path):
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for name, sub in action.choices.items():
+                    yield from options(sub, path + [name])
+            elif action.option_strings and action.dest != "help":
+                yield " ".join(path), action
+
+    seen = {}
+    for path, action in options(build_parser(), ["viscostring"]):
+        assert action.help and "default" in action.help, f"{path} {action.option_strings[0]}: {action.help!r}"
+        seen[(path, action.option_strings[0])] = action.help
+    for path, flag, shown in (("viscostring stability chart", "--grid", "(default: 100 100)"),
+                              ("viscostring belt run", "--t-end", "(default: 2)"),
+                              ("viscostring belt sweep", "--step", "(default: 0.0002)"),
+                              ("viscostring belt run", "--rpm", "(default: 4630)"),
+                              ("viscostring simulate", "--modes", "(default: 4)")):
+        assert shown in seen[(path, flag)], f"{path} {flag}: {seen[(path, flag)]!r}"

@@ -97,3 +97,16 @@ def test_every_help_names_only_files_of_the_clone():
     assert named, "the belt help should point to docs/belt_drive.md"
     missing = sorted(d for d in named if not (ROOT / d).is_file())
     assert not missing, f"--help names files not in the clone: {missing}"
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.name)
+def test_imports_shown_in_the_pages_exist(page):
+    """Every ``from viscostring... import a, b`` in a page's code blocks names something real."""
+    import importlib
+    text = page.read_text(encoding="utf-8")
+    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
+    for block in blocks:
+        for module, names in re.findall(r"^from (viscostring[\w.]*) import \(?([^)\n]+(?:\n[^)\n]+)*)\)?", block, re.M):
+            mod = importlib.import_module(module)
+            for name in (n.strip() for n in names.replace("\n", " ").split(",") if n.strip()):
+                assert hasattr(mod, name), f"{page.name}: {module} has no {name}"

@@ -176,7 +176,8 @@ def test_calls_against_the_rules_are_refused_without_fatal(string_fmu):
         s.fmu.setReal([s.vr["w_mid"]], [3.0])             # an output
         assert "w_mid has causality output" in s.texts(ERROR)[-1]
         assert s.fmu.getInteger([s.vr["L"]]) == [0]       # wrong type
-        assert f"valueReference {s.vr['L']} is not of type Integer" in s.texts(ERROR)[-1]
+        assert f"valueReference {s.vr['L']} is not of type Integer in ViscoelasticString" in s.texts(ERROR)[-1]
+        assert " in of " not in s.texts(ERROR)[-1], s.texts(ERROR)[-1]
         assert math.isnan(s.fmu.getReal([10_000])[0])    # unknown reference: NaN, no crash
         assert "valueReference 10000" in s.texts(ERROR)[-1]
         s.step(H)                                         # still healthy

@@ -1,7 +1,6 @@
 """Time stepper: landing on requested times, adaptive error control, state copies, failure modes."""
 
 import math
-import pickle
 import subprocess
 import sys
 
@@ -10,7 +9,7 @@ import pytest
 
 from viscostring.core.excitation import Constant, Function, Harmonic, Held, harmonic_speed, harmonic_tension
 from viscostring.core.integrate import NonFiniteStateError, Stepper, StepperState, default_max_step, simulate
-from viscostring.core.materials import (MATERIALS, Elastic, HereditaryKernel, ThreeParameter, make_material,
+from viscostring.core.materials import (MATERIALS, Elastic, HereditaryKernel, make_material,
                                    three_parameter_relaxation)
 from viscostring.core.model import StringModel
 from viscostring.core.parameters import NondimensionalParameters
@@ -90,7 +89,7 @@ def test_state_bytes_restore_in_another_process(tmp_path):
     st.advance_to(0.2)
     (tmp_path / "state.bin").write_bytes(st.get_state().to_bytes())
     st.advance_to(0.4)
-    code = f"""
+    code = """
 import numpy as np, sys
 from viscostring.core.excitation import Constant
 from viscostring.core.integrate import Stepper, StepperState
@@ -101,11 +100,12 @@ m = StringModel(4, make_material("three-parameter", NondimensionalParameters(20.
 st = Stepper(m, [0.0], max_step=0.005)
 st.set_state(StepperState.from_bytes(open(sys.argv[1], "rb").read()))
 st.advance_to(0.4)
-print(repr(st.f.tolist()))
+np.save(sys.argv[2], st.f)
 """
-    out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "state.bin")], capture_output=True,
-                         text=True, check=True).stdout
-    assert eval(out) == st.f.tolist()
+    subprocess.run([sys.executable, "-c", code, str(tmp_path / "state.bin"), str(tmp_path / "f.npy")],
+                   capture_output=True, text=True, check=True)
+    there = np.load(tmp_path / "f.npy")
+    assert there.tobytes() == st.f.tobytes(), f"restored in another process: {there} vs {st.f}"
 
 
 def test_state_of_another_model_is_rejected():

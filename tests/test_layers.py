@@ -120,3 +120,21 @@ def test_the_fmu_loader_needs_only_the_standard_library(name):
     modules = {target[0] for _, target in imports(PACKAGE / "fmi" / name, PACKAGE)}
     foreign = sorted(m for m in modules if m not in sys.stdlib_module_names and m != "__future__")
     assert not foreign, f"fmi/{name} imports {foreign}"
+
+
+def test_library_code_never_picks_a_matplotlib_backend():
+    """Plots draw on Agg Figure canvases (studies.plotting); no module may call matplotlib.use or
+    import pyplot (its global state would override a caller's backend)."""
+    offenders = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        for line, target in imports(path, PACKAGE):
+            if target[:2] == ("matplotlib", "pyplot"):
+                offenders.append(f"{path.relative_to(PACKAGE.parent)}:{line}: imports matplotlib.pyplot")
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module == "matplotlib" \
+                    and any(a.name == "pyplot" for a in node.names):
+                offenders.append(f"{path.relative_to(PACKAGE.parent)}:{node.lineno}: imports pyplot")
+            if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "use" \
+                    and isinstance(node.func.value, ast.Name) and node.func.value.id == "matplotlib":
+                offenders.append(f"{path.relative_to(PACKAGE.parent)}:{node.lineno}: matplotlib.use()")
+    assert not offenders, offenders

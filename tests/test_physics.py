@@ -10,7 +10,7 @@ from scipy.special import ellipk
 from viscostring.core.excitation import Constant
 from viscostring.core.integrate import ConvergenceWarning, NonFiniteStateError, Stepper, simulate
 from viscostring.core.materials import (Elastic, HereditaryKernel, Prony, PronyDifferential, ThreeParameter,
-                                   ThreeParameterDifferential, make_material, three_parameter_relaxation)
+                                   ThreeParameterDifferential, three_parameter_relaxation)
 from viscostring.core.model import StringModel, linear_frequencies, linear_system_matrix
 from viscostring.core.parameters import NondimensionalParameters
 

@@ -214,7 +214,7 @@ def test_energy_balance_with_time_varying_speed_and_tension():
     dT = -nu * Wf * np.sin(Wf * tau)
     H = np.array([grid_energy(res.V[k], res.V_t[k], res.z[k], k1, c=c[k], tension=T[k])[0]
                   for k in range(tau.size)])
-    J, h = 32, 1.0 / 32
+    h = 1.0 / 32
     padded = np.pad(res.V, ((0, 0), (1, 1)))
     Vx_nodes = (padded[:, 2:] - padded[:, :-2]) / (2.0 * h)
     D = np.diff(padded, axis=1) / h

@@ -110,7 +110,7 @@ def summary(metrics: dict, config, rpm: float) -> str:
         n = sum(1 for k in metrics if k.startswith(f"{span}_peak_"))
         modes = ", ".join(f"mode {i} {1e3 * metrics[f'{span}_peak_{i}_m']:.3g} mm "
                           f"({_rate(metrics[f'{span}_growth_{i}_per_s'])})" for i in range(1, n + 1))
-        lines.append(f"  {span} span (L = {span_length(cfg.drive, span):g} m): peak L f_n (growth): {modes}")
+        lines.append(f"  {span} span (L = {span_length(cfg.drive, span):g} m): peak L f_n: {modes}")
         lines.append(f"    midspan peak {1e3 * metrics[f'{span}_w_mid_peak_m']:.3g} mm; tension "
                      f"{metrics[f'{span}_tension_min_N']:.4g}-{metrics[f'{span}_tension_max_N']:.4g} N; "
                      f"largest v / critical speed {metrics[f'{span}_speed_ratio_max']:.3g}")
@@ -118,7 +118,7 @@ def summary(metrics: dict, config, rpm: float) -> str:
 
 
 def _rate(value: float) -> str:
-    return "growth n/a" if not math.isfinite(value) else f"{value:+.3g} 1/s"
+    return "growth n/a: run too short" if not math.isfinite(value) else f"growth {value:+.3g} 1/s"
 
 
 def cmd_run(args) -> None:

@@ -12,7 +12,7 @@ _CSS = ("body{font-family:sans-serif;max-width:62em;margin:2em auto;line-height:
         "vertical-align:top}th{background:#eee}code,pre{background:#f6f6f6}")
 
 
-def _start_text(var: Variable, info: ModelInfo, config: Mapping[str, int]) -> str:
+def _start_text(var: Variable, config: Mapping[str, int]) -> str:
     if var.start is None:
         return ""
     if var.size is None:
@@ -39,7 +39,7 @@ def rows(info: ModelInfo, config: Mapping[str, int] | None = None) -> list[dict]
         out.append({
             "name": name, "type": var.type, "causality": var.causality,
             "variability": var.variability, "unit": var.unit or "",
-            "start": _start_text(var, info, config),
+            "start": _start_text(var, config),
             "range": var.range_text() if var.causality in ("input", "parameter") else "",
             "description": desc,
         })

@@ -12,7 +12,8 @@ the study reports, per span and mode, the steady-state peak of the physical moda
 ln(block peak) over the growing part of the run). The linear prediction of the band (docs/model.md 7.5
 with the drive's mean tension and tension swing) comes from ``belt_drive.parametric_band``.
 
-Run ``python -m viscostring.studies.belt --help``.
+On the command line: ``viscostring belt run | sweep`` (``app.cli_belt``); plots and tables:
+``belt_output``.
 """
 
 from __future__ import annotations

@@ -1,13 +1,13 @@
-"""Stability studies above the physics line: Dask charts, nonlinear saturation runs, the paper's Figs. 9-10, CSV and plots.
+"""Stability studies above the physics line: charts on the studies' TaskRunner, nonlinear saturation runs, the paper's Figs. 9-10.
 
 The numbers come from :mod:`viscostring.stability` (linear Floquet theory) and from the
 nonlinear solver (:mod:`viscostring.core.model`, :mod:`viscostring.core.integrate`); this module only
-distributes, measures, writes and draws.
+distributes and measures. Tables and plots: ``stability_output``; on the command line:
 
-    python -m viscostring.studies.stability_maps chart --x Omega0 --x-range 2 12 --y b1 --y-range 0 0.2 \\
+    viscostring stability chart --x Omega0 --x-range 2 12 --y b1 --y-range 0 0.2 \\
         --fixed b0=0.3 --modes 8 --grid 100 100 --out out/stability
-    python -m viscostring.studies.stability_maps paper --out out/stability
-    python -m viscostring.studies.stability_maps saturation --out out/stability
+    viscostring stability paper --out out/stability
+    viscostring stability saturation --out out/stability
 """
 
 from __future__ import annotations

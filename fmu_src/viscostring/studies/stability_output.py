@@ -128,6 +128,7 @@ def chart_figure(chart: st.Chart, title: str | None = None, resonances: int = 3,
         ax.contour(x, y, continuum["unstable"].astype(float), levels=[0.5], colors="c",
                    linewidths=1.0, linestyles="--")
         ax.plot([], [], "c--", lw=1.0, label="continuum (round-trip map) unstable")
+    resonances = min(resonances, spec.n_modes)       # lines of the modes the chart has
     if spec.x in _FREQUENCY_AXES and resonances > 0:
         fixed = dict(spec.fixed)
         system = st.LinearizedString(spec.n_modes)
