@@ -106,7 +106,10 @@ def test_imports_shown_in_the_pages_exist(page):
     text = page.read_text(encoding="utf-8")
     blocks = re.findall(r"```python\n(.*?)```", text, re.S)
     for block in blocks:
-        for module, names in re.findall(r"^from (viscostring[\w.]*) import \(?([^)\n]+(?:\n[^)\n]+)*)\)?", block, re.M):
+        found = re.findall(r"^from (viscostring[\w.]*) import \(([^)]*)\)", block, re.M)
+        found += re.findall(r"^from (viscostring[\w.]*) import ([^(\n]+)$", block, re.M)
+        assert found or "from viscostring" not in block, f"{page.name}: import lines not recognised"
+        for module, names in found:
             mod = importlib.import_module(module)
             for name in (n.strip() for n in names.replace("\n", " ").split(",") if n.strip()):
                 assert hasattr(mod, name), f"{page.name}: {module} has no {name}"
