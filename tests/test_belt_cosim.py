@@ -19,6 +19,8 @@ from viscostring.studies.belt import (BeltStudyConfig, configured_system, monoli
                                     span_length)
 from viscostring.cosim import simulate
 
+pytestmark = pytest.mark.slow       # long runs: left out of the fast lane (-m 'not slow')
+
 RPM = 4632.0          # centre of the default tight-span band: the span grows, the test is not idle
 T_END = 0.04          # 9 periods of the tight span's first mode
 #: Span solver step in both runs, far below the coupling error (1e-5 vs 2.5e-5 s: 8e-13 apart).

@@ -35,6 +35,8 @@ import pytest
 from viscostring.core.belt_drive import DriveParameters, PeriodicSteadyState, parametric_band, tension_fluctuation_ratio
 from viscostring.studies.belt import BeltStudyConfig, floquet_growth, point_metrics, run_belt
 
+pytestmark = pytest.mark.slow       # long runs: left out of the fast lane (-m 'not slow')
+
 EPS_IDLE = 0.15
 T_RUN, BLOCK = 0.3, 0.01
 BASE = "default (M2 = 4 N m, tight span 527 N)"

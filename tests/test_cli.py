@@ -38,6 +38,7 @@ def read_csv(path):
     return rows[0], np.array(rows[1:], dtype=float)
 
 
+@pytest.mark.slow
 def test_help_explains_every_simulate_option_with_units():
     out = run_cli("simulate", "--help").stdout
     for option, unit in (("--speed", "[m/s]"), ("--tension", "[N]"), ("--duration", "[s]"),
@@ -47,6 +48,7 @@ def test_help_explains_every_simulate_option_with_units():
     assert top.returncode == 0 and "simulate" in top.stdout and "build" in top.stdout
 
 
+@pytest.mark.slow
 def test_simulate_core_writes_csv_and_png(tmp_path):
     proc = run_cli("simulate", "--engine", "core", "--modes", "3", *SMALL, "--out", tmp_path)
     assert proc.returncode == 0, proc.stderr
@@ -59,6 +61,7 @@ def test_simulate_core_writes_csv_and_png(tmp_path):
     assert img.shape[0] > 100 and img.shape[1] > 100
 
 
+@pytest.mark.slow
 def test_simulate_through_the_fmu_matches_the_core(tmp_path, string_fmu):
     """Constant speed and tension: the FMU's held inputs are exact, so both engines step the same
     equations on the same internal grid."""
@@ -70,6 +73,7 @@ def test_simulate_through_the_fmu_matches_the_core(tmp_path, string_fmu):
     assert np.abs(a[:, 1:6] - b[:, 1:6]).max() < 1e-12
 
 
+@pytest.mark.slow
 def test_case_file_round_trip_and_override(tmp_path):
     case = Case(modes=3, speed=10.0, f0=[0.002, 0.001], tension_amplitude=5.0, tension_frequency=50.0)
     path = tmp_path / "case.toml"
@@ -146,11 +150,13 @@ def test_case_file_scalar_amplitude_means_mode_1(tmp_path, key, value, expected)
     assert getattr(case, key) == expected, f"{key} = {value} read as {getattr(case, key)}"
 
 
+@pytest.mark.slow
 def test_simulate_warns_of_supercritical_speed(tmp_path):
     proc = run_cli("simulate", "--engine", "core", "--speed", "120", *SMALL, "--out", tmp_path)
     assert "critical speed" in proc.stderr, proc.stderr
 
 
+@pytest.mark.slow
 def test_readme_python_example_runs():
     text = (ROOT / "README.md").read_text()
     block = re.search(r"```python\n(.*?)```", text, re.S).group(1)
@@ -167,6 +173,7 @@ def test_readme_python_example_runs():
     assert all(m in ("numpy", "viscostring") for m in imports), f"only top-level imports: {imports}"
 
 
+@pytest.mark.slow
 def test_figures_subcommand_writes_readable_png_and_csv(tmp_path):
     proc = run_cli("figures", "--quick", "--only", "3,5", "--out", tmp_path, "--quiet")
     assert proc.returncode == 0, proc.stderr
@@ -179,6 +186,7 @@ def test_figures_subcommand_writes_readable_png_and_csv(tmp_path):
     assert bad.returncode == 1 and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
 
 
+@pytest.mark.slow
 def test_validate_subcommand_writes_the_report_and_its_figures(tmp_path):
     page = tmp_path / "VALIDATION.md"
     proc = run_cli("validate", "--quick", "--output", page)
@@ -190,6 +198,7 @@ def test_validate_subcommand_writes_the_report_and_its_figures(tmp_path):
     assert links and all((tmp_path / link).is_file() for link in links), links[:3]
 
 
+@pytest.mark.slow
 def test_stability_subcommand_chart_and_errors(tmp_path):
     proc = run_cli("stability", "chart", "--grid", "4", "3", "--scheduler", "serial", "--out", tmp_path)
     assert proc.returncode == 0, proc.stderr
@@ -208,6 +217,7 @@ def test_stability_subcommand_chart_and_errors(tmp_path):
     assert "units of the wave speed" in run_cli("stability", "chart", "--help").stdout
 
 
+@pytest.mark.slow
 def test_belt_subcommand_run_writes_plot_and_table(tmp_path, belt_ssp):
     proc = run_cli("belt", "run", "--ssp", belt_ssp, "--rpm", "3000", "--t-end", "0.02", "--out", tmp_path)
     assert proc.returncode == 0, proc.stderr
@@ -231,6 +241,7 @@ NO_DASK = ("import sys; sys.modules['distributed'] = None; "
            "from viscostring.app.cli import main; sys.exit(main(sys.argv[1:]))")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("args", [["stability", "chart", "--grid", "3", "2"], ["belt", "sweep", "--rpm-start", "3000",
                                                                             "--rpm-stop", "3000", "--t-end", "0.01"]])
 def test_dask_commands_without_dask_name_the_extra(tmp_path, belt_ssp, args):
@@ -244,6 +255,7 @@ def test_dask_commands_without_dask_name_the_extra(tmp_path, belt_ssp, args):
     assert lines[0].startswith(f"viscostring {args[0]} {args[1]}: error: "), lines[0]
 
 
+@pytest.mark.slow
 def test_simulate_takes_the_mode_count_from_the_fmu(tmp_path, build_string_fmu):
     fmu8 = build_string_fmu(8)
     proc = run_cli("simulate", "--engine", "fmu", "--fmu", fmu8, *SMALL, "--out", tmp_path)
@@ -254,6 +266,7 @@ def test_simulate_takes_the_mode_count_from_the_fmu(tmp_path, build_string_fmu):
     assert clash.returncode == 2 and "built with 8 modes" in clash.stderr, clash.stderr
 
 
+@pytest.mark.slow
 def test_stability_chart_says_all_stable_and_warns_of_supercritical_speed(tmp_path):
     """A plane without any unstable point says so in the output and on the plot; a supercritical
     mean speed in --fixed is computed but warned about."""
@@ -271,6 +284,7 @@ def test_stability_chart_says_all_stable_and_warns_of_supercritical_speed(tmp_pa
     assert fast.returncode == 0 and "warning" in fast.stderr and "supercritical" in fast.stderr, fast.stderr
 
 
+@pytest.mark.slow
 def test_build_subcommand_builds_a_valid_fmu(tmp_path):
     out = tmp_path / "String2.fmu"
     proc = run_cli("build", "--model", "ViscoelasticString", "--modes", "2", "--output", out)
@@ -286,6 +300,7 @@ def test_build_subcommand_builds_a_valid_fmu(tmp_path):
     assert plain.returncode == 0 and "(ViscoelasticString, 3 modes)" in plain.stdout, plain.stdout
 
 
+@pytest.mark.slow
 def test_build_checks_its_options_before_writing_anything(tmp_path):
     """Building all models with a bad mode count used to write BeltDrive.fmu first."""
     folder = tmp_path / "models"

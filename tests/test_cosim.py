@@ -184,6 +184,7 @@ def test_belt_ssp_is_standard_and_complete(belt_ssp):
     assert spec.step == 2e-4 and spec.scheme == "gauss-seidel"
 
 
+@pytest.mark.slow
 def test_readme_belt_example_runs(belt_ssp):
     import re
     from pathlib import Path

@@ -12,6 +12,8 @@ from viscostring.studies import figure_output
 from viscostring.studies import figures as F
 from viscostring.core.model import linear_frequencies
 
+pytestmark = pytest.mark.slow       # long runs: left out of the fast lane (-m 'not slow')
+
 
 @pytest.fixture(scope="module")
 def data():

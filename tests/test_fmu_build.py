@@ -27,7 +27,8 @@ PARAMETERS = {"L": "m", "rho": "kg/m3", "A": "m2", "E1": "Pa", "E2": "Pa", "eta2
               "T0": "N", "max_step": "s"}
 
 
-@pytest.mark.parametrize("n_modes", [4, 8, 16])
+@pytest.mark.parametrize("n_modes", [4, pytest.param(8, marks=pytest.mark.slow),
+                                     pytest.param(16, marks=pytest.mark.slow)])
 def test_fmpy_validate_reports_no_problem(build_string_fmu, n_modes):
     path = build_string_fmu(n_modes)
     assert validate_fmu(str(path)) == [], f"fmpy validate found problems in the N={n_modes} build"
@@ -36,7 +37,7 @@ def test_fmpy_validate_reports_no_problem(build_string_fmu, n_modes):
     assert proc.returncode == 0 and "No problems found" in proc.stdout, proc.stdout + proc.stderr
 
 
-@pytest.mark.parametrize("n_modes", [4, 16])
+@pytest.mark.parametrize("n_modes", [4, pytest.param(16, marks=pytest.mark.slow)])
 def test_fmu_manipulation_toolbox_check_passes(build_string_fmu, n_modes):
     path = build_string_fmu(n_modes)
     cmd = [str(FMUTOOL)] if FMUTOOL.exists() else [sys.executable, "-m", "fmu_manipulation_toolbox"]
@@ -123,6 +124,7 @@ def test_archive_carries_package_config_and_documentation(string_fmu):
         assert needle in page, f"documentation page does not mention {needle}"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n_modes", [8, 16])
 def test_larger_builds_have_all_modes(build_string_fmu, n_modes):
     md = read_model_description(str(build_string_fmu(n_modes)))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from fmu_support import CoreDriver, Session
 
@@ -51,6 +52,7 @@ def test_two_instances_stepped_alternately_equal_their_solo_runs(string_fmu):
     assert np.abs(alone_a[:, 0] - alone_b[:, 0]).max() > 1e-3, "the two spans should differ"
 
 
+@pytest.mark.slow
 def test_builds_with_different_mode_counts_coexist(build_string_fmu):
     """An N = 4 and an N = 8 instance in one process each keep their own mode count."""
     s4 = Session(build_string_fmu(4), instance_name="n4")

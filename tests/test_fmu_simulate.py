@@ -108,6 +108,7 @@ def test_hand_written_loop_matches_core(string_fmu, material, strain):
     assert not bad, f"unexpected Discard/Error messages: {bad}"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n_modes", [8, 16])
 def test_larger_builds_match_core(build_string_fmu, n_modes):
     steps = 40
@@ -121,6 +122,7 @@ def test_larger_builds_match_core(build_string_fmu, n_modes):
     assert_matches_core(result_matrix(res, n_modes), np.array(rows), n_modes, f"N={n_modes}")
 
 
+@pytest.mark.slow
 def test_fig4_case_against_finite_difference_reference(build_string_fmu):
     """k1 = 20, k2 = 0.5, k3 = 1000, c = 0.2, f1(0) = 0.01 (the defaults plus the speed), 16
     modes, tau in [0, 1.5]: within the reference's own (Richardson) error estimate."""

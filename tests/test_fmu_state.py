@@ -86,6 +86,7 @@ _CONTINUE = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_serialized_state_continues_in_a_fresh_process(string_fmu, tmp_path):
     s = Session(string_fmu, parameters=PARAMS)
     try:

@@ -17,6 +17,8 @@ from viscostring.core.model import StringModel
 from viscostring.core.parameters import NondimensionalParameters
 from viscostring.reference.solver import solve_reference_extrapolated
 
+pytestmark = pytest.mark.slow       # long runs: left out of the fast lane (-m 'not slow')
+
 FIG4 = NondimensionalParameters(k1=20.0, k2=0.5, k3=1000.0)
 TAU = np.linspace(0.0, 3.0, 31)
 REFERENCE_ERROR = 1e-9

@@ -39,6 +39,7 @@ def test_many_small_calls_equal_one_call_at_the_same_step_grid():
     assert np.abs(a.f - b.f).max() < 1e-15, np.abs(a.f - b.f).max()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", MATERIALS)
 def test_adaptive_error_follows_the_tolerance(kind):
     """Step doubling with RK4: the global error must fall with rtol and stay within a small multiple

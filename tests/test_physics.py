@@ -129,6 +129,7 @@ def _period(model, a, guess, d=1e-3):
     return 0.5 * (lo + hi)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("strain, coeff", [("local", 3.0 / 8.0), ("averaged", 1.0 / 4.0)])
 @pytest.mark.parametrize("a", [0.005, 0.05])
 def test_one_mode_elastic_period_against_elliptic_integral(strain, coeff, a):
@@ -173,6 +174,7 @@ def test_integral_method_converges_to_the_differential_method_at_second_order():
     assert 14.0 < diffs[0] / diffs[1] < 18.0, f"differential form not fourth order: {diffs}"
 
 
+@pytest.mark.slow
 def test_fig5_steps_integral_error_shrinks_with_the_step():
     """The paper's Fig. 5 steps (0.01 and 0.001) at k3 = 1000: the error falls by more than 3x."""
     tau = np.linspace(0, 2, 21)
@@ -248,6 +250,7 @@ def test_averaged_strain_keeps_a_single_mode_single_at_rest():
 
 
 # -- 7.7 algebraic decay -----------------------------------------------------------------------
+@pytest.mark.slow
 def test_free_vibration_decays_but_the_linear_part_is_undamped():
     """Viscoelasticity acts only through the nonlinear terms: at k1 = 0 nothing decays, and the
     decay of the nonlinear string slows down as the amplitude falls (not exponential)."""
@@ -281,6 +284,7 @@ def test_no_convergence_warning_at_small_amplitude():
     assert res.converged and np.nanmax(res.top_energy_fraction) < 3e-4
 
 
+@pytest.mark.slow
 def test_etdrk4_is_fourth_order_and_free_of_the_stiff_step_limit():
     """ETDRK4 on the differential law: x16 per halving at k3 = 10 (measured 15.9, 16.0); at k3 =
     1000 it stays stable at k3 d = 40, where classical RK4 diverges (stability ends at 2.78)."""

@@ -83,6 +83,7 @@ def test_projection_fourth_order_for_a_non_sine_function():
 # Linear string: docs/model.md 7.1
 # ---------------------------------------------------------------------------------------------
 
+@pytest.mark.slow
 @pytest.mark.parametrize("c", [0.0, 0.2, 0.5])
 def test_linear_eigenfrequencies_converge_at_second_order(c):
     """Semi-discrete eigenfrequencies -> n pi (1 - c^2), error x1/4 per grid doubling."""
@@ -107,6 +108,7 @@ def test_linear_mode_at_rest_speed_is_exact_discrete_cosine():
     assert err < 1e-8, f"relative deviation from the discrete cosine {err:.2e}"
 
 
+@pytest.mark.slow
 def test_linear_moving_string_dominant_frequency():
     """c = 0.3, k1 = 0: mode 1 from rest oscillates at ~ pi (1 - c^2), not pi sqrt(1 - c^2)."""
     c, J = 0.3, 64
@@ -127,6 +129,7 @@ def test_linear_moving_string_dominant_frequency():
 # Convergence in the grid
 # ---------------------------------------------------------------------------------------------
 
+@pytest.mark.slow
 @pytest.mark.parametrize("strain", ["local", "averaged"])
 def test_spatial_convergence_second_order_nonlinear(strain):
     """Fig. 4 material (k1 = 20, k2 = 0.5, k3 = 1000), c = 0.2: f1..f3 converge as 1/J^2."""
@@ -140,6 +143,7 @@ def test_spatial_convergence_second_order_nonlinear(strain):
         f"{strain}: difference ratios {ratios} for J = 32, 64, 128 are not ~4")
 
 
+@pytest.mark.slow
 def test_extrapolation_is_fourth_order():
     """Richardson (4 f_2J - f_J)/3 from (32, 64) and (64, 128) agree far better than f_128."""
     tau = np.linspace(0.0, 1.0, 101)
@@ -231,6 +235,7 @@ def test_energy_balance_with_time_varying_speed_and_tension():
 # Nonlinear periods: docs/model.md 7.4
 # ---------------------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_small_amplitude_elastic_period_is_linear():
     """c = 0, f1 = 1e-3, k1 = 20: period ~ 2 (linear) corrected by the one-mode Duffing shift."""
     k1, a, J = 20.0, 1e-3, 128
@@ -272,6 +277,7 @@ def test_large_amplitude_averaged_period_is_elliptic():
 # Options, diagnostics, validation
 # ---------------------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_time_varying_excitation_matches_between_methods():
     """Harmonic speed and tension (c' != 0): explicit and implicit integrators agree."""
     ex = Harmonic(b0=0.2, b1=0.05, Omega0=5.0, nu=0.1, Omega_f=6.0)

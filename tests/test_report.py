@@ -10,6 +10,8 @@ from viscostring.studies import figures as F
 from viscostring.studies import report as R
 from viscostring.studies import report_page as P
 
+pytestmark = pytest.mark.slow       # long runs: left out of the fast lane (-m 'not slow')
+
 SECTIONS = ["conclusion-1", "conclusion-2", "conclusion-3", "conclusion-4", "trend-fig4", "trend-fig5",
             "trend-speed", "check-7.1", "check-7.2-7.3", "check-7.4", "check-7.5", "check-7.6", "check-7.7",
             "erratum-eq13-A3", "erratum-eq15-17", "erratum-eq16b", "erratum-tension", "erratum-values", "regime"]

@@ -120,6 +120,7 @@ def test_model_md_numbers_12_modes():
 TONGUES = [(1, 0.15, 16), (1, 0.3, 16), (2, 0.15, 16), (2, 0.3, 24)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n,b0,n_modes", TONGUES)
 def test_tension_tongue_against_theory(n, b0, n_modes):
     nu = 0.01
@@ -140,6 +141,7 @@ def test_tension_tongue_against_theory(n, b0, n_modes):
         f"n={n} b0={b0}: growth {tg.growth_rate:.7g} vs ladder theory {ladder.growth_rate:.7g}"
 
 
+@pytest.mark.slow
 def test_tension_tongue_converges_in_modes():
     n, b0, nu = 1, 0.3, 0.01
     formula = st.tension_tongue_theory(n, b0, nu)
@@ -203,6 +205,7 @@ def test_mathieu_limit_at_zero_speed(n):
         f"n={n}: at zero speed the modes decouple, edges with N={n} {one.edges} vs N=4 {tg.edges}"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ex,n_modes,tol", [
     (Harmonic(b0=0.3, b1=0.1, Omega0=5.7), 4, 2e-3),
     (Harmonic(b0=0.3, nu=0.05, Omega_f=2 * math.pi * 0.91), 8, 2e-4),

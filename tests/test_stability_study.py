@@ -14,6 +14,8 @@ from viscostring.studies import stability_maps as ss
 from viscostring.studies import stability_output as so
 from viscostring.core.excitation import Harmonic
 
+pytestmark = pytest.mark.slow       # long runs: left out of the fast lane (-m 'not slow')
+
 # worker processes cannot import this test module: ship its task functions by value
 cloudpickle.register_pickle_by_value(sys.modules[__name__])
 

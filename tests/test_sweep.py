@@ -14,6 +14,8 @@ import pytest
 from viscostring.studies.belt import BeltStudyConfig, resonance_sweep
 from viscostring.studies.sweep import STATUS_FAILED, STATUS_OK
 
+pytestmark = pytest.mark.slow       # long runs: left out of the fast lane (-m 'not slow')
+
 #: 1700 rpm sits on the drive's rotational resonance: the belt goes slack and the point fails.
 RPMS = [1000.0, 1700.0, 2500.0, 4632.0, 5200.0, 5800.0]
 SLACK_RPM = 1700.0
@@ -82,7 +84,12 @@ def test_killing_a_worker_that_holds_a_task_loses_no_point(belt_ssp, serial, tmp
                                  scheduler=cluster.scheduler_address, retries=1, progress=False,
                                  on_result=kill_a_busy_worker)
     assert killed and killed[0][1], f"no worker holding a task was killed: {killed}"
-    assert comparable(report.rows) == comparable(serial.rows), \
+    # A point whose worker died is rescheduled by Dask (attempts 1) or, when the loss reaches its
+    # future, resubmitted by the runner (attempts 2); either way its numbers are the serial ones.
+    for row, ref in zip(report.rows, serial.rows):
+        assert row["attempts"] in (ref["attempts"], ref["attempts"] + 1), (row["rpm"], row["attempts"])
+    strip = lambda rows: [{k: v for k, v in r.items() if k != "attempts"} for r in comparable(rows)]
+    assert strip(report.rows) == strip(serial.rows), \
         "after a worker was killed the table must still hold every point with the serial values"
 
 
