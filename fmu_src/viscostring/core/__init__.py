@@ -1,1 +1,1 @@
-"""The physics and its solvers: parameters, sine basis, excitation, constitutive laws, the Galerkin model and its time steppers (numpy + scipy; no FMI, files or plots)."""
+"""The physics and its solvers: parameters, sine basis, excitation, constitutive laws (registry), the Galerkin model and its time steppers, one span from SI inputs (span), the belt drive (numpy + scipy; no FMI, files or plots)."""
