@@ -3,7 +3,7 @@
 Monolithic reference: the drive's exact periodic solution and the core string solver in one
 process, inputs evaluated continuously at every RK4 stage (belt_study.monolithic_run). The
 co-simulation holds the tension over each communication step (zero-order hold; speed and
-acceleration enter as v_k + a_k (t - t_k), MODEL.md 8), which shifts the parametric excitation by
+acceleration enter as v_k + a_k (t - t_k), docs/model.md 8), which shifts the parametric excitation by
 h/2: the coupling error is first order in h, for Gauss-Seidel and Jacobi alike.
 """
 
@@ -18,6 +18,8 @@ from viscostring.core.belt_drive import BeltDrive
 from viscostring.studies.belt import (BeltStudyConfig, configured_system, monolithic_run, run_belt,
                                     span_length)
 from viscostring.cosim import simulate
+
+pytestmark = pytest.mark.slow       # long runs: left out of the fast lane (-m 'not slow')
 
 RPM = 4632.0          # centre of the default tight-span band: the span grows, the test is not idle
 T_END = 0.04          # 9 periods of the tight span's first mode

@@ -176,7 +176,8 @@ def test_calls_against_the_rules_are_refused_without_fatal(string_fmu):
         s.fmu.setReal([s.vr["w_mid"]], [3.0])             # an output
         assert "w_mid has causality output" in s.texts(ERROR)[-1]
         assert s.fmu.getInteger([s.vr["L"]]) == [0]       # wrong type
-        assert f"valueReference {s.vr['L']} is not of type Integer" in s.texts(ERROR)[-1]
+        assert f"valueReference {s.vr['L']} is not of type Integer in ViscoelasticString" in s.texts(ERROR)[-1]
+        assert " in of " not in s.texts(ERROR)[-1], s.texts(ERROR)[-1]
         assert math.isnan(s.fmu.getReal([10_000])[0])    # unknown reference: NaN, no crash
         assert "valueReference 10000" in s.texts(ERROR)[-1]
         s.step(H)                                         # still healthy
@@ -186,7 +187,7 @@ def test_calls_against_the_rules_are_refused_without_fatal(string_fmu):
 
 
 def test_non_converged_modal_series_warns_even_if_the_indicator_is_not_read(string_fmu):
-    """f1(0) = 0.05 with the local strain steepens (MODEL.md 6): 4 modes do not converge."""
+    """f1(0) = 0.05 with the local strain steepens (docs/model.md 6): 4 modes do not converge."""
     s = Session(string_fmu, parameters={"f0[1]": 0.05})
     try:
         for _ in range(120):

@@ -1,4 +1,4 @@
-"""Galerkin solver against the independent finite-difference reference (MODEL.md sections 2-4).
+"""Galerkin solver against the independent finite-difference reference (docs/model.md sections 2-4).
 
 Tolerance. The reference is Richardson-extrapolated on J = 256 and 512 (grid error ~1e-10, see
 viscostring.reference.solver). For c != 0 the PDE forces V_xx != 0 at the ends, so the sine series
@@ -16,6 +16,8 @@ from viscostring.core.materials import make_material
 from viscostring.core.model import StringModel
 from viscostring.core.parameters import NondimensionalParameters
 from viscostring.reference.solver import solve_reference_extrapolated
+
+pytestmark = pytest.mark.slow       # long runs: left out of the fast lane (-m 'not slow')
 
 FIG4 = NondimensionalParameters(k1=20.0, k2=0.5, k3=1000.0)
 TAU = np.linspace(0.0, 3.0, 31)

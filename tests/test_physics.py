@@ -1,4 +1,4 @@
-"""Physics of the Galerkin model against analytic results and invariants (MODEL.md section 7)."""
+"""Physics of the Galerkin model against analytic results and invariants (docs/model.md section 7)."""
 
 import math
 import warnings
@@ -10,7 +10,7 @@ from scipy.special import ellipk
 from viscostring.core.excitation import Constant
 from viscostring.core.integrate import ConvergenceWarning, NonFiniteStateError, Stepper, simulate
 from viscostring.core.materials import (Elastic, HereditaryKernel, Prony, PronyDifferential, ThreeParameter,
-                                   ThreeParameterDifferential, make_material, three_parameter_relaxation)
+                                   ThreeParameterDifferential, three_parameter_relaxation)
 from viscostring.core.model import StringModel, linear_frequencies, linear_system_matrix
 from viscostring.core.parameters import NondimensionalParameters
 
@@ -131,6 +131,7 @@ def _period(model, a, guess, d=1e-3, backend="numpy"):
     return 0.5 * (lo + hi)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("strain, coeff", [("local", 3.0 / 8.0), ("averaged", 1.0 / 4.0)])
 @pytest.mark.parametrize("a", [0.005, 0.05])
 def test_one_mode_elastic_period_against_elliptic_integral(strain, coeff, a, backend):
@@ -146,7 +147,7 @@ def test_one_mode_elastic_period_against_elliptic_integral(strain, coeff, a, bac
 
 
 def test_two_mode_elastic_forces_match_the_corrected_paper_coefficients():
-    """MODEL.md 3: Q1 = -k1^2 pi^4 (3/8 f1^3 + 3 f1 f2^2), Q2 = -k1^2 pi^4 (3 f1^2 f2 + 6 f2^3)."""
+    """docs/model.md 3: Q1 = -k1^2 pi^4 (3/8 f1^3 + 3 f1 f2^2), Q2 = -k1^2 pi^4 (3 f1^2 f2 + 6 f2^3)."""
     k1, f1, f2 = 3.0, 0.013, -0.007
     model = StringModel(2, Elastic(k1))
     f = np.array([f1, f2])
@@ -177,6 +178,7 @@ def test_integral_method_converges_to_the_differential_method_at_second_order(ba
     assert 14.0 < diffs[0] / diffs[1] < 18.0, f"differential form not fourth order: {diffs}"
 
 
+@pytest.mark.slow
 def test_fig5_steps_integral_error_shrinks_with_the_step(backend):
     """The paper's Fig. 5 steps (0.01 and 0.001) at k3 = 1000: the error falls by more than 3x."""
     tau = np.linspace(0, 2, 21)
@@ -256,6 +258,7 @@ def test_averaged_strain_keeps_a_single_mode_single_at_rest(backend):
 
 
 # -- 7.7 algebraic decay -----------------------------------------------------------------------
+@pytest.mark.slow
 def test_free_vibration_decays_but_the_linear_part_is_undamped(backend):
     """Viscoelasticity acts only through the nonlinear terms: at k1 = 0 nothing decays, and the
     decay of the nonlinear string slows down as the amplitude falls (not exponential)."""
@@ -289,6 +292,7 @@ def test_no_convergence_warning_at_small_amplitude(backend):
     assert res.converged and np.nanmax(res.top_energy_fraction) < 3e-4
 
 
+@pytest.mark.slow
 def test_etdrk4_is_fourth_order_and_free_of_the_stiff_step_limit(backend):
     """ETDRK4 on the differential law: x16 per halving at k3 = 10 (measured 15.9, 16.0); at k3 =
     1000 it stays stable at k3 d = 40, where classical RK4 diverges (stability ends at 2.78)."""

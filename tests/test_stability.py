@@ -2,7 +2,7 @@
 
 Known answers used: scipy's DOP853 at tight tolerance (integrator), symplectic structure
 (reciprocal multiplier pairs, unit circle when unexcited, Galerkin eigenfrequencies), the
-principal tension tongue of MODEL.md 7.5 (one-mode formula) and its multi-rung continuum
+principal tension tongue of docs/model.md 7.5 (one-mode formula) and its multi-rung continuum
 version, exact Mathieu characteristic values at zero speed, a linear transient run, and the
 exact round-trip map of the continuum under speed fluctuation.
 """
@@ -88,7 +88,7 @@ def test_unexcited_multipliers_on_unit_circle(b0):
     if b0 == 0.0:
         assert np.allclose(omega, np.arange(1, n + 1) * math.pi, rtol=1e-13), \
             f"at rest omega_n must be n pi, got {omega}"
-    else:   # Galerkin converges from above to n pi (1 - c^2) (MODEL.md 7.1)
+    else:   # Galerkin converges from above to n pi (1 - c^2) (docs/model.md 7.1)
         exact = math.pi * (1 - b0 ** 2)
         assert exact < omega[0] < exact * 1.01, f"omega_1 = {omega[0]} vs continuum {exact}"
 
@@ -105,10 +105,10 @@ def test_excited_multipliers_in_reciprocal_pairs():
 
 
 def test_model_md_numbers_12_modes():
-    """MODEL.md 7.5: 12 modes, b0 = 0.3, nu = 0.01: growth 0.00665; stable at 1.2, unstable at 0.8 half-widths."""
+    """docs/model.md 7.5: 12 modes, b0 = 0.3, nu = 0.01: growth 0.00665; stable at 1.2, unstable at 0.8 half-widths."""
     th = st.tension_tongue_theory(1, 0.3, 0.01)
     g = st.floquet(Harmonic(b0=0.3, nu=0.01, Omega_f=th.centre), 12).growth_rate
-    assert abs(g - 0.00665) < 5e-6, f"growth at the centre {g:.6f}, MODEL.md measured 0.00665"
+    assert abs(g - 0.00665) < 5e-6, f"growth at the centre {g:.6f}, docs/model.md measured 0.00665"
     offsets = np.array([-1.2, -0.8, 0.8, 1.2])
     batch = st.monodromy_batch(12, b0=0.3, nu=0.01, Omega_f=th.centre + offsets * th.half_width)
     flags = st.summarize(batch, modes=False).unstable
@@ -120,6 +120,7 @@ def test_model_md_numbers_12_modes():
 TONGUES = [(1, 0.15, 16), (1, 0.3, 16), (2, 0.15, 16), (2, 0.3, 24)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n,b0,n_modes", TONGUES)
 def test_tension_tongue_against_theory(n, b0, n_modes):
     nu = 0.01
@@ -140,6 +141,7 @@ def test_tension_tongue_against_theory(n, b0, n_modes):
         f"n={n} b0={b0}: growth {tg.growth_rate:.7g} vs ladder theory {ladder.growth_rate:.7g}"
 
 
+@pytest.mark.slow
 def test_tension_tongue_converges_in_modes():
     n, b0, nu = 1, 0.3, 0.01
     formula = st.tension_tongue_theory(n, b0, nu)
@@ -203,6 +205,7 @@ def test_mathieu_limit_at_zero_speed(n):
         f"n={n}: at zero speed the modes decouple, edges with N={n} {one.edges} vs N=4 {tg.edges}"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ex,n_modes,tol", [
     (Harmonic(b0=0.3, b1=0.1, Omega0=5.7), 4, 2e-3),
     (Harmonic(b0=0.3, nu=0.05, Omega_f=2 * math.pi * 0.91), 8, 2e-4),

@@ -4,7 +4,6 @@ tables and plots, nonlinear saturation against the Floquet growth rate, the pape
 import math
 import os
 import sys
-from pathlib import Path
 
 import cloudpickle
 import numpy as np
@@ -12,7 +11,10 @@ import pytest
 
 from viscostring import stability as st
 from viscostring.studies import stability_maps as ss
+from viscostring.studies import stability_output as so
 from viscostring.core.excitation import Harmonic
+
+pytestmark = pytest.mark.slow       # long runs: left out of the fast lane (-m 'not slow')
 
 # worker processes cannot import this test module: ship its task functions by value
 cloudpickle.register_pickle_by_value(sys.modules[__name__])
@@ -47,8 +49,8 @@ def test_dask_chart_equals_serial(client):
 def test_local_cluster_started_by_run_chart():
     spec = st.ChartSpec(x="Omega_f", x_values=np.linspace(5.6, 5.8, 4), y="nu",
                         y_values=[0.0, 0.02, 0.04], fixed={"b0": 0.3}, n_modes=3)
-    run = ss.run_chart(spec)                       # its own LocalCluster(2 workers)
-    assert run.n_workers == 2, f"default cluster has 2 workers, got {run.n_workers}"
+    run = ss.run_chart(spec)                       # its own LocalCluster, one worker per core
+    assert run.n_workers == (os.cpu_count() or 1), f"default cluster: one worker per core, got {run.n_workers}"
     assert _equal(run.chart, st.stability_chart(spec)), "own-cluster chart differs from serial"
 
 
@@ -93,18 +95,17 @@ def test_transient_failures_are_retried(client, tmp_path):
     run = ss.run_chart(SPEC, scheduler=client, rows_per_task=3, retries=2, task=FlakyOnce(tmp_path))
     assert _equal(run.chart, st.stability_chart(SPEC)), "retried chart differs from serial"
     assert sorted(run.attempts) == [0, 3], f"chunks {sorted(run.attempts)}"
-    if all(v is not None for v in run.attempts.values()):
-        assert run.retried == {0: 2, 3: 2}, f"each chunk needed exactly two attempts: {run.attempts}"
+    assert run.retried == {0: 2, 3: 2}, f"each chunk needed exactly two attempts: {run.attempts}"
 
 
 def test_chart_csv_round_trip_and_plot(tmp_path):
     chart = st.stability_chart(SPEC)
-    path = ss.save_chart_csv(chart, tmp_path / "chart.csv")
-    back = ss.load_chart_csv(path)
+    path = so.save_chart_csv(chart, tmp_path / "chart.csv")
+    back = so.load_chart_csv(path)
     assert back.spec == chart.spec, f"spec lost in the table: {back.spec} vs {chart.spec}"
     for k in st.CHART_FIELDS:
         assert np.array_equal(back[k], chart[k], equal_nan=True), f"field {k} does not round-trip"
-    png = ss.plot_chart(chart, tmp_path / "chart.png")
+    png = so.plot_chart(chart, tmp_path / "chart.png")
     head = png.read_bytes()[:8]
     assert head == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000, \
         f"plot is not a PNG with content ({png.stat().st_size} bytes)"
@@ -145,7 +146,7 @@ def test_saturation_map_serial(tmp_path):
     assert 2e-3 < arrays["peak_displacement"][0, 1] < 5e-2, f"peak at the tongue point {arrays['peak_displacement']}"
     again, _ = ss.saturation_map(spec, tmp_path / "sat.csv", scheduler="serial", tau_end=400.0, progress=False)
     assert len(again.reused) == 2 and not again.computed, "a repeated call must reuse the table"
-    png = ss.plot_saturation(spec, arrays, tmp_path / "sat.png")
+    png = so.plot_saturation(spec, arrays, tmp_path / "sat.png")
     assert png.stat().st_size > 5_000, "saturation plot missing"
 
 
@@ -167,5 +168,5 @@ def test_paper_figs_9_10_verdicts(tmp_path):
         f"Fig. 10 b1=0.3 is linearly stable for every N: {r['verdict']}"
     assert abs(r["continuum_rotation"] - round(r["continuum_rotation"])) > 0.1, \
         f"Fig. 10 b1=0.3: round trip {r['continuum_rotation']} periods must not be locked"
-    path = ss.write_paper_verdicts(rows, tmp_path / "paper.csv")
+    path = so.write_paper_verdicts(rows, tmp_path / "paper.csv")
     assert len(path.read_text().splitlines()) == 7, "header + 6 rows"

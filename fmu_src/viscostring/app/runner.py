@@ -13,7 +13,8 @@ from typing import Callable
 import numpy as np
 
 from .case import Case
-from ..core.integrate import CONVERGENCE_THRESHOLD, Stepper
+from ..core.integrate import CONVERGENCE_THRESHOLD
+from ..studies.plotting import subplots
 
 ENGINES = ("fmu", "core")
 
@@ -50,21 +51,17 @@ class RunResult:
 
 def run_core(case: Case, progress: Callable[[int, int], None] | None = None) -> RunResult:
     """Integrate the case with the core solver (continuous speed and tension programme)."""
-    p = case.physical()
-    model = case.model()
-    st = Stepper(model, case.f0, case.df0)
+    span = case.span()
     t = case.times()
-    N = case.modes
-    f = np.empty((t.size, N))
+    f = np.empty((t.size, case.modes))
+    w_mid = np.empty(t.size)
     frac = np.empty(t.size)
-    mid = np.sin(np.arange(1, N + 1) * np.pi / 2)
     for k, tk in enumerate(t):
-        st.advance_to(p.tau(tk))
-        f[k] = st.y[:N]
-        frac[k] = st.top_energy_fraction()
+        span.advance_to(float(tk))
+        f[k], w_mid[k], frac[k] = span.f, span.w_mid, span.top_energy_fraction
         if progress is not None:
             progress(k + 1, t.size)
-    return RunResult(t, f, p.L * (f @ mid), frac, "core")
+    return RunResult(t, f, w_mid, frac, "core")
 
 
 def input_signals(case: Case) -> np.ndarray:
@@ -97,16 +94,15 @@ def run_fmu(case: Case, fmu_path, progress: Callable[[int, int], None] | None = 
     t = case.times()
     names = [f"f[{i + 1}]" for i in range(case.modes)] + ["w_mid", "top_energy_fraction"]
     total = t.size
-    step_cb = None
-    if progress is not None:
-        def step_cb(time, recorder):
-            progress(min(total, int(round(time / case.output_interval)) + 1), total)
-            return True
+    def step_cb(time, recorder):
+        progress(min(total, int(round(time / case.output_interval)) + 1), total)
+        return True
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         res = simulate_fmu(str(fmu_path), start_values=case.fmu_start_values(), input=input_signals(case),
                            output=names, stop_time=float(t[-1]), output_interval=case.output_interval,
-                           step_finished=step_cb)
+                           step_finished=None if progress is None else step_cb)
     if res["time"].size < t.size or not math.isclose(res["time"][-1], t[-1], rel_tol=1e-9, abs_tol=1e-12):
         raise RuntimeError(f"the FMU stopped early at t = {res['time'][-1]:.6g} s of {t[-1]:.6g} s "
                            f"(a step failed; run with the core engine or see the FMU log)")
@@ -130,13 +126,10 @@ def write_csv(result: RunResult, path) -> Path:
 
 def plot_amplitudes(result: RunResult, case: Case, path) -> Path:
     """PNG of the modal amplitudes against time, one panel per mode (up to 4) and midspan."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     n_panels = min(4, result.f.shape[1])
-    fig, axes = plt.subplots(n_panels + 1, 1, figsize=(8, 1.8 * (n_panels + 1)), sharex=True)
+    fig, axes = subplots(n_panels + 1, 1, figsize=(8, 1.8 * (n_panels + 1)), sharex=True)
     t_ms = 1e3 * result.t
     for i in range(n_panels):
         axes[i].plot(t_ms, result.f[:, i], lw=1)
@@ -153,5 +146,4 @@ def plot_amplitudes(result: RunResult, case: Case, path) -> Path:
                       f"speed {case.speed:.4g} m/s, tension {case.tension:.4g} N; {status}", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
     return path

@@ -1,6 +1,6 @@
 """Time-varying excitation: transport speed c(tau), its derivative c'(tau) and tension ratio T(tau)/T0.
 
-Every excitation answers ``at(tau) -> (c, dc, T_hat)`` in nondimensional units (MODEL.md section 1).
+Every excitation answers ``at(tau) -> (c, dc, T_hat)`` in nondimensional units (docs/model.md section 1).
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ class Constant(Excitation):
 @dataclass
 class Harmonic(Excitation):
     """c = b0 + b1 sin(Omega0 tau) with exact c' = b1 Omega0 cos(Omega0 tau), and
-    T/T0 = 1 + nu cos(Omega_f tau) (MODEL.md errata for eq. 16b and the tension term).
+    T/T0 = 1 + nu cos(Omega_f tau) (docs/model.md errata for eq. 16b and the tension term).
 
     Either part may be switched off by a zero amplitude.
     """
@@ -106,7 +106,7 @@ class Function(Excitation):
 
 
 class Held(Excitation):
-    """Inputs fed step by step from outside (MODEL.md section 8).
+    """Inputs fed step by step from outside (docs/model.md section 8).
 
     On a step starting at ``tau_k`` the caller sets (c_k, a_k, T_k); within the step the speed is
     c_k + a_k (tau - tau_k), its derivative a_k, and the tension ratio T_k.
@@ -130,3 +130,24 @@ class Held(Excitation):
 
     def set_state(self, state) -> None:
         self.c, self.dc, self.tension, self.tau_k = (float(v) for v in state)
+
+
+class Programme(Excitation):
+    """Speed, acceleration and tension given in SI units by one callable of physical time.
+
+    ``programme(t) -> (v [m/s], a [m/s2], T [N])`` at time ``t`` [s]; seen through ``physical``
+    as at(tau) = (v / c2, a L / c2^2, T / T0) at t = tau L / c2 (docs/model.md section 1). The
+    acceleration must be the derivative of the speed (the equations use both).
+    """
+
+    def __init__(self, physical, programme):
+        if not callable(programme):
+            raise ValueError(f"programme must be a callable t -> (speed, acceleration, tension), "
+                             f"got {programme!r}")
+        self.physical = physical
+        self.programme = programme
+
+    def at(self, tau):
+        p = self.physical
+        v, a, T = self.programme(p.t(tau))
+        return p.speed_to_c(float(v)), p.acceleration_to_dc(float(a)), p.tension_ratio(float(T))
