@@ -41,7 +41,7 @@ def test_held_inputs_follow_model_section_8_bit_for_bit():
 
 
 def test_programme_equals_held_inputs_for_a_constant_programme():
-    kw = dict(f0=[0.01], max_step=5e-5)
+    kw = dict(f0=[0.01], max_step=5e-5, backend="numpy")   # a programme (Python callable) runs on numpy only
     held, prog = Span(PHYS, 4, **kw), Span(PHYS, 4, programme=lambda t: (20.0, 0.0, 100.0), **kw)
     for k in range(20):
         held.step(k * H, H, 20.0, 0.0, 100.0)
