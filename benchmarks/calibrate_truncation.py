@@ -8,9 +8,10 @@ estimate of :class:`viscostring.core.truncation.TruncationMonitor`, at the outpu
 estimate predicts for 1e-2, 1e-3, 1e-4 are rerun and measured, and the steepening cases are
 checked for the "not converging" flag. Prints Markdown tables (the ones in docs/truncation.md).
 
-Run:  python benchmarks/calibrate_truncation.py            (about 15 min on one core)
-      python benchmarks/calibrate_truncation.py --quick    (N = 12, 16 only; about 1 min)
-Options: --csv PATH (the calibration table), --plot PATH (estimate and measurement in time).
+Run:  python benchmarks/calibrate_truncation.py            (about 25 min of CPU)
+      python benchmarks/calibrate_truncation.py --quick    (N = 12, 16 only; about 4 min of CPU)
+Options: --csv PATH (the calibration table), --plot PATH (estimate and measurement in time),
+--tables calibration,varying,predictions,steepening (a subset).
 """
 
 from __future__ import annotations
@@ -24,12 +25,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from viscostring.core.excitation import Constant
+from viscostring.core.excitation import Constant, Harmonic
 from viscostring.core.integrate import Stepper
 from viscostring.core.materials import Elastic, ThreeParameter
 from viscostring.core.model import StringModel
 from viscostring.core.parameters import MAX_MODES
-from viscostring.core.truncation import TruncationMonitor, series_difference
+from viscostring.core.truncation import run_with_estimates, series_difference
 
 OUTPUT_STEP = 0.02
 #: The reference has REF_FACTOR times the modes (capped at MAX_MODES); with the N^-2 error of the
@@ -48,13 +49,14 @@ class Case:
     label: str
     material: object
     strain: str
-    speed: float
+    speed: object
     f1: float
     window: tuple
     late: tuple | None = None
 
     def model(self, n: int) -> StringModel:
-        return StringModel(n, self.material(), strain=self.strain, excitation=Constant(self.speed))
+        exc = self.speed if isinstance(self.speed, Harmonic) else Constant(self.speed)
+        return StringModel(n, self.material(), strain=self.strain, excitation=exc)
 
 
 # Local strain at f1(0) = 0.01: the boundary tail dominates until tau ~ 4; the slope then steepens
@@ -83,6 +85,22 @@ STEEP = {
                      "local", 0.0, 0.05, (0.0, 3.0)),
 }
 
+# Outside the issue's calibration set: time-varying speed and tension. At b0 = 0.2, Omega0 = 3 the
+# speed pumps the difference resonance of every pair of neighbouring modes (spacing
+# pi (1 - c^2) = 3.02), so energy climbs the mode ladder; at b0 = 0.5 +- 0.2 the spacing sweeps
+# through Omega0 = 2.
+VARYING = {
+    "speed-averaged": Case("c = 0.2 + 0.1 sin(3 tau), averaged strain", lambda: ThreeParameter(K1, K2, 1000.0),
+                           "averaged", Harmonic(b0=0.2, b1=0.1, Omega0=3.0), 0.01, (0.1, 8.0)),
+    "speed-local": Case("c = 0.2 + 0.1 sin(3 tau), local strain", lambda: ThreeParameter(K1, K2, 1000.0),
+                        "local", Harmonic(b0=0.2, b1=0.1, Omega0=3.0), 0.01, (0.1, 3.5)),
+    "tension-averaged": Case("c = 0.3, T = 1 + 0.2 cos(5 tau), averaged strain",
+                             lambda: ThreeParameter(K1, K2, 1000.0), "averaged",
+                             Harmonic(b0=0.3, nu=0.2, Omega_f=5.0), 0.01, (0.1, 8.0)),
+    "speed-linear": Case("linear, c = 0.5 + 0.2 sin(2 tau)", lambda: Elastic(0.0), "averaged",
+                         Harmonic(b0=0.5, b1=0.2, Omega0=2.0), 0.05, (0.1, 8.0)),
+}
+
 _RUNS: dict = {}
 
 
@@ -92,14 +110,7 @@ def run(key: str, case: Case, n: int, tau_end: float, log):
     if memo not in _RUNS:
         start = time.perf_counter()
         tau = np.linspace(0.0, tau_end, int(round(tau_end / OUTPUT_STEP)) + 1)
-        st = Stepper(case.model(n), [case.f1])
-        monitor = TruncationMonitor(n)
-        f = np.empty((tau.size, n))
-        est = []
-        for k, t in enumerate(tau):
-            st.advance_to(t)
-            f[k] = st.y[:n]
-            est.append(monitor.observe(st))
+        f, _, est = run_with_estimates(Stepper(case.model(n), [case.f1]), tau)
         _RUNS[memo] = (tau, f, est)
         log(f"  ran {key} N={n} to tau={tau_end:g} in {time.perf_counter() - start:.1f} s")
     return _RUNS[memo]
@@ -127,6 +138,7 @@ def calibration_row(key, case, n, window, log):
     estimate = np.array([e.error for e in est])[sel]
     converging = np.array([e.converging for e in est])[sel]
     factor = estimate / measured
+    within = (factor >= 1 / FACTOR) & (factor <= FACTOR)
     ref_check = math.nan
     if 2 * n_ref <= MAX_MODES:
         _, f_ref2, _ = run(key, case, 2 * n_ref, tau_end, log)
@@ -137,7 +149,8 @@ def calibration_row(key, case, n, window, log):
             "times": int(sel.sum()), "measured_median": float(np.median(measured)),
             "measured_max": float(measured.max()), "estimate_median": float(np.median(estimate)),
             "estimate_max": float(estimate.max()), "factor_min": float(factor.min()),
-            "factor_max": float(factor.max()), "within": float(np.mean((factor >= 1 / FACTOR) & (factor <= FACTOR))),
+            "factor_max": float(factor.max()), "within": float(np.mean(within)),
+            "within_converging": float(np.mean(within[converging])) if converging.any() else math.nan,
             "converging_share": float(converging.mean()), "ref_check": ref_check,
             "first_flag": float(tau[flagged[0]]) if flagged.size else math.nan}
 
@@ -187,6 +200,10 @@ def fmt(v, digits=2):
     return str(v)
 
 
+def percent(share):
+    return "-" if math.isnan(share) else f"{100 * share:.0f} %"
+
+
 def print_table(headers, rows):
     print("| " + " | ".join(headers) + " |")
     print("|" + "---|" * len(headers))
@@ -208,9 +225,10 @@ def plot(path, log):
         _, f_ref, _ = run(key, case, 64, window[1], log)
         ax.semilogy(tau, series_difference(f, f_ref), "k-", lw=1, label="measured |w_16 - w_64| / max|w_16|")
         ax.semilogy(tau, [e.error for e in est], "tab:blue", lw=1, label="estimate")
+        ax.set_ylim(1e-6, 10.0)
         bad = [t for t, e in zip(tau, est) if not e.converging]
         if bad:
-            ax.plot(bad, np.full(len(bad), ax.get_ylim()[1] * 0.5), "|", color="tab:red", label="not converging")
+            ax.plot(bad, np.full(len(bad), 4.0), "|", color="tab:red", label="not converging")
         ax.set_title(case.label + ", N = 16", fontsize=10)
         ax.set_xlabel("tau")
         ax.legend(fontsize=8, loc="lower right")
@@ -219,39 +237,31 @@ def plot(path, log):
     log(f"wrote {path}")
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="N = 12, 16 only")
-    ap.add_argument("--csv", help="write the calibration table to this CSV file")
-    ap.add_argument("--plot", help="write a PNG of estimate and measurement against tau")
-    args = ap.parse_args(argv)
-    modes = (12, 16) if args.quick else (12, 16, 32, 64)
-    start = time.perf_counter()
-
-    def log(msg):
-        print(f"[{time.perf_counter() - start:6.0f} s]{msg}", file=sys.stderr, flush=True)
-
+def calibration_table(cases, modes, csv_path, log, title):
     rows = []
-    for key, case in CASES.items():
+    for key, case in cases.items():
         for window in (case.window,) + ((case.late,) if case.late else ()):
             for n in modes:
                 rows.append(calibration_row(key, case, n, window, log))
-    print("## Calibration: estimate against the measured difference to 4N modes\n")
+    print(f"## {title}\n")
     print_table(["case", "N", "N_ref", "tau window", "times", "measured (median / max)", "estimate (median / max)",
-                 "factor est/measured (min - max)", "within x3", "converging share", "first flag",
-                 "ref check"],
+                 "factor est/measured (min - max)", "within x3", "converging share",
+                 "within x3 where converging", "first flag", "ref check"],
                 [[r["case"], str(r["N"]), str(r["N_ref"]), r["window"], str(r["times"]),
                   f"{fmt(r['measured_median'])} / {fmt(r['measured_max'])}",
                   f"{fmt(r['estimate_median'])} / {fmt(r['estimate_max'])}",
-                  f"{fmt(r['factor_min'])} - {fmt(r['factor_max'])}", f"{100 * r['within']:.0f} %",
-                  f"{100 * r['converging_share']:.0f} %", fmt(r["first_flag"], 3), fmt(r["ref_check"])] for r in rows])
-    if args.csv:
-        with open(args.csv, "w", newline="") as fh:
+                  f"{fmt(r['factor_min'])} - {fmt(r['factor_max'])}", percent(r["within"]),
+                  f"{100 * r['converging_share']:.0f} %", percent(r["within_converging"]),
+                  fmt(r["first_flag"], 3), fmt(r["ref_check"])] for r in rows])
+    if csv_path:
+        with open(csv_path, "w", newline="") as fh:
             writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
             writer.writeheader()
             writer.writerows(rows)
-        log(f"wrote {args.csv}")
+        log(f"wrote {csv_path}")
 
+
+def prediction_table(log):
     preds = []
     for key in ("fig8-linear", "fig4-averaged", "fig8-k1-20-averaged", "fig4", "fig7-elastic", "fig7-k3-10"):
         preds += prediction_rows(key, CASES[key], 16, log)
@@ -260,12 +270,40 @@ def main(argv=None):
                 [[p["case"], f"{p['tol']:g}", fmt(p["N_pred"]), fmt(p["measured_max"]),
                   {True: "yes", False: "NO", None: "not rerun (N > 128)"}[p["ok"]]] for p in preds])
 
+
+def steep_table(modes, log):
     steep = [steep_row(key, case, n, log) for key, case in STEEP.items() for n in modes]
     print("## Steepening cases: the regime flag\n")
     print_table(["case", "N", "first 'not converging'", "flagged share, tau in [1, 3]", "median decay p",
                  "no mode count predicted"],
                 [[s["case"], str(s["N"]), fmt(s["first_flag"], 3), f"{100 * s['flagged_after_1']:.0f} %",
                   fmt(s["decay_median_after_1"], 3), "yes" if s["no_count"] else "NO"] for s in steep])
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="N = 12, 16 only")
+    ap.add_argument("--csv", help="write the calibration table to this CSV file")
+    ap.add_argument("--plot", help="write a PNG of estimate and measurement against tau")
+    ap.add_argument("--tables", default="calibration,predictions,steepening,varying",
+                    help="comma-separated subset of the tables to compute (default: all)")
+    args = ap.parse_args(argv)
+    tables = set(args.tables.split(","))
+    modes = (12, 16) if args.quick else (12, 16, 32, 64)
+    start = time.perf_counter()
+
+    def log(msg):
+        print(f"[{time.perf_counter() - start:6.0f} s]{msg}", file=sys.stderr, flush=True)
+
+    if "calibration" in tables:
+        calibration_table(CASES, modes, args.csv, log,
+                          "Calibration: estimate against the measured difference to 4N modes")
+    if "varying" in tables:
+        calibration_table(VARYING, modes[:3], None, log, "Time-varying speed and tension (outside the calibration set)")
+    if "predictions" in tables:
+        prediction_table(log)
+    if "steepening" in tables:
+        steep_table(modes, log)
     if args.plot:
         plot(args.plot, log)
     log(" done")

@@ -14,7 +14,8 @@ from viscostring.core.materials import (Elastic, HereditaryKernel, ThreeParamete
                                         three_parameter_relaxation)
 from viscostring.core.model import StringModel, linear_frequencies, linear_system_matrix
 from viscostring.core.truncation import (KAPPA_BOUNDARY, MIN_MODES, NOISE_FLOOR, TruncationMonitor, end_stress,
-                                         estimate_flops, series_difference, truncation_estimate)
+                                         estimate_flops, run_with_estimates, series_difference,
+                                         truncation_estimate)
 
 K1, K2 = 20.0, 0.5
 SPEED = 0.2
@@ -42,16 +43,8 @@ def linear_solution(n, c, tau, f0):
 
 def run(model, f1, tau_end):
     """(tau, f, estimates) of a run from f1(0) at the automatic step, the monitor fed every output."""
-    n = model.n_modes
     tau = np.linspace(0.0, tau_end, int(round(tau_end / OUTPUT_STEP)) + 1)
-    st = Stepper(model, [f1])
-    monitor = TruncationMonitor(n)
-    f = np.empty((tau.size, n))
-    est = []
-    for k, t in enumerate(tau):
-        st.advance_to(t)
-        f[k] = st.y[:n]
-        est.append(monitor.observe(st))
+    f, _, est = run_with_estimates(Stepper(model, [f1]), tau)
     return tau, f, est
 
 
@@ -90,7 +83,7 @@ def test_kappa_is_the_peak_of_the_cubic_sine_tail(n):
 def test_travelling_string_coefficients_fall_like_m3_and_the_max_norm_tail_like_N2():
     """Linear string, c = 0.2, from sin(pi x): the exact solution's sine coefficients scale like
     m^-3 (m^3 |f_m| of each parity roughly constant), so the max-norm tail beyond N falls like
-    N^-2, not N^-3: tail(16) / tail(64) near 16."""
+    N^-2, not N^-3: tail(16) / tail(64) near 16, and the estimate reports that order."""
     tau = np.array([0.7, 1.9, 3.3, 4.4])
     f, _ = linear_solution(256, SPEED, tau, [0.05])
     m = np.arange(1, 257)
@@ -108,6 +101,10 @@ def test_travelling_string_coefficients_fall_like_m3_and_the_max_norm_tail_like_
               f"of its mean; tail(16)/tail(64) = {ratio:.1f} (N^-2: 16, N^-3: 64)")
         assert max(spread) < 0.25, spread
         assert 12.0 < ratio < 20.0, ratio
+    g = linear_solution(256, SPEED, tau, [0.05])[1]
+    orders = [truncation_estimate(f[k, :16], g[k, :16], speed=SPEED).error_order for k in range(tau.size)]
+    print(f"estimated order of convergence at N = 16: {np.round(orders, 2)}")
+    assert all(1.8 < q < 2.2 for q in orders), orders
 
 
 @pytest.mark.parametrize("n, band", [(16, 0.2), (32, 0.12)])

@@ -111,7 +111,7 @@ KAPPA_BOUNDARY = 0.383924
 #: Largest mode count the prediction searches.
 MODE_SEARCH_LIMIT = 1 << 20
 #: The predicted mode count aims at an estimate of PREDICTION_SAFETY * tol: the smallest ratio of
-#: estimate to measured error in the calibration is 0.77 (docs/truncation.md), and at the worst
+#: estimate to measured error in the calibration is 0.76 (docs/truncation.md), and at the worst
 #: time of a run the estimate is tight (ratio ~1), so without a margin the rerun lands on tol.
 PREDICTION_SAFETY = 0.7
 #: Bands of the interior fit (three: an end-to-end slope and a curvature check).
@@ -166,6 +166,28 @@ class TruncationEstimate:
         """True when the regime is "converging"."""
         return self.regime == "converging"
 
+    @property
+    def error_order(self) -> float:
+        """Order q of the estimated convergence, error ~ N^-q near this N (from the extrapolation
+        of step g between N and 2N): 2 for the boundary tail, 3 for its drift, p - 1 for the
+        interior tail; nan when not converging or the error is 0."""
+        if self.regime == "not converging" or not (0.0 < self.error < math.inf):
+            return math.nan
+        now, doubled = self._extrapolated(self.n_modes), self._extrapolated(2 * self.n_modes)
+        return math.log(now / doubled) / math.log(2.0) if doubled > 0.0 else math.nan
+
+    def _extrapolated(self, n: int) -> float:
+        """The estimate of step g extrapolated to n modes."""
+        t_b, t_i, d_b, d_i = self._parts
+        p = self.decay_rate
+        h, h2 = self.n_modes + 0.5, n + 0.5
+        tb, rest = t_b * (h / h2) ** 2, d_b * (h / h2) ** 3
+        ti = 0.0
+        if math.isfinite(p):
+            ti = t_i * (h2 / h) ** (1.0 - p)
+            rest += d_i * (h / h2) ** (2.0 * p - 3.0)
+        return math.hypot(tb, ti) / self.amplitude + rest
+
     def modes_needed(self, tol: float) -> int | None:
         """Predicted smallest mode count (>= MIN_MODES) whose error estimate is at most
         PREDICTION_SAFETY * ``tol`` (step g), or None when not converging or beyond MODE_SEARCH_LIMIT.
@@ -182,32 +204,18 @@ class TruncationEstimate:
             return None
         if self.error == 0.0:
             return MIN_MODES
-        t_b, t_i, d_b, d_i = self._parts
-        p = self.decay_rate
-        h = self.n_modes + 0.5
-        interior = math.isfinite(p)
-
-        def predicted(n: int) -> float:
-            h2 = n + 0.5
-            tb, rest = t_b * (h / h2) ** 2, d_b * (h / h2) ** 3
-            ti = 0.0
-            if interior:
-                ti = t_i * (h2 / h) ** (1.0 - p)
-                rest += d_i * (h / h2) ** (2.0 * p - 3.0)
-            return math.hypot(tb, ti) / self.amplitude + rest
-
         target = PREDICTION_SAFETY * tol
         lo = MIN_MODES
-        if predicted(lo) <= target:
+        if self._extrapolated(lo) <= target:
             return lo
         hi = lo
-        while predicted(hi) > target:
+        while self._extrapolated(hi) > target:
             lo, hi = hi, 2 * hi
             if hi > MODE_SEARCH_LIMIT:
                 return None
         while hi - lo > 1:
             mid = (lo + hi) // 2
-            if predicted(mid) <= target:
+            if self._extrapolated(mid) <= target:
                 hi = mid
             else:
                 lo = mid
@@ -500,6 +508,36 @@ def end_stress(model, y: np.ndarray, history) -> tuple[float, float]:
         e_all, _ = model.strain(f)
         s = model.material.stress(e_all, model.internal(y), history, e_all, 0.0)[[0, -1]]
     return 3.0 * float(s[0]), 3.0 * float(s[1])
+
+
+def run_with_estimates(stepper, tau_eval) -> tuple[np.ndarray, np.ndarray, list]:
+    """Advance a Stepper to each output time and estimate there (a fresh monitor, fed every output).
+
+    Parameters
+    ----------
+    stepper : Stepper
+        At its start time; advanced in place.
+    tau_eval : array_like, shape (K,)
+        Increasing output times >= the stepper's time.
+
+    Returns
+    -------
+    f, df : ndarray, shape (K, N)
+        Modal amplitudes and rates at the output times.
+    estimates : list of TruncationEstimate, length K
+    """
+    n = stepper.model.n_modes
+    tau_eval = np.asarray(tau_eval, dtype=float)
+    monitor = TruncationMonitor(n)
+    f = np.empty((tau_eval.size, n))
+    df = np.empty((tau_eval.size, n))
+    estimates = []
+    for k, t in enumerate(tau_eval):
+        stepper.advance_to(float(t))
+        f[k] = stepper.y[:n]
+        df[k] = stepper.y[n:2 * n]
+        estimates.append(monitor.observe(stepper))
+    return f, df, estimates
 
 
 #: Points per mode of the finer series on which :func:`series_difference` takes its maxima.
