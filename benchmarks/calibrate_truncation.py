@@ -8,8 +8,8 @@ estimate of :class:`viscostring.core.truncation.TruncationMonitor`, at the outpu
 estimate predicts for 1e-2, 1e-3, 1e-4 are rerun and measured, and the steepening cases are
 checked for the "not converging" flag. Prints Markdown tables (the ones in docs/truncation.md).
 
-Run:  python benchmarks/calibrate_truncation.py            (about 25 min of CPU)
-      python benchmarks/calibrate_truncation.py --quick    (N = 12, 16 only; about 4 min of CPU)
+Run:  python benchmarks/calibrate_truncation.py            (15-20 min of CPU)
+      python benchmarks/calibrate_truncation.py --quick    (N = 12, 16 only; about 4 min)
 Options: --csv PATH (the calibration table), --plot PATH (estimate and measurement in time),
 --tables calibration,varying,predictions,steepening (a subset).
 """
@@ -217,7 +217,8 @@ def plot(path, log):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    panels = [("fig4", CASES["fig4"], (0.0, 10.0)), ("fig8-k1-20-averaged", CASES["fig8-k1-20-averaged"], (0.0, 10.0)),
+    panels = [("fig4", CASES["fig4"], (0.0, 10.0)),
+              ("fig8-k1-20-averaged", CASES["fig8-k1-20-averaged"], (0.0, 10.0)),
               ("fig8-k1-20", STEEP["fig8-k1-20"], (0.0, 3.0))]
     fig, axes = plt.subplots(len(panels), 1, figsize=(8, 9), sharex=False)
     for ax, (key, case, window) in zip(axes, panels):
@@ -299,7 +300,8 @@ def main(argv=None):
         calibration_table(CASES, modes, args.csv, log,
                           "Calibration: estimate against the measured difference to 4N modes")
     if "varying" in tables:
-        calibration_table(VARYING, modes[:3], None, log, "Time-varying speed and tension (outside the calibration set)")
+        calibration_table(VARYING, modes[:3], None, log,
+                          "Time-varying speed and tension (outside the calibration set)")
     if "predictions" in tables:
         prediction_table(log)
     if "steepening" in tables:

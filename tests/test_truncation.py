@@ -137,8 +137,9 @@ def test_drift_rate_is_the_galerkin_frequency_error():
     for k, t in enumerate(tau):
         est = monitor.update(t, f[k], g[k], speed=SPEED)
     phase_error = (linear_frequencies(n, SPEED)[0] - math.pi * (1 - SPEED ** 2)) * tau_end
-    print(f"drift {est.drift:.3e} vs frequency error x tau {phase_error:.3e} (ratio {est.drift / phase_error:.2f})")
-    assert 0.7 < est.drift / phase_error < 1.5
+    ratio = est.drift / phase_error
+    print(f"drift {est.drift:.3e} vs frequency error x tau {phase_error:.3e} (ratio {ratio:.2f})")
+    assert 0.7 < ratio < 1.5
 
 
 # -- degenerate states and bad input -------------------------------------------------------------

@@ -13,8 +13,9 @@ the derivations and the calibration):
 2. the interior tail: what the retained top modes hold beyond that boundary law (nonlinear
    harmonics of the local strain, steepening, interior weak discontinuities), measured by a
    power-law fit of the residual spectrum over the upper three quarters of the modes (three
-   bands, smoothed in time) and summed beyond N. Its decay exponent decides the regime: below MIN_DECAY_RATE (a slope discontinuity,
-   the wave-steepening signature of the local-strain model) no N converges;
+   bands, smoothed in time) and summed beyond N. Its decay exponent decides the regime: below
+   MIN_DECAY_RATE (a slope discontinuity, the wave-steepening signature of the local-strain
+   model) no N converges;
 3. the drift of the retained modes. The gyroscopic coupling to the missing modes shifts the
    retained frequencies by about omega * (energy of the missing tail / energy) (the Rayleigh
    quotient of the truncated mode), so the retained coefficients drift in phase at that rate; the
@@ -62,7 +63,7 @@ d. Drift. E = sum (k_n^2 f_n^2 + g_n^2), M = sum (f_n^2 + g_n^2 / k_n^2), omega 
    D_b <- D_b + (rate_b + rate_b_prev) dt / 2 and the same for D_i (trapezoid between calls;
    D_b = D_i = 0 on the first call). Without memory D_b = D_i = 0.
 e. Estimate. error = hypot(t_b, t_i) / amp + D_b + D_i, then max(error, NOISE_FLOOR); the zero
-   state (E = 0) gives error = 0; amp = 0 with a nonzero tail gives inf.
+   state (E = 0) gives error = 0; amp = 0 gives inf with a nonzero tail or drift, else NOISE_FLOOR.
    absolute_error = max(NOISE_FLOOR amp, hypot(t_b, t_i) + (D_b + D_i) amp) (0 for the zero state).
 f. Regime (N >= MIN_MODES): "converging" unless step b or c said otherwise or
    (p < MIN_DECAY_RATE and t_i > INTERIOR_NEGLIGIBLE * t_b): "not converging".
@@ -276,7 +277,8 @@ def _interior(basis: _Basis, f, a_bnd, b_bnd, amp, t_b, memory, dt):
     powers = [float(v) for v in powers]
     floor = (NOISE_FLOOR * amp) ** 2
     if not powers[-1] > floor:
-        return math.nan, math.nan, 0.0, 0.0, powers, "converging", "boundary tail only: the interior residual is at round-off"
+        return (math.nan, math.nan, 0.0, 0.0, powers, "converging",
+                "boundary tail only: the interior residual is at round-off")
     if not min(powers) > floor:
         return math.nan, math.nan, 0.0, 0.0, powers, "not converging", "no measurable decay of the top modes"
     x = basis.band_x
