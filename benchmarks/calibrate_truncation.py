@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import io
 import math
 import sys
 import time
@@ -234,7 +235,13 @@ def plot(path, log):
         ax.set_xlabel("tau")
         ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    plt.close(fig)
+    buf.seek(0)
+    from PIL import Image                       # matplotlib's own dependency
+    with Image.open(buf) as im:                 # a 64-colour palette: a third of the RGBA size
+        im.convert("RGB").quantize(colors=64, method=Image.Quantize.FASTOCTREE).save(path)
     log(f"wrote {path}")
 
 
