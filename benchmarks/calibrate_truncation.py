@@ -86,7 +86,8 @@ STEEP = {
                      "local", 0.0, 0.05, (0.0, 3.0)),
 }
 
-# Outside the calibration set: time-varying speed and tension. At b0 = 0.2, Omega0 = 3 the
+# Outside the calibration set: time-varying speed and tension, and higher constant speeds
+# (the linear string; the local strain at c = 0.5, 0.8 is not converged). At b0 = 0.2, Omega0 = 3 the
 # speed pumps the difference resonance of every pair of neighbouring modes (spacing
 # pi (1 - c^2) = 3.02), so energy climbs the mode ladder; at b0 = 0.5 +- 0.2 the spacing sweeps
 # through Omega0 = 2.
@@ -100,6 +101,8 @@ VARYING = {
                              Harmonic(b0=0.3, nu=0.2, Omega_f=5.0), 0.01, (0.1, 8.0)),
     "speed-linear": Case("linear, c = 0.5 + 0.2 sin(2 tau)", lambda: Elastic(0.0), "averaged",
                          Harmonic(b0=0.5, b1=0.2, Omega0=2.0), 0.05, (0.1, 8.0)),
+    "linear-c0.5": Case("linear, c = 0.5", lambda: Elastic(0.0), "averaged", 0.5, 0.05, (0.1, 10.0)),
+    "linear-c0.8": Case("linear, c = 0.8", lambda: Elastic(0.0), "averaged", 0.8, 0.05, (0.1, 10.0)),
 }
 
 _RUNS: dict = {}
@@ -308,7 +311,7 @@ def main(argv=None):
                           "Calibration: estimate against the measured difference to 4N modes")
     if "varying" in tables:
         calibration_table(VARYING, modes[:3], None, log,
-                          "Time-varying speed and tension (outside the calibration set)")
+                          "Outside the calibration set: time-varying speed and tension, higher speed")
     if "predictions" in tables:
         prediction_table(log)
     if "steepening" in tables:
