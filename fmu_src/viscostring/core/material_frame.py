@@ -296,14 +296,10 @@ class FrameHistory:
     record : InflowRecord
     """
 
-    def __init__(self, n_terms: int, n_coeff: int, integral: bool):
+    def __init__(self, n_terms: int, fields=None):
         self.tau = None
         self.sigma = 0.0
-        shape = (n_terms, n_coeff)
-        self.Z = np.zeros(shape, complex) if integral else None
-        self.W = np.zeros(shape, complex) if integral else None
-        self.Z2 = np.zeros(n_terms) if integral else None
-        self.z1 = np.zeros(n_terms) if integral else None
+        self.Z, self.W, self.Z2, self.z1 = fields if fields is not None else (None,) * 4
         self.record = InflowRecord(n_terms)
         self.stages = {}
 
@@ -382,6 +378,24 @@ class TravellingMemory:
     def integral(self) -> bool:
         return self.rule != "differential"
 
+    def initial_fields(self):
+        """(Z, W, Z2, z1) at the start: the span holds material with the entering material's
+        history, relaxed at z_in (so z is continuous at the front of the entered material; with
+        the default z_in = 0 this is the spatial frame's "history starts at tau = 0")."""
+        sp = self.spectrum
+        k = np.arange(self.n_coeff)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sine = np.where(k > 0, (1.0 - sp.signs) / np.where(k > 0, sp.kpi, 1.0), 0.0)
+        cosine = (k == 0).astype(float)
+        Z = np.tile(self.z_in * (cosine + 1j * sine), (self.n_terms, 1))
+        W = np.tile(self.z_in * cosine.astype(complex), (self.n_terms, 1))
+        return Z, W, np.full(self.n_terms, self.z_in ** 2), np.full(self.n_terms, self.z_in)
+
+    def initial_block(self):
+        """The differential form's state block at the start (see ``initial_fields``)."""
+        Z, W, Z2, _ = self.initial_fields()
+        return np.concatenate([Z.real, Z.imag, W.real, W.imag, Z2[:, None]], axis=1).ravel()
+
     # -- pieces shared by both forms ----------------------------------------------------------
     def moment_source(self, ehat, c, z1):
         """lam int e (cos + i sin)(k pi x) dx - c ((-1)^k z(1) - z_in), shape (n_terms, K+1)."""
@@ -402,10 +416,10 @@ class TravellingMemory:
         return -(self._lam - 1j * c * self.spectrum.kpi) * W + self._lam * ehat
 
     def initial_record(self, history, tau, c, ehat):
-        """First inflow record at the start (z_ext = 0, its rate lam ehat)."""
+        """First inflow record at the start (z_ext = z_in)."""
         history.tau = tau
-        zero = np.zeros((self.n_terms, self.n_coeff), complex)
-        Y, dY = self.inflow_mismatch(zero.real, self.extended_rate(zero, ehat, c).real)
+        _, W, _, _ = self.initial_fields()
+        Y, dY = self.inflow_mismatch(W.real, self.extended_rate(W, ehat, c).real)
         history.record.append(tau, history.sigma, c, Y, dY)
 
     # -- integral laws: exponential recursion of the rotating moments ---------------------------
@@ -534,7 +548,7 @@ class MaterialFrameLaw(Material):
 
     def init_history(self, e0):
         mem = self._model.memory
-        return FrameHistory(mem.n_terms, mem.n_coeff, mem.integral)
+        return FrameHistory(mem.n_terms, mem.initial_fields() if mem.integral else None)
 
     def copy_history(self, history):
         return history.copy()
@@ -553,7 +567,9 @@ class MaterialFrameModel(StringModel):
     material : Prony, ThreeParameter, PronyDifferential or ThreeParameterDifferential
         A law with internal-variable form.
     inflow_strain : float
-        Strain at which the material entering at x = 0 is relaxed (default 0).
+        Strain at which the material entering at x = 0 is relaxed (default 0); the material in
+        the span at the start has the same history. With a nonzero value the c = 0 limit is the
+        spatial frame started from z = inflow_strain, not from 0.
 
     State vector: [f (N), f' (N)] for integral laws; for differential laws followed by one block
     per exponential term [Mz, Sz, A, B (K+1 each), Z2] (see ``TravellingMemory``), K = 2N for the
@@ -576,7 +592,8 @@ class MaterialFrameModel(StringModel):
         self._k1g = material.k1sq * self.memory.g
 
     def initial_state(self, f0, df0):
-        return np.concatenate([f0, df0, np.zeros(self.n_internal)])
+        block = self.memory.initial_block() if not self.memory.integral else np.zeros(0)
+        return np.concatenate([f0, df0, block])
 
     def internal(self, y):
         n2 = 2 * self.n_modes
@@ -718,11 +735,11 @@ def prescribed_strain_run(law: Material, n_modes: int, ehat, excitation: Excitat
     excitation : Excitation
         Supplies the speed c(tau) >= 0 and its derivative.
     tau_end : float
-        End time; the run starts at 0 with z = 0 on the span.
+        End time; the run starts at 0 with z = inflow_strain on the span.
     n_steps : int
         Uniform steps.
     inflow_strain : float
-        z(0, tau) of the entering material.
+        z(0, tau) of the entering material and z(x, 0) on the span.
 
     Returns
     -------
@@ -740,9 +757,9 @@ def prescribed_strain_run(law: Material, n_modes: int, ehat, excitation: Excitat
         out[:v.size] = v
         return out
 
-    history = FrameHistory(mem.n_terms, K1, mem.integral)
+    history = FrameHistory(mem.n_terms, mem.initial_fields() if mem.integral else None)
     mem.initial_record(history, 0.0, check_speed(excitation.at(0.0)[0], 0.0), coeff(0.0))
-    block = np.zeros(mem.n_terms * mem.block_size)
+    block = mem.initial_block()
     d = tau_end / n_steps
     for k in range(n_steps):
         t = k * d
