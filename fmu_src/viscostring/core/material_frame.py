@@ -20,7 +20,7 @@ exactly a trigonometric polynomial of degree K whose coefficients A_k + i B_k ro
 plus the decayed inflow mismatch z_in - z_ext(0) carried by the particle now leaving the span,
 read from a record of past inflow values (a delay line, empty when lam / c_max > AGE_CUTOFF).
 One scalar Z2 = int z^2 dx per term completes the energy. So the discretisation is exact in x;
-only time is discretised: the exponential recursion of MODEL.md section 4 on the rotating moments
+only time is discretised: the exponential recursion of the integral laws on the rotating moments
 (integral laws, both step rules, second order) or RK4 / ETDRK4 on the moments (differential laws,
 fourth order). At c = 0 the moments are those of the spatial-frame z and the force is the same to
 rounding.
@@ -60,7 +60,7 @@ _NEWTON_ITERATIONS = 4
 def phi12(x):
     """phi1(x) = (1 - e^-x)/x and phi2(x) = (x - 1 + e^-x)/x^2 for real or complex arrays ``x``.
 
-    They are the exponential-integrator weights of MODEL.md section 4: a step of length d of
+    They are the exponential-integrator weights of the integral laws' step rules: a step d of
     q' = -mu q + S(t) with S linear in t gives q(d) = e^-x q(0) + d (phi1 - phi2) S(0) + d phi2 S(d),
     x = mu d; with S held at its mean, d phi1 (S(0) + S(d)) / 2 (the Lee-Rogers rule).
     """

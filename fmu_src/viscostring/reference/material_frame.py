@@ -1,7 +1,8 @@
 """Independent finite-volume reference for the hereditary law in either frame, on a graded grid.
 
-Solves the PDE of MODEL.md section 2 with a Prony-type law s = k1^2 (e - sum_t g_t z_t), each
-internal variable obeying, in the material frame (docs/material_frame.md),
+Solves V_tt + 2 c V_xt + c' V_x + (c^2 - T^) V_xx = (s V_x)_x, V(0) = V(1) = 0, with a Prony-type
+law s = k1^2 (e - sum_t g_t z_t), each internal variable obeying, in the material frame
+(docs/material_frame.md),
 
     z_tau + c z_x = lam_t (e - z),   z(0, tau) = z_in,   z(x, 0) = z_in (0 by default),
 
