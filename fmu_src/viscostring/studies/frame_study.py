@@ -7,10 +7,11 @@ paper's law) and in the material frame (``MaterialFrameModel``), at two mode cou
 script prints:
 
 * the mean angular frequency of f1 (zero crossings) and its relative change between the frames;
-* the decay rate of the envelope, -da/dtau fitted by least squares to the peak amplitudes of f1
-  between zero crossings (the linear part is undamped and the decay algebraic, not exponential,
-  so a mean amplitude loss per unit time is the robust measure), and its relative change (nan
-  where the fit does not resolve a trend);
+* the decay rate: the mean loss per unit time of the vibration energy of the span
+  W = int [V_t^2/2 + (T^ - c^2) V_x^2/2 + Phi] dx (kinetic, tension and stored energy; the
+  gyroscopic terms do no work on it), fitted by least squares over the run and divided by W(0),
+  and its relative change. (The envelope of f1 alone is modulated by the coupled modes at c > 0,
+  and the decay is algebraic, not exponential, so an energy trend is the robust measure.)
 * the change of both between the two mode counts and the convergence indicator, so a frame
   difference is only read where it exceeds the truncation error.
 
@@ -22,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import math
 import sys
 import time
 from dataclasses import dataclass
@@ -35,7 +35,7 @@ from ..core.integrate import CONVERGENCE_THRESHOLD, simulate
 from ..core.material_frame import MaterialFrameModel
 from ..core.materials import ThreeParameterDifferential
 from ..core.model import StringModel
-from .figures import mean_frequency, zero_crossings
+from .figures import mean_frequency
 
 K1, K2 = 20.0, 0.5
 F1 = 0.01
@@ -58,52 +58,38 @@ class Run:
     f1: np.ndarray
 
 
-def envelope(tau: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(times, amplitudes) of the largest |x| between successive zero crossings."""
-    tc = zero_crossings(tau, x)
-    t_out, a_out = [], []
-    for t0, t1 in zip(tc[:-1], tc[1:]):
-        inside = (tau > t0) & (tau < t1)
-        if inside.any():
-            i = np.flatnonzero(inside)[np.argmax(np.abs(x[inside]))]
-            t_out.append(tau[i])
-            a_out.append(abs(x[i]))
-    return np.array(t_out), np.array(a_out)
-
-
-#: A fitted decay rate counts as resolved when its standard error is below this share of it (the
-#: envelope is modulated by the coupled modes; a weakly damped run has no measurable trend).
-DECAY_RESOLUTION = 0.2
-
-
-def decay_rate(tau: np.ndarray, x: np.ndarray) -> float:
-    """-da/dtau of the envelope peaks by least squares (amplitude per unit tau); nan below 4 peaks
-    or when the standard error of the slope exceeds DECAY_RESOLUTION of it."""
-    t, a = envelope(tau, x)
-    if t.size < 4:
-        return float("nan")
-    (slope, _), cov = np.polyfit(t, a, 1, cov=True)
-    if math.sqrt(cov[0, 0]) > DECAY_RESOLUTION * abs(slope):
-        return float("nan")
-    return float(-slope)
+def decay_rate(tau: np.ndarray, energy: np.ndarray) -> float:
+    """-(dW/dtau) / W(0) from a least-squares line through W(tau) (1 / unit tau)."""
+    slope, _ = np.polyfit(tau, energy, 1)
+    return float(-slope / energy[0])
 
 
 def run_case(k3: float, c: float, frame: str, strain: str, n_modes: int, tau: np.ndarray) -> Run:
     law = ThreeParameterDifferential(K1, K2, k3)
     cls = MaterialFrameModel if frame == "material" else StringModel
     res = simulate(cls(n_modes, law, strain, Constant(c)), [F1], None, tau, max_step=STEP,
-                   method="etdrk4", warn=False)
+                   method="etdrk4", energy=True, warn=False)
     f1 = res.f[:, 0]
-    return Run(mean_frequency(tau, f1), decay_rate(tau, f1),
+    return Run(mean_frequency(tau, f1), decay_rate(tau, res.energy),
                float(np.nanmax(res.top_energy_fraction)), f1)
 
 
-def measure(quick: bool = False, progress=None) -> list[dict]:
-    """Rows of the frame comparison, one per case x strain (see the module docstring)."""
+def measure(quick: bool = False, progress=None, cases=CASES, strains=STRAINS) -> list[dict]:
+    """Rows of the frame comparison, one per case x strain (see the module docstring).
+
+    Parameters
+    ----------
+    quick : bool
+        tau <= 4 and N = 8, 16 instead of tau <= 10 and N = 16, 32.
+    progress : callable, optional
+        progress(k, n) after each row.
+    cases : sequence of (label, k3, c)
+    strains : sequence of {"local", "averaged"}
+    """
     tau = np.linspace(0.0, 4.0 if quick else 10.0, 801 if quick else 2001)
     modes = (8, 16) if quick else (16, 32)
     rows = []
-    jobs = [(case, strain) for case in CASES for strain in STRAINS]
+    jobs = [(case, strain) for case in cases for strain in strains]
     for k, ((label, k3, c), strain) in enumerate(jobs):
         runs = {(frame, n): run_case(k3, c, frame, strain, n, tau)
                 for frame in ("spatial", "material") for n in modes}
