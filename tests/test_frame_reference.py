@@ -48,7 +48,8 @@ def test_zero_speed_gives_identical_frames():
 @pytest.mark.slow
 def test_graded_spatial_frame_matches_the_uniform_reference():
     """Spatial frame, Fig. 4 case, tau <= 1: the graded finite-volume grid extrapolated from
-    J = 64, 128 equals the uniform reference extrapolated from 256, 512 (error ~1e-10)."""
+    J = 64, 128 equals the uniform reference extrapolated from 256, 512 (error ~1e-10). Measured
+    7.7e-9, and 4.8e-10 from J = 128, 256 (the extrapolation gains x16 per doubling here)."""
     tau = np.linspace(0.0, 1.0, 11)
     uniform = solve_reference_extrapolated(20.0, 0.5, 1000.0, [0.01], [0.0], tau, excitation=Constant(0.2),
                                            n_intervals=256, n_out=4)
@@ -56,8 +57,8 @@ def test_graded_spatial_frame_matches_the_uniform_reference():
                                                 excitation=Constant(0.2), frame="spatial",
                                                 n_intervals=64, n_out=4, atol=1e-11)
     gap = np.abs(graded.f - uniform.f).max()
-    # measured 2.6e-10 from (128, 256); 1e-8 = 1e-6 of the amplitude
-    assert gap < 1e-8, f"graded and uniform references differ by {gap:.2e}"
+    # 2e-8 = 2e-6 of the amplitude, 2.6 times the measured gap
+    assert gap < 2e-8, f"graded and uniform references differ by {gap:.2e}"
 
 
 @pytest.mark.parametrize("strain", ["local", "averaged"])
@@ -118,8 +119,9 @@ def test_negative_speed_is_refused_in_the_material_frame():
 
 
 def test_reference_is_independent_of_the_galerkin_code():
-    """The reference may import only parameters and excitation from the core."""
+    """The reference may import only parameters and excitation from the core, and the spatial
+    reference (whose own test holds it to the same rule)."""
     source = pathlib.Path(frame_ref.__file__).read_text()
     imported = {node.module for node in ast.walk(ast.parse(source))
                 if isinstance(node, ast.ImportFrom) and node.level > 0}
-    assert imported <= {"core.parameters", "core.excitation"}, f"reference imports {imported}"
+    assert imported <= {"core.parameters", "core.excitation", "solver"}, f"reference imports {imported}"

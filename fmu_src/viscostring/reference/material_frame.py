@@ -63,6 +63,7 @@ from scipy.integrate import solve_ivp
 
 from ..core.excitation import Constant
 from ..core.parameters import check_finite, check_nonnegative, check_positive, check_range
+from .solver import richardson_combine
 
 FRAMES = ("spatial", "material")
 STRAINS = ("local", "averaged")
@@ -517,10 +518,4 @@ def solve_frame_reference_extrapolated(*args, n_intervals=DEFAULT_INTERVALS, **k
         raise ValueError(f"n_intervals must be <= {MAX_INTERVALS // 2} for extrapolation, got {J!r}")
     coarse = solve_frame_reference(*args, n_intervals=J, **kwargs)
     fine = solve_frame_reference(*args, n_intervals=2 * J, **kwargs)
-    fine.error_estimate = np.abs(fine.f - coarse.f).max(axis=0) / 3.0
-    fine.f = (4.0 * fine.f - coarse.f) / 3.0
-    fine.df = (4.0 * fine.df - coarse.df) / 3.0
-    fine.wall_time += coarse.wall_time
-    fine.nfev += coarse.nfev
-    fine.njev += coarse.njev
-    return fine
+    return richardson_combine(coarse, fine)

@@ -652,6 +652,16 @@ def solve_reference_extrapolated(*args, n_intervals=DEFAULT_INTERVALS, **kwargs)
                          f"grid is 2 * n_intervals), got {n_intervals!r}")
     coarse = solve_reference(*args, n_intervals=J, **kwargs)
     fine = solve_reference(*args, n_intervals=2 * J, **kwargs)
+    return richardson_combine(coarse, fine)
+
+
+def richardson_combine(coarse, fine):
+    """Second-order Richardson step on a result pair of grids J and 2J (in place on ``fine``).
+
+    Sets ``fine.f``, ``fine.df`` to (4 fine - coarse) / 3, ``fine.error_estimate`` to
+    max over tau of |fine.f - coarse.f| / 3 per mode (the estimated error of the fine run), and
+    adds the coarse run's ``wall_time``, ``nfev``, ``njev``; returns ``fine``.
+    """
     fine.error_estimate = np.abs(fine.f - coarse.f).max(axis=0) / 3.0
     fine.f = (4.0 * fine.f - coarse.f) / 3.0
     fine.df = (4.0 * fine.df - coarse.df) / 3.0
