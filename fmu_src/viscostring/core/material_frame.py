@@ -603,11 +603,10 @@ class MaterialFrameModel(StringModel):
         return (history, e_ref, d)
 
     # -- the step's frozen data -------------------------------------------------------------------
-    def _stage(self, history, e_ref, theta, tau):
+    def _stage(self, history, e_ref, theta):
         """Per step and offset: advected distance, speed, outflow delay term (and the frozen
         recursion of integral laws), cached in the history until the next commit."""
-        key = theta
-        st = history.stages.get(key)
+        st = history.stages.get(theta)
         if st is None:
             t0 = history.tau
             dsigma = advected_distance(self.excitation, t0, theta)
@@ -617,10 +616,10 @@ class MaterialFrameModel(StringModel):
             if self.memory.integral:
                 ehat_ref = self.spectrum.coefficients(e_ref)
                 st["frozen"] = self.memory.stage(history, ehat_ref, theta, dsigma, c, y1)
-            history.stages[key] = st
+            history.stages[theta] = st
         return st
 
-    def _start(self, history, tau, y, e_ref):
+    def _start(self, history, tau, e_ref):
         """First call of a run: the history starts at this tau (the Stepper does not pass tau0)."""
         c = check_speed(self.excitation.at(tau)[0], tau)
         self.memory.initial_record(history, tau, c, self.spectrum.coefficients(e_ref))
@@ -628,13 +627,13 @@ class MaterialFrameModel(StringModel):
     def rhs(self, tau, y, memory):
         history, e_ref, theta = memory
         if history.tau is None:
-            self._start(history, tau - theta, y, e_ref)
+            self._start(history, tau - theta, e_ref)
         n = self.n_modes
         f, g = y[:n], y[n:2 * n]
         c, dc, T = self.excitation.at(tau)
         e, vx = self.strain(f)
         ehat = self.spectrum.coefficients(e)
-        st = self._stage(history, e_ref, theta, tau)
+        st = self._stage(history, e_ref, theta)
         mem = self.memory
         if mem.integral:
             Z, _, _ = mem.at_stage(st["frozen"], ehat)

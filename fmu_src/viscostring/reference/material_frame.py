@@ -54,7 +54,6 @@ from __future__ import annotations
 
 import numbers
 import time
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
