@@ -61,6 +61,7 @@ def test_graded_spatial_frame_matches_the_uniform_reference():
     assert gap < 2e-8, f"graded and uniform references differ by {gap:.2e}"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("strain", ["local", "averaged"])
 def test_material_frame_converges_at_second_order(strain):
     """Fig. 4 material, c = 0.2, tau <= 0.5: differences on J = 32, 64, 128 shrink x4."""
@@ -80,6 +81,7 @@ def _budget_residual(strain, J):
     return b["E"][-1] - b["E"][0] - simpson(-b["dissipation"] + b["flux"], x=tau), flux
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("strain", ["local", "averaged"])
 def test_physical_energy_budget_closes_with_end_fluxes_only(strain):
     """E_p = int [(V_t + c V_x)^2/2 + T^ V_x^2/2 + Phi] dx obeys dE_p/dtau = -D - c [Phi]_0^1 +
