@@ -43,8 +43,8 @@ class BuildPlainLibrary(build_ext):
 setup(
     ext_modules=[Extension(
         KERNEL,
-        sources=[f"{KERNEL_DIR}/vs_kernel.c"],
-        depends=[f"{KERNEL_DIR}/vs_kernel.h"],
+        sources=[f"{KERNEL_DIR}/vs_kernel.c", f"{KERNEL_DIR}/vs_frame.c"],
+        depends=[f"{KERNEL_DIR}/vs_kernel.h", f"{KERNEL_DIR}/vs_frame.h"],
         define_macros=[("VS_KERNEL_SHARED", "1")],
         libraries=[] if sys.platform == "win32" else ["m"],
         optional=True,

@@ -16,8 +16,8 @@ from scipy.optimize import brentq
 
 from viscostring.core.excitation import Constant, Harmonic
 from viscostring.core.integrate import Stepper, simulate
-from viscostring.core.material_frame import (FrameHistory, InflowRecord, MaterialFrameModel,
-                                             advected_distance, phi12, prescribed_strain_run)
+from viscostring.core.material_frame import (TravellingMemory, advected_distance, phi12,
+                                             prescribed_strain_run)
 from viscostring.core.materials import (Elastic, HereditaryKernel, Prony, PronyDifferential,
                                         ThreeParameter, ThreeParameterDifferential,
                                         three_parameter_relaxation)
@@ -48,7 +48,7 @@ def test_zero_speed_reproduces_the_spatial_frame_to_rounding(name, make, strain,
     f0 = [0.01, 0.002, -0.001]
     spatial = simulate(StringModel(6, make(), strain, exc), f0, None, tau, max_step=1e-3, method=method,
                        warn=False)
-    material = simulate(MaterialFrameModel(6, make(), strain, exc), f0, None, tau, max_step=1e-3,
+    material = simulate(StringModel(6, make(), strain, exc, frame="material"), f0, None, tau, max_step=1e-3,
                         method=method, warn=False)
     gap = max(np.abs(spatial.f - material.f).max(), np.abs(spatial.df - material.df).max())
     assert gap < ROUNDING, f"{name}/{strain}/{method}: frames differ by {gap:.2e} at c = 0"
@@ -241,7 +241,7 @@ def test_outflow_trace_needs_the_inflow_record(monkeypatch):
     runs = {}
     for label in ("record", "no record"):
         if label == "no record":
-            monkeypatch.setattr(InflowRecord, "trace", lambda self, t, s, lam: np.zeros(self.n_terms))
+            monkeypatch.setattr(TravellingMemory, "trace", lambda self, mem, t, s: np.zeros(self.n_terms))
         runs[label] = prescribed_strain_run(ThreeParameterDifferential(1.0, 0.5, lam), 2,
                                             lambda u: STATIONARY, Constant(c), tau, 400,
                                             inflow_strain=Z_IN)
@@ -266,7 +266,7 @@ def test_advected_distance_is_exact_for_a_held_speed():
 
 def _budget_residual(make, strain, d, method="rk4", c=0.3, tau_end=2.0):
     """W(tau_end) - W(0) + int (dissipation + flux - volume) dtau (Simpson on the steps)."""
-    model = MaterialFrameModel(8, make(), strain, Constant(c))
+    model = StringModel(8, make(), strain, Constant(c), frame="material")
     st = Stepper(model, [0.01, 0.003], max_step=d, method=method)
     times = np.arange(int(round(tau_end / d)) + 1) * d
     rows = []

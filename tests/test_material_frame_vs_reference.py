@@ -14,7 +14,6 @@ import pytest
 
 from viscostring.core.excitation import Constant, Harmonic
 from viscostring.core.integrate import simulate
-from viscostring.core.material_frame import MaterialFrameModel
 from viscostring.core.materials import ThreeParameter, ThreeParameterDifferential
 from viscostring.core.model import StringModel
 from viscostring.reference.material_frame import solve_frame_reference_extrapolated

@@ -24,6 +24,7 @@ import numpy as np
 
 from . import kernel
 from .kernel import KernelUnavailableError
+from .material_frame import check_speed, record_reserve
 from .model import StringModel
 from .parameters import check_finite, check_positive
 
@@ -317,7 +318,7 @@ class Stepper:
         self.tau = check_finite("tau0", tau0)
         self.y = model.initial_state(f0, df0)
         self.e_ref, _ = model.strain(f0)
-        self.history = model.material.init_history(self.e_ref)
+        self.history = model.init_history(self.e_ref, self.tau)
         self.n_steps = 0
         self.n_rejected = 0
         self._etd_cache = {}
@@ -360,7 +361,7 @@ class Stepper:
         """Deep copy of the full state."""
         exc = self.model.excitation
         exc_state = tuple(exc.get_state()) if hasattr(exc, "get_state") else None
-        hist = self.model.material.copy_history(self.history)
+        hist = self.model.copy_history(self.history, compact=True)
         return StepperState(self.tau, self.y.copy(), self.e_ref.copy(), hist, exc_state,
                             self.model.signature(), self._h, self._layer)
 
@@ -371,10 +372,11 @@ class Stepper:
             raise ValueError(f"state does not belong to this model: state {state.signature}, model {sig}")
         if state.y.shape != self.y.shape:
             raise ValueError(f"state vector has shape {state.y.shape}, model needs {self.y.shape}")
+        self.model.check_history(state.history, float(state.tau))
         self.tau = float(state.tau)
         self.y = state.y.copy()
         self.e_ref = state.e_ref.copy()
-        self.history = self.model.material.copy_history(state.history)
+        self.history = self.model.copy_history(state.history)
         self._h = state.step_hint or self.max_step
         self._layer = float(state.layer_step)
         exc = self.model.excitation
@@ -397,6 +399,7 @@ class Stepper:
         if span == 0.0:
             return
         if self._kernel is not None:
+            self._reserve_record(span, 1)
             status, tau_fail = self._kernel.advance(self, tau_target)
             if status != kernel.OK:
                 self._kernel_failure(status, tau_fail)
@@ -407,11 +410,24 @@ class Stepper:
             self._advance_fixed(tau_target, span)
         self.tau = tau_target
 
+    def _reserve_record(self, span: float, n_targets: int) -> None:
+        """Material frame on the kernel: room in the inflow record for every entry a call over
+        ``span`` with ``n_targets`` target times can add (numpy grows the record itself)."""
+        frame = self.model.frame_law
+        if frame is not None:
+            extra = record_reserve(frame.memory.lam_min, self.max_step, span, n_targets)
+            self.history = frame.memory.reserve(self.history, extra)
+
     def _kernel_failure(self, status: int, tau_fail: float):
         """Raise what the numpy path raises for the kernel's status."""
         if status == kernel.NONFINITE_STATE:
             raise NonFiniteStateError(f"state became non-finite at tau={tau_fail:.6g} "
                                       f"(last finite state kept at tau={self.tau:.6g})")
+        if status == kernel.ERR_SPEED:
+            check_speed(self.model.excitation.at(tau_fail)[0], tau_fail)
+            raise ValueError(f"the material frame needs a transport speed c >= 0 (allowed range [0, 1)) "
+                             f"and a step shorter than the transit time 1 / c; the kernel stopped at "
+                             f"tau={tau_fail!r}")
         if status == kernel.ERR_ARGUMENT:
             raise ValueError(f"the compiled kernel rejected the inputs or state: {kernel.status_message(status)}")
         raise kernel.KernelError(f"the compiled kernel failed: {kernel.status_message(status)}")
@@ -433,7 +449,7 @@ class Stepper:
             if d >= span * (1.0 - _STEP_SLACK):
                 d = span
             y_new, e_new = step(self.tau, self.y, self.history, self.e_ref, d)
-            self._accept(tau_target if d == span else self.tau + d, y_new, e_new, d)
+            self._accept(self.tau, tau_target if d == span else self.tau + d, y_new, e_new, d)
             span = tau_target - self.tau
             self._layer = 0.0 if 2.0 * self._layer >= self.max_step else 2.0 * self._layer
         if span <= 0.0:
@@ -444,13 +460,14 @@ class Stepper:
         for k in range(n):
             tau = tau0 + k * d
             y_new, e_new = step(tau, self.y, self.history, self.e_ref, d)
-            self._accept(tau + d, y_new, e_new, d)
+            self._accept(tau, tau + d, y_new, e_new, d)
 
-    def _accept(self, tau_new, y_new, e_new, d):
+    def _accept(self, tau_start, tau_new, y_new, e_new, d):
+        """Take the step [tau_start, tau_start + d] that gave ``y_new``: commit the memory."""
         if not np.isfinite(y_new).all():
             raise NonFiniteStateError(f"state became non-finite at tau={tau_new:.6g} "
                                       f"(last finite state kept at tau={self.tau:.6g})")
-        self.history = self.model.material.commit(self.history, self.e_ref, e_new, d)
+        self.history = self.model.commit(self.history, tau_start, self.e_ref, e_new, y_new, d)
         self.y = y_new
         self.e_ref = e_new
         self.tau = tau_new
@@ -460,12 +477,12 @@ class Stepper:
         model = self.model
         rhs = model.rhs
         h2 = 0.5 * d
-        m0 = model.stage_memory(history, e_ref, 0.0)
-        m_half = model.stage_memory(history, e_ref, h2)
+        m0 = model.stage_memory(history, e_ref, 0.0, tau)
+        m_half = model.stage_memory(history, e_ref, h2, tau)
         k1 = rhs(tau, y, m0)
         k2 = rhs(tau + h2, y + h2 * k1, m_half)
         k3 = rhs(tau + h2, y + h2 * k2, m_half)
-        k4 = rhs(tau + d, y + d * k3, model.stage_memory(history, e_ref, d))
+        k4 = rhs(tau + d, y + d * k3, model.stage_memory(history, e_ref, d, tau))
         y_new = y + (d / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
         e_new, _ = self.model.strain(y_new[:self.model.n_modes])
         return y_new, e_new
@@ -474,10 +491,7 @@ class Stepper:
         """ETDRK4 coefficients (E, E2, Q, f1, f2, f3) for the diagonal linear part L of the state."""
         coeffs = self._etd_cache.get(d)
         if coeffs is None:
-            model = self.model
-            L = np.zeros(model.size)
-            n2 = 2 * model.n_modes
-            L[n2:n2 + model.n_internal] = -np.repeat(model.material.lam, model.n_points)
+            L = self.model.linear_rates()
             Q, f1, f2, f3 = (d * w for w in etd_weights(d * L))
             if len(self._etd_cache) > 8:
                 self._etd_cache.clear()
@@ -489,21 +503,21 @@ class Stepper:
         model = self.model
         rhs = model.rhs
         h2 = 0.5 * d
-        Nu = rhs(tau, y, model.stage_memory(history, e_ref, 0.0)) - L * y
+        Nu = rhs(tau, y, model.stage_memory(history, e_ref, 0.0, tau)) - L * y
         a = E2 * y + Q * Nu
-        m_half = model.stage_memory(history, e_ref, h2)
+        m_half = model.stage_memory(history, e_ref, h2, tau)
         Na = rhs(tau + h2, a, m_half) - L * a
         b = E2 * y + Q * Na
         Nb = rhs(tau + h2, b, m_half) - L * b
         c = E2 * a + Q * (2.0 * Nb - Nu)
-        Nc = rhs(tau + d, c, model.stage_memory(history, e_ref, d)) - L * c
+        Nc = rhs(tau + d, c, model.stage_memory(history, e_ref, d, tau)) - L * c
         y_new = E * y + f1 * Nu + 2.0 * f2 * (Na + Nb) + f3 * Nc
         e_new, _ = self.model.strain(y_new[:self.model.n_modes])
         return y_new, e_new
 
     def _advance_adaptive(self, tau_target: float) -> None:
-        mat = self.model.material
-        order = mat.order
+        model = self.model
+        order = model.material.order
         n_err = 2 * self.model.n_modes + self.model.n_internal   # dissipation tally excluded
         while self.tau < tau_target:
             remaining = tau_target - self.tau
@@ -514,12 +528,14 @@ class Stepper:
             # one full step against two half steps (the latter is kept)
             y_big, _ = self._rk4(self.tau, self.y, self.history, self.e_ref, d)
             y_half, e_half = self._rk4(self.tau, self.y, self.history, self.e_ref, 0.5 * d)
-            hist_half = mat.commit(mat.copy_history(self.history), self.e_ref, e_half, 0.5 * d)
+            hist_half = model.commit(model.copy_history(self.history), self.tau, self.e_ref, e_half, y_half,
+                                     0.5 * d)
             y_two, e_two = self._rk4(self.tau + 0.5 * d, y_half, hist_half, e_half, 0.5 * d)
             scale = self.atol + self.rtol * np.maximum(np.abs(self.y[:n_err]), np.abs(y_two[:n_err]))
             err = float(np.sqrt(np.mean(((y_two[:n_err] - y_big[:n_err]) / scale) ** 2)))
-            if isinstance(self.history, np.ndarray):
-                err = max(err, self._history_error(y_big, hist_half, e_half, e_two, d))
+            values = model.memory_values(self.history)
+            if values is not None and values.size:
+                err = max(err, self._history_error(y_big, y_two, hist_half, e_half, e_two, d))
             if not math.isfinite(err):
                 raise NonFiniteStateError(f"state became non-finite near tau={self.tau:.6g}")
             factor = _MAX_FACTOR if err == 0.0 else min(_MAX_FACTOR, max(_MIN_FACTOR, _SAFETY * err ** (-1.0 / (order + 1))))
@@ -527,7 +543,7 @@ class Stepper:
                 tau_new = tau_target if last else self.tau + d
                 self.history = hist_half
                 self.e_ref = e_half
-                self._accept(tau_new, y_two, e_two, 0.5 * d)
+                self._accept(self.tau + 0.5 * d, tau_new, y_two, e_two, 0.5 * d)
                 if not last or factor < 1.0:
                     self._h = d * factor
             else:
@@ -537,18 +553,20 @@ class Stepper:
                     raise NonFiniteStateError(f"adaptive step underflow at tau={self.tau:.6g}")
 
 
-    def _history_error(self, y_big, hist_half, e_half, e_two, d):
+    def _history_error(self, y_big, y_two, hist_half, e_half, e_two, d):
         """Scaled difference of the hereditary memory after one step and after two half steps.
 
         The memory is a state of its own: its local error enters f only one step later, so an
-        estimate from f alone misses it (measured: global error 20x the tolerance without this)."""
-        mat = self.model.material
-        e_big, _ = self.model.strain(y_big[:self.model.n_modes])
-        h_big = mat.commit(mat.copy_history(self.history), self.e_ref, e_big, d)
-        h_two = mat.commit(mat.copy_history(hist_half), e_half, e_two, 0.5 * d)
-        size = max(float(np.abs(e_two).max()), float(np.abs(h_two).max()))
+        estimate from f alone misses it (measured: global error 20x the tolerance without this).
+        In the material frame the memory is the integral law's moments (``memory_values``)."""
+        model = self.model
+        e_big, _ = model.strain(y_big[:model.n_modes])
+        h_big = model.commit(model.copy_history(self.history), self.tau, self.e_ref, e_big, y_big, d)
+        h_two = model.commit(model.copy_history(hist_half), self.tau + 0.5 * d, e_half, e_two, y_two, 0.5 * d)
+        v_big, v_two = model.memory_values(h_big), model.memory_values(h_two)
+        size = max(float(np.abs(e_two).max()), float(np.abs(v_two).max()))
         scale = self.atol + self.rtol * size
-        return float(np.sqrt(np.mean(((h_two - h_big) / scale) ** 2)))
+        return float(np.sqrt(np.mean(((v_two - v_big) / scale) ** 2)))
 
 
 @dataclass
@@ -671,6 +689,7 @@ def _run_kernel(st: Stepper, tau_eval, f, df, frac, en, dis, stress, progress) -
                kernel.DIAG_MEAN_STRESS: stress}
     for start in range(0, K, chunk):
         stop = min(K, start + chunk)
+        st._reserve_record(float(tau_eval[stop - 1]) - st.tau, stop - start)
         diag = {code: arr[start:stop] for code, arr in outputs.items() if arr is not None}
         status, done, tau_fail = st._kernel.run(st, tau_eval[start:stop], f[start:stop], df[start:stop], diag)
         if status != kernel.OK:

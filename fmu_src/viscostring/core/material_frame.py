@@ -18,32 +18,29 @@ the flux term c z_in; the only other unknown is the outflow trace z(1, tau). It 
 "extended" field z_ext (the same equation on the whole line with the strain's cosine polynomial,
 exactly a trigonometric polynomial of degree K whose coefficients A_k + i B_k rotate and relax)
 plus the decayed inflow mismatch z_in - z_ext(0) carried by the particle now leaving the span,
-read from a record of past inflow values (a delay line, empty when lam / c_max > AGE_CUTOFF).
-One scalar Z2 = int z^2 dx per term completes the energy. So the discretisation is exact in x;
-only time is discretised: the exponential recursion of the integral laws on the rotating moments
-(integral laws, both step rules, second order) or RK4 / ETDRK4 on the moments (differential laws,
-fourth order). At c = 0 the moments are those of the spatial-frame z and the force is the same to
-rounding.
+read from a record of past inflow values (a delay line). One scalar Z2 = int z^2 dx per term
+completes the energy. So the discretisation is exact in x; only time is discretised: the
+exponential recursion of the integral laws on the rotating moments (both step rules, second
+order) or RK4 / ETDRK4 on the moments (differential laws, fourth order). At c = 0 the moments are
+those of the spatial-frame z and the force is the same to rounding.
 
-The classes here plug into the unmodified ``Stepper`` and ``simulate``: ``MaterialFrameModel`` is
-a ``StringModel`` whose ``material`` is a ``MaterialFrameLaw`` adapter. Prototype limits (to be
-lifted by the wiring, see docs/material_frame.md): the history starts at the first right-hand-side
-call (tau0 is taken from it), the adaptive method does not estimate the error of the hereditary
-memory, and the state has no byte codec in ``StepperState`` yet (``FrameHistory.to_arrays``).
+``StringModel(frame="material")`` uses :class:`MaterialFrame` for all of this. The hereditary
+memory the Stepper keeps (``history``) is one float64 array, the *frame memory*, with the layout
+of :class:`MemoryLayout`; the compiled kernel (vs_frame.c) steps the very same array, so a state
+saved under one backend continues under the other.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
+from .basis import SineBasis
 from .excitation import Excitation
 from .materials import Material, Prony, PronyDifferential
-from .model import StringModel
 from .parameters import check_finite
-
-FRAMES = ("spatial", "material")
 
 #: lam * age above which exp(-lam * age) < 4.3e-18, below the rounding of any O(1) quantity: the
 #: inflow record older than that is dropped and its contribution to the outflow trace is zero.
@@ -55,6 +52,19 @@ _PHI_TERMS = 9
 #: Newton iterations inverting the cubic Hermite sigma(tau) on one record interval (quadratic
 #: convergence from the linear guess; the cubic deviates from linear by O(c' d^2)).
 _NEWTON_ITERATIONS = 4
+#: Inflow-record entries of a new frame memory (numpy grows the record on demand; the Stepper
+#: reserves room before each compiled-kernel call, see ``record_reserve``).
+INITIAL_RECORD_CAPACITY = 16
+#: Entries a record needs beyond the steps of its live window: the graded initial-layer steps
+#: (at most 64: each doubles the last, from LAYER_FIRST_STEP / lam_max to max_step), the record
+#: kept before the window, the two always kept and the new one (= VS_FRAME_RECORD_MARGIN).
+RECORD_MARGIN = 70
+#: Speed of the first record entry until the first step sets it: the stepper's initial state is
+#: built before the inputs of a co-simulation are known (= VS_FRAME_UNSET_SPEED).
+UNSET_SPEED = -1.0
+#: Relative slack between the stepper's time and the time of the newest record entry (the last
+#: step of an interval ends at t + d, the stepper lands on the target, which differ by rounding).
+_TIME_SLACK = 1e-9
 
 
 def phi12(x):
@@ -103,6 +113,11 @@ def check_speed(c: float, tau: float) -> float:
     return c
 
 
+def has_internal_variables(law: Material) -> bool:
+    """True for the laws the material frame covers: Prony-type integral and differential laws."""
+    return isinstance(law, (Prony, PronyDifferential))
+
+
 class StrainSpectrum:
     """Cosine coefficients of the Galerkin strain and the moment operators on [0, 1].
 
@@ -121,7 +136,7 @@ class StrainSpectrum:
         (-1)^k and k pi.
     """
 
-    def __init__(self, basis=None):
+    def __init__(self, basis: SineBasis | None = None):
         self.local = basis is not None
         K = 2 * basis.n_modes if self.local else 0
         self.k_max = K
@@ -136,209 +151,110 @@ class StrainSpectrum:
         if self.local:
             cos_xk = np.cos(np.outer(basis.x, self.kpi))                # (M+1, K+1)
             # trapezoid moments are exact: e cos(k pi x) has degree <= 4N < 2M
-            self._forward = (cos_xk * basis.weights[:, None]).T / self.nu[:, None]
-            self._inverse = cos_xk / self.nu[None, :]                   # moments -> L2 projection
+            self.forward = (cos_xk * basis.weights[:, None]).T / self.nu[:, None]
+            self.inverse = cos_xk / self.nu[None, :]                    # moments -> L2 projection
             self._weights = basis.weights
 
     def coefficients(self, e: np.ndarray) -> np.ndarray:
         """ehat (K+1,) from the strain at the nodes (local) or [e_bar] (averaged)."""
-        return self._forward @ e if self.local else np.asarray(e, float).reshape(1)
+        return self.forward @ e if self.local else np.asarray(e, float).reshape(1)
 
     def projection(self, moments: np.ndarray) -> np.ndarray:
         """Nodal values of the L2 projection of z on the cosines of degree <= K, shape (..., M+1),
         from its moments (..., K+1): int z phi = int zhat phi for every Galerkin integrand phi."""
-        return moments @ self._inverse.T
+        return moments @ self.inverse.T
 
     def mean_square(self, e: np.ndarray) -> float:
         """int e^2 dx (exact on the nodes: degree 4N)."""
         return float(self._weights @ (e * e)) if self.local else float(e[0] ** 2)
 
 
-class InflowRecord:
-    """Past inflow data for the outflow trace of the internal variables (a delay line).
+class MemoryLayout:
+    """Layout of the frame memory: one float64 array, the same for numpy and the compiled kernel.
 
-    At each step end it stores tau_r, the advected distance sigma_r = int_0^tau_r c, the speed c_r,
-    and per exponential term the inflow mismatch Y = z_in - z_ext(0, tau_r) and its rate dY/dtau.
-    The particle leaving the span at time tau entered at t_e with sigma(t_e) = sigma(tau) - 1 and
-    carries exp(-lam (tau - t_e)) Y(t_e); both sigma and Y are cubic Hermite interpolants in time,
-    so the trace is fourth-order accurate in the record spacing.
+    ::
+
+        [0] capacity R of the inflow record, [1] index of its oldest entry, [2] entries in use
+        integral laws: Re Z, Im Z, Re W, Im W (n_terms x (K+1) each), Z2, z1 (n_terms each)
+        the record (a ring buffer, one column per quantity): t (R), s (R), c (R),
+        Y (n_terms x R), dY (n_terms x R)
+
+    Z = Mz + i Sz are the moments of each term's field, W = A + i B the coefficients of its
+    extended field, Z2 = int z^2 dx, z1 = z(1); differential laws keep those in the state vector.
+    Record entry r: time t_r, advected distance s_r = int_0^t_r c, speed c_r, and per term the
+    inflow mismatch Y = z_in - z_ext(0) and its rate. The newest entry is the last step boundary,
+    so its s is the current advected distance sigma.
     """
 
-    def __init__(self, n_terms: int, capacity: int = 64):
-        self.n_terms = n_terms
-        self.t = np.empty(capacity)
-        self.s = np.empty(capacity)
-        self.c = np.empty(capacity)
-        self.Y = np.empty((capacity, n_terms))
-        self.dY = np.empty((capacity, n_terms))
-        self.start = 0
-        self.end = 0
+    HEADER = 3
 
-    def __len__(self) -> int:
-        return self.end - self.start
+    def __init__(self, n_terms: int, n_coeff: int, integral: bool):
+        self.n_terms, self.n_coeff, self.integral = n_terms, n_coeff, integral
+        self.fields = (4 * n_coeff + 2) * n_terms if integral else 0
+        self.entry = 3 + 2 * n_terms
+        self.ring = self.HEADER + self.fields
 
-    @property
-    def last_time(self) -> float | None:
-        return float(self.t[self.end - 1]) if self.end > self.start else None
+    def size(self, capacity: int) -> int:
+        """Length of a frame memory whose record holds ``capacity`` entries."""
+        return self.ring + capacity * self.entry
 
-    def append(self, t, s, c, Y, dY) -> None:
-        """Add the record of the step end ``t``."""
-        if self.end == self.t.size:
-            self._compact()
-        i = self.end
-        self.t[i], self.s[i], self.c[i] = t, s, c
-        self.Y[i] = Y
-        self.dY[i] = dY
-        self.end += 1
+    @staticmethod
+    def header(mem: np.ndarray) -> tuple[int, int, int]:
+        """(capacity, head, count) of the record."""
+        return int(mem[0]), int(mem[1]), int(mem[2])
 
-    def _compact(self) -> None:
-        n = len(self)
-        cap = max(64, 2 * n) if n > self.t.size // 2 else self.t.size
-        for name in ("t", "s", "c", "Y", "dY"):
-            old = getattr(self, name)
-            new = np.empty((cap,) + old.shape[1:])
-            new[:n] = old[self.start:self.end]
-            setattr(self, name, new)
-        self.start, self.end = 0, n
+    def columns(self, mem: np.ndarray):
+        """Views t, s, c (R,), Y, dY (n_terms, R) of the record columns."""
+        R, J, o = int(mem[0]), self.n_terms, self.ring
+        return (mem[o:o + R], mem[o + R:o + 2 * R], mem[o + 2 * R:o + 3 * R],
+                mem[o + 3 * R:o + (3 + J) * R].reshape(J, R),
+                mem[o + (3 + J) * R:o + (3 + 2 * J) * R].reshape(J, R))
 
-    def prune(self, tau: float, sigma: float, lam_min: float) -> None:
-        """Drop records no future trace can need: before the interval holding sigma - 1 (the
-        entry point of the particle leaving now; it only moves forward) or older than
-        AGE_CUTOFF / lam_min. Two records always stay."""
-        t, s = self.t[self.start:self.end], self.s[self.start:self.end]
-        keep_s = int(np.searchsorted(s, sigma - 1.0, side="right")) - 1
-        keep_t = int(np.searchsorted(t, tau - AGE_CUTOFF / lam_min, side="right")) - 1
-        drop = min(max(keep_s, keep_t, 0), len(self) - 2)
-        if drop > 0:
-            self.start += drop
+    def field_views(self, mem: np.ndarray):
+        """Views Re Z, Im Z, Re W, Im W (n_terms, K+1), Z2, z1 (n_terms,) of an integral law."""
+        J, K1, o = self.n_terms, self.n_coeff, self.HEADER
+        n = J * K1
+        blocks = [mem[o + i * n:o + (i + 1) * n].reshape(J, K1) for i in range(4)]
+        return (*blocks, mem[o + 4 * n:o + 4 * n + J], mem[o + 4 * n + J:o + 4 * n + 2 * J])
 
-    def trace(self, tau: float, sigma: float, lam: np.ndarray) -> np.ndarray:
-        """exp(-lam (tau - t_e)) Y(t_e) per term for the particle at x = 1 at time ``tau`` (zero
-        while it is one of the particles in the span at the start, sigma < 1, or when its age
-        exceeds AGE_CUTOFF / lam), shape (n_terms,)."""
-        out = np.zeros(self.n_terms)
-        target = sigma - 1.0
-        if target < 0.0 or len(self) < 2:
-            return out
-        s = self.s[self.start:self.end]
-        r = int(np.searchsorted(s, target, side="right")) - 1
-        if r < 0:
-            return out               # pruned: older than the age cutoff
-        if r >= len(self) - 1:
-            raise RuntimeError(f"outflow trace at tau={tau!r} needs inflow data newer than the "
-                               f"last record (tau={self.last_time!r}): transit faster than a step")
-        i = self.start + r
-        t0, t1 = self.t[i], self.t[i + 1]
-        h = t1 - t0
-        u = _hermite_root(self.s[i], self.s[i + 1], h * self.c[i], h * self.c[i + 1], target)
-        t_e = t0 + u * h
-        Y = _hermite(u, self.Y[i], self.Y[i + 1], h * self.dY[i], h * self.dY[i + 1])
-        age = lam * (tau - t_e)
-        return np.where(age < AGE_CUTOFF, np.exp(-age) * Y, 0.0)
-
-    def copy(self) -> "InflowRecord":
-        other = InflowRecord(self.n_terms, capacity=max(64, len(self) + 16))
-        n = len(self)
-        for name in ("t", "s", "c", "Y", "dY"):
-            getattr(other, name)[:n] = getattr(self, name)[self.start:self.end]
-        other.end = n
-        return other
-
-    def to_arrays(self) -> dict:
-        """The live records as arrays (for a state codec)."""
-        return {name: getattr(self, name)[self.start:self.end].copy()
-                for name in ("t", "s", "c", "Y", "dY")}
-
-    @classmethod
-    def from_arrays(cls, arrays: dict) -> "InflowRecord":
-        n, n_terms = arrays["Y"].shape
-        rec = cls(n_terms, capacity=max(64, n + 16))
-        for name in ("t", "s", "c", "Y", "dY"):
-            getattr(rec, name)[:n] = arrays[name]
-        rec.end = n
-        return rec
+    def check(self, mem, tau: float | None = None) -> None:
+        """ValueError unless ``mem`` is a frame memory of this layout (at time ``tau``)."""
+        if not (isinstance(mem, np.ndarray) and mem.dtype == np.float64 and mem.ndim == 1):
+            raise ValueError(f"the frame memory must be a 1-d float64 array, got {type(mem).__name__} "
+                             f"{getattr(mem, 'dtype', '')} {getattr(mem, 'shape', '')}")
+        if mem.size < self.ring:
+            raise ValueError(f"frame memory has {mem.size} values, this model needs at least {self.ring}")
+        R, head, n = mem[0], mem[1], mem[2]
+        for name, v, low, high in (("capacity", R, 2, None), ("head", head, 0, R - 1), ("count", n, 1, R)):
+            if not (math.isfinite(v) and v == int(v) and v >= low and (high is None or v <= high)):
+                raise ValueError(f"frame memory: record {name} {v!r} is not an integer in "
+                                 f"[{low}, {'inf' if high is None else int(high)}]")
+        if mem.size != self.size(int(R)):
+            raise ValueError(f"frame memory has {mem.size} values, its record capacity {int(R)} needs "
+                             f"{self.size(int(R))}")
+        if tau is not None:
+            t_last = self.columns(mem)[0][(int(head) + int(n) - 1) % int(R)]
+            if not abs(t_last - tau) <= _TIME_SLACK * max(1.0, abs(tau)):
+                raise ValueError(f"frame memory belongs to tau={t_last!r}, the state to tau={tau!r}")
 
 
-def _hermite(u, p0, p1, m0, m1):
-    """Cubic Hermite interpolant at u in [0, 1] (m0, m1 are the end slopes times the interval)."""
-    u2, u3 = u * u, u * u * u
-    return ((2 * u3 - 3 * u2 + 1) * p0 + (u3 - 2 * u2 + u) * m0 + (-2 * u3 + 3 * u2) * p1
-            + (u3 - u2) * m1)
+class FrameStage(NamedTuple):
+    """The frozen material-frame data of one stage offset theta into a step.
 
+    c : the speed at the stage; y1 : (n_terms,) decayed inflow mismatch of the particle leaving at
+    the stage; integral laws: Zf, Wf, w1 (n_terms, K+1) complex, with Z = Zf + w1 S(stage) and
+    W = Wf + w1 lam ehat(stage) (the recursion from the step start, its end-point weight w1)."""
 
-def _hermite_root(p0, p1, m0, m1, target):
-    """u in [0, 1] with Hermite(u) = target for a non-decreasing interpolant (Newton)."""
-    span = p1 - p0
-    if span <= 0.0:
-        return 0.0
-    u = min(1.0, max(0.0, (target - p0) / span))
-    for _ in range(_NEWTON_ITERATIONS):
-        u2 = u * u
-        slope = (6 * u2 - 6 * u) * p0 + (3 * u2 - 4 * u + 1) * m0 + (-6 * u2 + 6 * u) * p1 + (3 * u2 - 2 * u) * m1
-        if slope <= 0.0:
-            break
-        u = min(1.0, max(0.0, u - (_hermite(u, p0, p1, m0, m1) - target) / slope))
-    return u
-
-
-class FrameHistory:
-    """Memory of the material-frame law at a step boundary.
-
-    Attributes
-    ----------
-    tau, sigma : float
-        Time of the step boundary (None before the first right-hand side) and int_0^tau c.
-    Z, W : complex ndarray, shape (n_terms, K+1), or None
-        Integral laws: moments Mz + i Sz of the field and coefficients A + i B of the extended field
-        (differential laws keep them in the state vector).
-    Z2, z1 : ndarray, shape (n_terms,), or None
-        Integral laws: int z^2 dx and the outflow trace z(1, tau).
-    record : InflowRecord
-    """
-
-    def __init__(self, n_terms: int, fields=None):
-        self.tau = None
-        self.sigma = 0.0
-        self.Z, self.W, self.Z2, self.z1 = fields if fields is not None else (None,) * 4
-        self.record = InflowRecord(n_terms)
-        self.stages = {}
-
-    def copy(self) -> "FrameHistory":
-        other = FrameHistory.__new__(FrameHistory)
-        other.tau, other.sigma = self.tau, self.sigma
-        for name in ("Z", "W", "Z2", "z1"):
-            value = getattr(self, name)
-            setattr(other, name, None if value is None else value.copy())
-        other.record = self.record.copy()
-        other.stages = {}
-        return other
-
-    def to_arrays(self) -> dict:
-        """Everything needed to continue, as plain arrays (the FMU state must carry these)."""
-        out = {"tau": np.array(np.nan if self.tau is None else self.tau), "sigma": np.array(self.sigma)}
-        for name in ("Z", "W", "Z2", "z1"):
-            value = getattr(self, name)
-            if value is not None:
-                out[name] = value.copy()
-        out.update({f"record_{k}": v for k, v in self.record.to_arrays().items()})
-        return out
-
-    @classmethod
-    def from_arrays(cls, arrays: dict) -> "FrameHistory":
-        h = cls.__new__(cls)
-        tau = float(arrays["tau"])
-        h.tau = None if math.isnan(tau) else tau
-        h.sigma = float(arrays["sigma"])
-        for name in ("Z", "W", "Z2", "z1"):
-            setattr(h, name, arrays[name].copy() if name in arrays else None)
-        h.record = InflowRecord.from_arrays({k[len("record_"):]: v for k, v in arrays.items()
-                                             if k.startswith("record_")})
-        h.stages = {}
-        return h
+    c: float
+    y1: np.ndarray
+    Zf: np.ndarray | None = None
+    Wf: np.ndarray | None = None
+    w1: np.ndarray | None = None
 
 
 class TravellingMemory:
-    """The material-frame internal variables of one Prony-type law on a strain spectrum.
+    """The material-frame internal variables of one Prony-type law on a strain spectrum, and the
+    operations on its frame memory (record, recursion, rates).
 
     Parameters
     ----------
@@ -370,6 +286,8 @@ class TravellingMemory:
         self.n_terms = self.g.size
         self.n_coeff = spectrum.k_max + 1
         self.block_size = 4 * self.n_coeff + 1
+        self.layout = MemoryLayout(self.n_terms, self.n_coeff, self.integral)
+        self.lam_min = float(self.lam.min())
         self._lam = self.lam[:, None]
         self._lam2 = 2.0 * self.lam
         self._weights = {}
@@ -378,6 +296,7 @@ class TravellingMemory:
     def integral(self) -> bool:
         return self.rule != "differential"
 
+    # -- the start ------------------------------------------------------------------------------
     def initial_fields(self):
         """(Z, W, Z2, z1) at the start: the span holds material with the entering material's
         history, relaxed at z_in (so z is continuous at the front of the entered material; with
@@ -395,6 +314,126 @@ class TravellingMemory:
         """The differential form's state block at the start (see ``initial_fields``)."""
         Z, W, Z2, _ = self.initial_fields()
         return np.concatenate([Z.real, Z.imag, W.real, W.imag, Z2[:, None]], axis=1).ravel()
+
+    def new_memory(self, ehat0, tau0: float, capacity: int = INITIAL_RECORD_CAPACITY) -> np.ndarray:
+        """The frame memory at the start ``tau0`` for the strain coefficients ``ehat0``: the
+        initial fields (integral laws) and the first record entry (z_ext = z_in, the speed unset)."""
+        lay = self.layout
+        mem = np.zeros(lay.size(capacity))
+        mem[0], mem[1], mem[2] = capacity, 0, 1
+        Z, W, Z2, z1 = self.initial_fields()
+        if self.integral:
+            self._store_fields(mem, Z, W, Z2, z1)
+        t, s, c, Y, dY = lay.columns(mem)
+        t[0], s[0], c[0] = tau0, 0.0, UNSET_SPEED
+        # the extended field starts at z_in: B = 0, so the speed does not enter dY
+        Y[:, 0], dY[:, 0] = self.inflow_mismatch(W.real, self.extended_rate(W, ehat0, 0.0).real)
+        return mem
+
+    def _store_fields(self, mem, Z, W, Z2, z1) -> None:
+        rz, iz, rw, iw, z2, o1 = self.layout.field_views(mem)
+        rz[:], iz[:], rw[:], iw[:], z2[:], o1[:] = Z.real, Z.imag, W.real, W.imag, Z2, z1
+
+    def fields(self, mem):
+        """Integral laws: (Z, W) complex (n_terms, K+1), Z2, z1 (n_terms,) from the frame memory."""
+        rz, iz, rw, iw, z2, z1 = self.layout.field_views(mem)
+        return rz + 1j * iz, rw + 1j * iw, z2, z1
+
+    # -- the inflow record ----------------------------------------------------------------------
+    def newest(self, mem) -> tuple[float, float]:
+        """(t, s) of the newest record entry: the last step boundary and sigma there."""
+        R, head, n = self.layout.header(mem)
+        t, s = self.layout.columns(mem)[:2]
+        i = (head + n - 1) % R
+        return float(t[i]), float(s[i])
+
+    @staticmethod
+    def _count_up_to(col, head, n, value) -> int:
+        """Live entries (logical order from ``head``, ``n`` of them) whose ``col`` value is <= value;
+        the column is non-decreasing in that order."""
+        R = col.size
+        end = head + n
+        if end <= R:
+            return int(np.searchsorted(col[head:end], value, side="right"))
+        k = int(np.searchsorted(col[head:R], value, side="right"))
+        if k < R - head:
+            return k
+        return (R - head) + int(np.searchsorted(col[:end - R], value, side="right"))
+
+    def trace(self, mem, tau: float, sigma: float) -> np.ndarray:
+        """exp(-lam (tau - t_e)) Y(t_e) per term for the particle at x = 1 at time ``tau``, where
+        ``sigma`` is the advected distance then: zero while it is one of the particles in the span
+        at the start (sigma < 1) or when its age exceeds AGE_CUTOFF / lam, shape (n_terms,)."""
+        out = np.zeros(self.n_terms)
+        R, head, n = self.layout.header(mem)
+        target = sigma - 1.0
+        if target < 0.0 or n < 2:
+            return out
+        t, s, c, Y, dY = self.layout.columns(mem)
+        r = self._count_up_to(s, head, n, target) - 1
+        if r < 0:
+            return out               # pruned: older than the age cutoff
+        if r >= n - 1:
+            raise ValueError(f"the material frame's outflow trace at tau={tau!r} needs inflow data "
+                             f"newer than the last step: the material crosses the span within one step "
+                             f"(reduce max_step below 1 / c)")
+        i0, i1 = (head + r) % R, (head + r + 1) % R
+        h = t[i1] - t[i0]
+        u = _hermite_root(s[i0], s[i1], h * c[i0], h * c[i1], target)
+        t_e = t[i0] + u * h
+        Yu = _hermite(u, Y[:, i0], Y[:, i1], h * dY[:, i0], h * dY[:, i1])
+        age = self.lam * (tau - t_e)
+        return np.where(age < AGE_CUTOFF, np.exp(-np.minimum(age, AGE_CUTOFF)) * Yu, 0.0)
+
+    def _append(self, mem, t_new, s_new, c_new, Y, dY) -> np.ndarray:
+        """Drop the records no future trace can need, then add the entry of the step end
+        ``t_new``; returns the memory (a larger copy when the record was full)."""
+        lay = self.layout
+        R, head, n = lay.header(mem)
+        t, s = lay.columns(mem)[:2]
+        # records before the interval holding s_new - 1 (the entry point of the particle leaving
+        # now, which only moves forward) or older than the age cutoff; the newest always stays
+        keep_s = self._count_up_to(s, head, n, s_new - 1.0) - 1
+        keep_t = self._count_up_to(t, head, n, t_new - AGE_CUTOFF / self.lam_min) - 1
+        drop = min(max(keep_s, keep_t, 0), n - 1)
+        head, n = (head + drop) % R, n - drop
+        mem[1], mem[2] = head, n
+        if n == R:
+            mem = self.relayout(mem, 2 * R)
+            R, head = 2 * R, 0
+        i = (head + n) % R
+        t, s, c, Ycol, dYcol = lay.columns(mem)
+        t[i], s[i], c[i] = t_new, s_new, c_new
+        Ycol[:, i], dYcol[:, i] = Y, dY
+        mem[2] = n + 1
+        return mem
+
+    def relayout(self, mem, capacity: int) -> np.ndarray:
+        """A copy of the frame memory with a record of ``capacity`` entries (>= those in use), its
+        live entries moved to the front in order."""
+        lay = self.layout
+        R, head, n = lay.header(mem)
+        if capacity < n:
+            raise ValueError(f"record capacity {capacity} below the {n} entries in use")
+        out = np.zeros(lay.size(capacity))
+        out[:lay.ring] = mem[:lay.ring]
+        out[0], out[1] = capacity, 0
+        order = (head + np.arange(n)) % R
+        for old, new in zip(lay.columns(mem), lay.columns(out)):
+            new[..., :n] = old[..., order]
+        return out
+
+    def reserve(self, mem, extra: int) -> np.ndarray:
+        """The memory with room for ``extra`` more record entries (the same array when it has)."""
+        R, _, n = self.layout.header(mem)
+        return mem if R >= n + extra else self.relayout(mem, n + extra)
+
+    def live_records(self, mem) -> dict:
+        """The record entries in use, oldest first: {"t", "s", "c": (n,), "Y", "dY": (n_terms, n)}."""
+        R, head, n = self.layout.header(mem)
+        order = (head + np.arange(n)) % R
+        return {name: col[..., order].copy() for name, col in zip(("t", "s", "c", "Y", "dY"),
+                                                                  self.layout.columns(mem))}
 
     # -- pieces shared by both forms ----------------------------------------------------------
     def moment_source(self, ehat, c, z1):
@@ -415,12 +454,9 @@ class TravellingMemory:
         """d(A + iB)/dtau = -(lam - i c k pi)(A + iB) + lam ehat."""
         return -(self._lam - 1j * c * self.spectrum.kpi) * W + self._lam * ehat
 
-    def initial_record(self, history, tau, c, ehat):
-        """First inflow record at the start (z_ext = z_in)."""
-        history.tau = tau
-        _, W, _, _ = self.initial_fields()
-        Y, dY = self.inflow_mismatch(W.real, self.extended_rate(W, ehat, c).real)
-        history.record.append(tau, history.sigma, c, Y, dY)
+    def square_source(self, ehat, Mz, z1, c):
+        """2 lam int e z dx - c (z(1)^2 - z_in^2): the source of d(int z^2)/dtau + 2 lam int z^2."""
+        return 2.0 * self.lam * (Mz @ ehat) - c * (z1 * z1 - self.z_in ** 2)
 
     # -- integral laws: exponential recursion of the rotating moments ---------------------------
     def weights(self, theta, dsigma, rate):
@@ -445,44 +481,25 @@ class TravellingMemory:
             w0, w1 = theta * (p1 - p2), theta * p2
         return a, w0, w1
 
-    def stage(self, history, ehat_ref, theta, dsigma, c_theta, y1):
-        """Frozen parts of the recursion from the step start to offset theta."""
+    def stage(self, mem, ehat_ref, excitation: Excitation, t0: float, theta: float) -> FrameStage:
+        """The frozen data of offset ``theta`` into the step that starts at ``t0``."""
+        dsigma = advected_distance(excitation, t0, theta)
+        c = check_speed(excitation.at(t0 + theta)[0], t0 + theta)
+        y1 = self.trace(mem, t0 + theta, self.newest(mem)[1] + dsigma)
+        if not self.integral:
+            return FrameStage(c, y1)
+        c_ref = check_speed(excitation.at(t0)[0], t0)
         a, w0, w1 = self.weights(theta, dsigma, self.lam)
-        c_ref = history.record.c[history.record.end - 1]
-        S_ref = self.moment_source(ehat_ref, c_ref, history.z1)
-        return {"Z": a * history.Z + w0 * S_ref,
-                "W": a * history.W + w0 * (self._lam * ehat_ref),
-                "w1": w1, "c": c_theta, "y1": y1}
+        Z, W, _, z1 = self.fields(mem)
+        S_ref = self.moment_source(ehat_ref, c_ref, z1)
+        return FrameStage(c, y1, a * Z + w0 * S_ref, a * W + w0 * (self._lam * ehat_ref), w1)
 
-    def at_stage(self, frozen, ehat):
-        """Moments Mz (n_terms, K+1), outflow trace z1 and the full complex Z, W at the stage."""
-        w1 = frozen["w1"]
-        W = frozen["W"] + w1 * (self._lam * ehat)
-        z1 = self.outflow(W.real, frozen["y1"])
-        Z = frozen["Z"] + w1 * self.moment_source(ehat, frozen["c"], z1)
+    def at_stage(self, st: FrameStage, ehat):
+        """Integral laws: Z, W (n_terms, K+1) and the outflow trace z1 at the stage strain ``ehat``."""
+        W = st.Wf + st.w1 * (self._lam * ehat)
+        z1 = self.outflow(W.real, st.y1)
+        Z = st.Zf + st.w1 * self.moment_source(ehat, st.c, z1)
         return Z, W, z1
-
-    def commit(self, history, ehat_ref, ehat_new, d, dsigma, c_new, y1_new):
-        """Advance an integral law's history over a step of length d (in place)."""
-        c_ref = history.record.c[history.record.end - 1]
-        frozen = self.stage(history, ehat_ref, d, dsigma, c_new, y1_new)
-        Z, W, z1 = self.at_stage(frozen, ehat_new)
-        a2, v0, v1 = self.weights(d, 0.0, self._lam2)   # int z^2: real, rate 2 lam
-        R_ref = self.square_source(ehat_ref, history.Z.real, history.z1, c_ref)
-        R_new = self.square_source(ehat_new, Z.real, z1, c_new)
-        history.Z2 = (a2[:, 0] * history.Z2 + v0[:, 0] * R_ref + v1[:, 0] * R_new).real
-        history.Z, history.W, history.z1 = Z, W, z1
-        history.tau += d
-        history.sigma += dsigma
-        Y, dY = self.inflow_mismatch(W.real, self.extended_rate(W, ehat_new, c_new).real)
-        history.record.append(history.tau, history.sigma, c_new, Y, dY)
-        history.record.prune(history.tau, history.sigma, float(self.lam.min()))
-        history.stages.clear()
-        return history
-
-    def square_source(self, ehat, Mz, z1, c):
-        """2 lam int e z dx - c (z(1)^2 - z_in^2): the source of d(int z^2)/dtau + 2 lam int z^2."""
-        return 2.0 * self.lam * (Mz @ ehat) - c * (z1 * z1 - self.z_in ** 2)
 
     # -- differential laws: the moments in the state vector -------------------------------------
     def split(self, block):
@@ -503,15 +520,36 @@ class TravellingMemory:
         out = np.concatenate([dZ.real, dZ.imag, dW.real, dW.imag, dZ2[:, None]], axis=1)
         return out.ravel(), Mz
 
-    def record_block(self, history, tau, c, ehat, block):
-        """Append the inflow record of a differential law at step start ``tau`` (once)."""
-        if history.record.last_time is not None and history.record.last_time >= tau:
-            return
-        _, _, A, B, _ = self.split(block)
-        W = A + 1j * B
-        Y, dY = self.inflow_mismatch(A, self.extended_rate(W, ehat, c).real)
-        history.record.append(tau, history.sigma, c, Y, dY)
-        history.record.prune(tau, history.sigma, float(self.lam.min()))
+    # -- the step's end -------------------------------------------------------------------------
+    def commit(self, mem, ehat_ref, ehat_new, block_new, excitation: Excitation, t0: float,
+               d: float) -> np.ndarray:
+        """The frame memory after the step [t0, t0 + d] (in place, or a larger copy when the record
+        had to grow): integral laws advance their fields by the recursion; every law records the
+        inflow mismatch at the step end (differential laws from the new state block)."""
+        lay = self.layout
+        R, head, n = lay.header(mem)
+        dsigma = advected_distance(excitation, t0, d)
+        c0 = check_speed(excitation.at(t0)[0], t0)
+        c_new = check_speed(excitation.at(t0 + d)[0], t0 + d)
+        speeds = lay.columns(mem)[2]
+        last = (head + n - 1) % R
+        if speeds[last] == UNSET_SPEED:
+            speeds[last] = c0
+        s_new = self.newest(mem)[1] + dsigma
+        if self.integral:
+            Z0, _, Z2, z10 = self.fields(mem)
+            Z, W, z1 = self.at_stage(self.stage(mem, ehat_ref, excitation, t0, d), ehat_new)
+            a2, v0, v1 = self.weights(d, 0.0, self._lam2)   # int z^2: real, rate 2 lam
+            R_ref = self.square_source(ehat_ref, Z0.real, z10, c0)
+            R_new = self.square_source(ehat_new, Z.real, z1, c_new)
+            Z2 = (a2[:, 0] * Z2 + v0[:, 0] * R_ref + v1[:, 0] * R_new).real
+            self._store_fields(mem, Z, W, Z2, z1)
+            A, dA = W.real, self.extended_rate(W, ehat_new, c_new).real
+        else:
+            _, _, A, B, _ = self.split(block_new)
+            dA = self.extended_rate(A + 1j * B, ehat_new, c_new).real
+        Y, dY = self.inflow_mismatch(A, dA)
+        return self._append(mem, t0 + d, s_new, c_new, Y, dY)
 
     # -- energy ---------------------------------------------------------------------------------
     def energy_terms(self, e, ehat, Mz, Sz, Z2, z1, c):
@@ -533,38 +571,49 @@ class TravellingMemory:
         return stored, dissipation, flux, volume
 
 
-class MaterialFrameLaw(Material):
-    """Adapter the unmodified ``Stepper`` talks to: the law's name, order, rates and the history
-    of the material-frame memory (``init_history``, ``commit``, ``copy_history``)."""
-
-    def __init__(self, model: "MaterialFrameModel"):
-        law = model.law
-        super().__init__(law.k1)
-        self.name = law.name
-        self.order = law.order
-        self.n_internal = law.n_internal
-        self.lam = law.lam
-        self._model = model
-
-    def init_history(self, e0):
-        mem = self._model.memory
-        return FrameHistory(mem.n_terms, mem.initial_fields() if mem.integral else None)
-
-    def copy_history(self, history):
-        return history.copy()
-
-    def commit(self, history, e_ref, e_new, d):
-        return self._model.commit(history, e_ref, e_new, d)
+def _hermite(u, p0, p1, m0, m1):
+    """Cubic Hermite interpolant at u in [0, 1] (m0, m1 are the end slopes times the interval)."""
+    u2, u3 = u * u, u * u * u
+    return ((2 * u3 - 3 * u2 + 1) * p0 + (u3 - 2 * u2 + u) * m0 + (-2 * u3 + 3 * u2) * p1
+            + (u3 - u2) * m1)
 
 
-class MaterialFrameModel(StringModel):
-    """N-mode Galerkin model with the hereditary law in the material frame.
+def _hermite_root(p0, p1, m0, m1, target):
+    """u in [0, 1] with Hermite(u) = target for a non-decreasing interpolant (Newton)."""
+    span = p1 - p0
+    if span <= 0.0:
+        return 0.0
+    u = min(1.0, max(0.0, (target - p0) / span))
+    for _ in range(_NEWTON_ITERATIONS):
+        u2 = u * u
+        slope = (6 * u2 - 6 * u) * p0 + (3 * u2 - 4 * u + 1) * m0 + (-6 * u2 + 6 * u) * p1 + (3 * u2 - 2 * u) * m1
+        if slope <= 0.0:
+            break
+        u = min(1.0, max(0.0, u - (_hermite(u, p0, p1, m0, m1) - target) / slope))
+    return u
+
+
+def record_reserve(lam_min: float, max_step: float, span: float, n_targets: int) -> int:
+    """Record entries a run of ``n_targets`` target times over ``span`` (in tau) can add to the
+    live record: at most one per fixed step (ceil(span / max_step) + one per target + the graded
+    initial layer), and never more than the steps of the live window AGE_CUTOFF / lam_min, whose
+    fixed steps are at least max_step / 2 long (a target closer than max_step adds one short step).
+    The Stepper reserves this much before each compiled-kernel call, so the kernel never meets a
+    full record (numpy grows it on demand)."""
+    window = 2.0 * AGE_CUTOFF / lam_min
+    steps = math.ceil(min(span, window) / max_step) + 1
+    return steps + n_targets + RECORD_MARGIN
+
+
+class MaterialFrame:
+    """The material-frame law of one StringModel: the right-hand side, the stage and commit of
+    the frame memory, the state layout and the diagnostics (``StringModel(frame="material")``).
 
     Parameters
     ----------
-    n_modes, strain, excitation, quadrature_intervals
-        As for ``StringModel``.
-    material : Prony, ThreeParameter, PronyDifferential or ThreeParameterDifferential
+    model : StringModel
+        The model it serves (basis, strain, excitation, matrices).
+    law : Prony or PronyDifferential
         A law with internal-variable form.
     inflow_strain : float
         Strain at which the material entering at x = 0 is relaxed (default 0); the material in
@@ -576,144 +625,128 @@ class MaterialFrameModel(StringModel):
     local strain and 0 for the span-averaged one. The speed must stay >= 0.
     """
 
-    frame = "material"
+    def __init__(self, model, law: Material, inflow_strain: float = 0.0):
+        self.model = model
+        self.law = law
+        self.spectrum = StrainSpectrum(model.basis if model.local else None)
+        self.memory = TravellingMemory(law, self.spectrum, inflow_strain)
+        self.layout = self.memory.layout
+        self.n_points = 0 if self.memory.integral else self.memory.block_size
+        self._k1g = law.k1sq * self.memory.g
 
-    def __init__(self, n_modes: int, material: Material, strain: str = "local",
-                 excitation: Excitation | None = None, quadrature_intervals: int | None = None,
-                 inflow_strain: float = 0.0):
-        super().__init__(n_modes, material, strain, excitation, quadrature_intervals)
-        self.law = material
-        self.spectrum = StrainSpectrum(self.basis if self.local else None)
-        self.memory = TravellingMemory(material, self.spectrum, inflow_strain)
-        self.n_points = self.memory.block_size if not self.memory.integral else 0
-        self.n_internal = material.n_internal * self.n_points
-        self.size = 2 * self.n_modes + self.n_internal
-        self.material = MaterialFrameLaw(self)
-        self._k1g = material.k1sq * self.memory.g
+    # -- the Stepper's interface ----------------------------------------------------------------
+    def initial_block(self) -> np.ndarray:
+        return np.zeros(0) if self.memory.integral else self.memory.initial_block()
 
-    def initial_state(self, f0, df0):
-        block = self.memory.initial_block() if not self.memory.integral else np.zeros(0)
-        return np.concatenate([f0, df0, block])
+    def init_history(self, e0: np.ndarray, tau0: float) -> np.ndarray:
+        return self.memory.new_memory(self.spectrum.coefficients(e0), tau0)
 
-    def internal(self, y):
-        n2 = 2 * self.n_modes
-        return y[n2:n2 + self.n_internal]
+    def stage_memory(self, history, e_ref, theta: float, tau: float) -> FrameStage:
+        ehat_ref = self.spectrum.coefficients(e_ref) if self.memory.integral else None
+        return self.memory.stage(history, ehat_ref, self.model.excitation, tau, theta)
 
-    def stage_memory(self, history, e_ref, d):
-        return (history, e_ref, d)
+    def commit(self, history, tau, e_ref, e_new, y_new, d) -> np.ndarray:
+        sp = self.spectrum
+        block = None if self.memory.integral else self.model.internal(y_new).ravel()
+        ehat_ref = sp.coefficients(e_ref) if self.memory.integral else None
+        return self.memory.commit(history, ehat_ref, sp.coefficients(e_new), block,
+                                  self.model.excitation, tau, d)
 
-    # -- the step's frozen data -------------------------------------------------------------------
-    def _stage(self, history, e_ref, theta):
-        """Per step and offset: advected distance, speed, outflow delay term (and the frozen
-        recursion of integral laws), cached in the history until the next commit."""
-        st = history.stages.get(theta)
-        if st is None:
-            t0 = history.tau
-            dsigma = advected_distance(self.excitation, t0, theta)
-            c = check_speed(self.excitation.at(t0 + theta)[0], t0 + theta)
-            y1 = history.record.trace(t0 + theta, history.sigma + dsigma, self.memory.lam)
-            st = {"dsigma": dsigma, "c": c, "y1": y1}
-            if self.memory.integral:
-                ehat_ref = self.spectrum.coefficients(e_ref)
-                st["frozen"] = self.memory.stage(history, ehat_ref, theta, dsigma, c, y1)
-            history.stages[theta] = st
-        return st
+    def linear_rates(self) -> np.ndarray:
+        """Diagonal linear part for ETDRK4: -lam_i on every entry of term i's block."""
+        return -np.repeat(self.memory.lam, self.n_points)
 
-    def _start(self, history, tau, e_ref):
-        """First call of a run: the history starts at this tau (the Stepper does not pass tau0)."""
-        c = check_speed(self.excitation.at(tau)[0], tau)
-        self.memory.initial_record(history, tau, c, self.spectrum.coefficients(e_ref))
+    def memory_values(self, history) -> np.ndarray:
+        """The memory's own state for the adaptive error estimate: the integral-law fields Z, W,
+        Z2 (empty for differential laws, whose moments are in the state vector)."""
+        if not self.memory.integral:
+            return np.zeros(0)
+        lay = self.layout
+        return history[lay.HEADER:lay.ring - self.memory.n_terms]     # all fields but z1
 
-    def rhs(self, tau, y, memory):
-        history, e_ref, theta = memory
-        if history.tau is None:
-            self._start(history, tau - theta, e_ref)
-        n = self.n_modes
+    def snapshot(self, history) -> np.ndarray:
+        """A compact copy: the record holds exactly its live entries (for saved states)."""
+        _, _, n = self.layout.header(history)
+        return self.memory.relayout(history, max(n, 2))
+
+    def canonical(self, history) -> np.ndarray:
+        """The memory's values independent of the record's capacity and position: the integral
+        fields and the live record entries, oldest first (to compare two memories)."""
+        rec = self.memory.live_records(history)
+        return np.concatenate([history[self.layout.HEADER:self.layout.ring]]
+                              + [rec[k].ravel() for k in ("t", "s", "c", "Y", "dY")])
+
+    # -- right-hand side ------------------------------------------------------------------------
+    def rhs(self, tau, y, st: FrameStage) -> np.ndarray:
+        model, mem = self.model, self.memory
+        n = model.n_modes
         f, g = y[:n], y[n:2 * n]
-        c, dc, T = self.excitation.at(tau)
-        e, vx = self.strain(f)
+        c, dc, T = model.excitation.at(tau)
+        e, vx = model.strain(f)
         ehat = self.spectrum.coefficients(e)
-        st = self._stage(history, e_ref, theta)
-        mem = self.memory
         if mem.integral:
-            Z, _, _ = mem.at_stage(st["frozen"], ehat)
+            Z, _, _ = mem.at_stage(st, ehat)
             Mz, rates = Z.real, None
         else:
-            block = self.internal(y)
-            if theta == 0.0:
-                mem.record_block(history, history.tau, st["c"], ehat, block)
-            rates, Mz = mem.rates(block, ehat, st["c"], st["y1"])
+            rates, Mz = mem.rates(model.internal(y).ravel(), ehat, st.c, st.y1)
         q = self._force(f, e, vx, Mz)
-        acc = q - self._G @ (2.0 * c * g + dc * f) - ((T - c * c) * self._K) * f
+        acc = q - model._G @ (2.0 * c * g + dc * f) - ((T - c * c) * model._K) * f
         parts = [g, acc] if rates is None else [g, acc, rates]
         return np.concatenate(parts)
 
     def _force(self, f, e, vx, Mz):
-        if self.local:
+        model = self.model
+        if model.local:
             s = self.law.k1sq * e - self._k1g @ self.spectrum.projection(Mz)
-            return self._P @ (s * vx)
+            return model._P @ (s * vx)
         s_bar = self.law.k1sq * e[0] - float(self._k1g @ Mz[:, 0])
-        return -s_bar * self._K * f
+        return -s_bar * model._K * f
 
-    def commit(self, history, e_ref, e_new, d):
-        """History after a completed step of length ``d`` (in place)."""
-        t0 = history.tau
-        dsigma = advected_distance(self.excitation, t0, d)
-        c_new = check_speed(self.excitation.at(t0 + d)[0], t0 + d)
-        if self.memory.integral:
-            y1 = history.record.trace(t0 + d, history.sigma + dsigma, self.memory.lam)
-            return self.memory.commit(history, self.spectrum.coefficients(e_ref),
-                                      self.spectrum.coefficients(e_new), d, dsigma, c_new, y1)
-        history.tau = t0 + d
-        history.sigma += dsigma
-        history.stages.clear()
-        return history
-
-    # -- diagnostics ------------------------------------------------------------------------------
-    def fields(self, tau, y, history):
-        """Moments, sine moments, int z^2 and outflow trace at a step boundary."""
+    # -- diagnostics ----------------------------------------------------------------------------
+    def fields(self, y, history):
+        """Moments Mz, sine moments Sz (n_terms, K+1), int z^2 and outflow trace z(1) (n_terms,)
+        at a step boundary (the newest record entry's time and advected distance)."""
         mem = self.memory
         if mem.integral:
-            return history.Z.real, history.Z.imag, history.Z2, history.z1
-        y1 = history.record.trace(tau, history.sigma, mem.lam) if history.tau is not None else np.zeros(mem.n_terms)
-        Mz, Sz, A, _, Z2 = mem.split(self.internal(y))
+            Z, _, Z2, z1 = mem.fields(history)
+            return Z.real, Z.imag, Z2, z1
+        y1 = mem.trace(history, *mem.newest(history))
+        Mz, Sz, A, _, Z2 = mem.split(self.model.internal(y).ravel())
         return Mz, Sz, Z2, mem.outflow(A, y1)
 
     def budget(self, tau, y, history) -> dict:
         """Energy W and the rates of its budget at a step boundary: ``W``, ``dissipation``,
         ``flux`` (stored energy of the relaxing terms carried out at x = 1 minus in at x = 0) and
         ``volume`` (c int s_v e_x dx); at constant c and T, dW/dtau = -dissipation - flux + volume."""
-        n = self.n_modes
+        model = self.model
+        n = model.n_modes
         f, g = y[:n], y[n:2 * n]
-        c, _, T = self.excitation.at(tau)
-        e, _ = self.strain(f)
+        c, _, T = model.excitation.at(tau)
+        e, _ = model.strain(f)
         ehat = self.spectrum.coefficients(e)
-        Mz, Sz, Z2, z1 = self.fields(tau, y, history)
+        Mz, Sz, Z2, z1 = self.fields(y, history)
         stored, dis, flux, vol = self.memory.energy_terms(e, ehat, Mz, Sz, Z2, z1, c)
-        W = 0.25 * float(g @ g) + 0.25 * (T - c * c) * float(self._K @ (f * f)) + stored
+        W = 0.25 * float(g @ g) + 0.25 * (T - c * c) * float(model._K @ (f * f)) + stored
         return {"W": W, "dissipation": dis, "flux": flux, "volume": vol}
 
-    def energy(self, tau, y, history) -> float:
-        return self.budget(tau, y, history)["W"]
-
     def mean_stress(self, y, history) -> float:
-        f = y[:self.n_modes]
-        e, _ = self.strain(f)
-        Mz = self.fields(history.tau, y, history)[0]
-        e_mean = float(self.basis.integrate(e)) if self.local else float(e[0])
+        model = self.model
+        e, _ = model.strain(y[:model.n_modes])
+        Mz = self.fields(y, history)[0]
+        e_mean = float(model.basis.integrate(e)) if model.local else float(e[0])
         return self.law.k1sq * e_mean - float(self._k1g @ Mz[:, 0])
 
-    def signature(self) -> dict:
-        sig = super().signature()
-        sig["frame"] = self.frame
-        return sig
-
-    def linear_rates(self) -> np.ndarray:
-        """Diagonal linear part for ETDRK4 (what the wiring should take instead of repeating lam
-        over ``n_points``): -lam_i on every entry of term i's block, 0 on f and f'."""
-        L = np.zeros(self.size)
-        L[2 * self.n_modes:] = -np.repeat(self.memory.lam, self.n_points)
-        return L
+    def end_stress(self, y, history) -> tuple[float, float]:
+        """Stress at the supports: the entering material carries z_in at x = 0, the leaving one
+        the outflow trace z(1) (local strain; the span average for the averaged strain)."""
+        model = self.model
+        if not model.local:
+            s = self.mean_stress(y, history)
+            return s, s
+        e, _ = model.strain(y[:model.n_modes])
+        z1 = self.fields(y, history)[3]
+        k1sq, zin = self.law.k1sq, self.memory.z_in
+        return (k1sq * e[0] - float(self._k1g.sum()) * zin, k1sq * e[-1] - float(self._k1g @ z1))
 
 
 def prescribed_strain_run(law: Material, n_modes: int, ehat, excitation: Excitation, tau_end: float,
@@ -722,7 +755,8 @@ def prescribed_strain_run(law: Material, n_modes: int, ehat, excitation: Excitat
 
     The unit check of the discretisation (docs/material_frame.md): no string, the strain
     e(x, tau) = sum_k ehat(tau)[k] cos(k pi x) of degree <= 2 N is given, and the moments and the
-    outflow trace at tau_end come out; integral laws by their step rule, differential laws by RK4.
+    outflow trace at tau_end come out. It drives the same stage, rate and commit operations as
+    ``StringModel(frame="material")``; integral laws by their step rule, differential laws by RK4.
 
     Parameters
     ----------
@@ -745,7 +779,6 @@ def prescribed_strain_run(law: Material, n_modes: int, ehat, excitation: Excitat
     dict
         ``Mz``, ``Sz`` (n_terms, K+1), ``Z2`` and ``z1`` (n_terms,) at tau_end.
     """
-    from .basis import SineBasis
     spectrum = StrainSpectrum(SineBasis(n_modes))
     mem = TravellingMemory(law, spectrum, inflow_strain)
     K1 = mem.n_coeff
@@ -756,36 +789,25 @@ def prescribed_strain_run(law: Material, n_modes: int, ehat, excitation: Excitat
         out[:v.size] = v
         return out
 
-    history = FrameHistory(mem.n_terms, mem.initial_fields() if mem.integral else None)
-    mem.initial_record(history, 0.0, check_speed(excitation.at(0.0)[0], 0.0), coeff(0.0))
-    block = mem.initial_block()
+    memory = mem.new_memory(coeff(0.0), 0.0)
+    block = None if mem.integral else mem.initial_block()
     d = tau_end / n_steps
     for k in range(n_steps):
         t = k * d
-        if mem.integral:
-            dsig = advected_distance(excitation, t, d)
-            c_new = check_speed(excitation.at(t + d)[0], t + d)
-            y1 = history.record.trace(t + d, history.sigma + dsig, mem.lam)
-            mem.commit(history, coeff(t), coeff(t + d), d, dsig, c_new, y1)
-            continue
-        c0 = excitation.at(t)[0]
-        mem.record_block(history, t, c0, coeff(t), block)
+        if not mem.integral:
+            def rate(theta, b):
+                st = mem.stage(memory, None, excitation, t, theta)
+                return mem.rates(b, coeff(t + theta), st.c, st.y1)[0]
 
-        def rate(theta, b):
-            dsig = advected_distance(excitation, t, theta)
-            c = check_speed(excitation.at(t + theta)[0], t + theta)
-            y1 = history.record.trace(t + theta, history.sigma + dsig, mem.lam)
-            return mem.rates(b, coeff(t + theta), c, y1)[0]
-
-        k1 = rate(0.0, block)
-        k2 = rate(0.5 * d, block + 0.5 * d * k1)
-        k3 = rate(0.5 * d, block + 0.5 * d * k2)
-        k4 = rate(d, block + d * k3)
-        block = block + (d / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-        history.sigma += advected_distance(excitation, t, d)
-        history.tau = t + d
+            k1 = rate(0.0, block)
+            k2 = rate(0.5 * d, block + 0.5 * d * k1)
+            k3 = rate(0.5 * d, block + 0.5 * d * k2)
+            k4 = rate(d, block + d * k3)
+            block = block + (d / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+        memory = mem.commit(memory, coeff(t), coeff(t + d), block, excitation, t, d)
     if mem.integral:
-        return {"Mz": history.Z.real, "Sz": history.Z.imag, "Z2": history.Z2, "z1": history.z1}
+        Z, _, Z2, z1 = mem.fields(memory)
+        return {"Mz": Z.real.copy(), "Sz": Z.imag.copy(), "Z2": Z2.copy(), "z1": z1.copy()}
     Mz, Sz, A, _, Z2 = mem.split(block)
-    y1 = history.record.trace(tau_end, history.sigma, mem.lam)
+    y1 = mem.trace(memory, tau_end, mem.newest(memory)[1])
     return {"Mz": Mz.copy(), "Sz": Sz.copy(), "Z2": Z2.copy(), "z1": mem.outflow(A, y1)}

@@ -3,7 +3,7 @@
 For each case (the paper's Fig. 4 / Fig. 6 speeds c = 0.2, 0.5, 0.8 and the Fig. 7 rates
 k3 = 0.1, 1, 10 at c = 0.2; k1 = 20, k2 = 0.5, f1(0) = 0.01, tau in [0, 10]) the same Galerkin
 model (differential three-parameter law, ETDRK4) runs in the spatial frame (``StringModel``, the
-paper's law) and in the material frame (``MaterialFrameModel``), at two mode counts, and the
+paper's law) and in the material frame (``StringModel(frame="material")``), at two mode counts, and the
 script prints:
 
 * the mean angular frequency of f1 (zero crossings) and its relative change between the frames;
@@ -32,7 +32,6 @@ import numpy as np
 
 from ..core.excitation import Constant
 from ..core.integrate import CONVERGENCE_THRESHOLD, simulate
-from ..core.material_frame import MaterialFrameModel
 from ..core.materials import ThreeParameterDifferential
 from ..core.model import StringModel
 from .figures import mean_frequency
@@ -66,8 +65,7 @@ def decay_rate(tau: np.ndarray, energy: np.ndarray) -> float:
 
 def run_case(k3: float, c: float, frame: str, strain: str, n_modes: int, tau: np.ndarray) -> Run:
     law = ThreeParameterDifferential(K1, K2, k3)
-    cls = MaterialFrameModel if frame == "material" else StringModel
-    res = simulate(cls(n_modes, law, strain, Constant(c)), [F1], None, tau, max_step=STEP,
+    res = simulate(StringModel(n_modes, law, strain, Constant(c), frame=frame), [F1], None, tau, max_step=STEP,
                    method="etdrk4", energy=True, warn=False)
     f1 = res.f[:, 0]
     return Run(mean_frequency(tau, f1), decay_rate(tau, res.energy),

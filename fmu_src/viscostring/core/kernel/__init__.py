@@ -17,8 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from ..excitation import Constant, Harmonic, Held
+from ..material_frame import INITIAL_RECORD_CAPACITY
 from ..materials import Elastic, Prony, PronyDifferential, ThreeParameter, ThreeParameterDifferential
-from ..model import StringModel
+from ..model import StringModel, frame_kind
 
 #: Environment variable naming the kernel library to load instead of the one beside this module.
 LIBRARY_ENV = "VISCOSTRING_KERNEL_LIBRARY"
@@ -28,12 +29,13 @@ LIBRARY_STEM = "_vs_kernel"
 SOURCE_DIR = Path(__file__).resolve().parent
 
 # -- constants of vs_kernel.h (checked against the library: ABI version and struct sizes) ------
-ABI_VERSION = 1
+ABI_VERSION = 2
 MAX_TERMS = 64
 MAX_QUADRATURE_INTERVALS = 65536
 STATUS = {0: "VS_OK", 1: "VS_ERR_NULL", 2: "VS_ERR_SIZE", 3: "VS_ERR_ARGUMENT", 4: "VS_ERR_UNSUPPORTED",
-          5: "VS_ERR_TIME", 6: "VS_ERR_VERSION", 7: "VS_NONFINITE_STATE"}
-OK, ERR_ARGUMENT, NONFINITE_STATE = 0, 3, 7
+          5: "VS_ERR_TIME", 6: "VS_ERR_VERSION", 7: "VS_NONFINITE_STATE", 8: "VS_ERR_SPEED",
+          9: "VS_ERR_CAPACITY"}
+OK, ERR_ARGUMENT, NONFINITE_STATE, ERR_SPEED, ERR_CAPACITY = 0, 3, 7, 8, 9
 LAW_ELASTIC, LAW_PRONY_INTEGRAL, LAW_PRONY_DIFFERENTIAL = 0, 1, 2
 RULES = {"linear": 0, "lee-rogers": 1}
 STRAINS = {"local": 0, "averaged": 1}
@@ -67,7 +69,9 @@ class _Spec(ctypes.Structure):
                 ("rule", ctypes.c_int), ("method", ctypes.c_int), ("track_dissipation", ctypes.c_int),
                 ("n_terms", ctypes.c_int), ("k1", ctypes.c_double), ("g", _dp), ("lam", _dp),
                 ("max_step", ctypes.c_double), ("slope_matrix", _dp), ("projection_matrix", _dp),
-                ("weights", _dp)]
+                ("weights", _dp),
+                # material frame (vs_kernel.h: zero is the spatial frame)
+                ("frame", ctypes.c_int), ("inflow_strain", ctypes.c_double), ("record_capacity", ctypes.c_size_t)]
 
 
 class _Dims(ctypes.Structure):
@@ -129,6 +133,7 @@ def _declare(lib) -> None:
         "vs_advance": (c_int, [_dp, _dp, _dp, c_double, _dp, c_size, _dp]),
         "vs_run": (c_int, [_dp, _dp, _dp, _dp, c_size, _dp, _dp, c_size, _dp]),
         "vs_diagnose": (c_int, [_dp, _dp, _dp, c_uint, _dp, c_size, _dp]),
+        "vs_frame_record_capacity": (c_int, [_dp, c_double, c_double, _dp]),
     }
     for name, (restype, argtypes) in signatures.items():
         fn = getattr(lib, name)
@@ -189,7 +194,8 @@ def coverage_gap(model: StringModel, method: str) -> str | None:
 
     Covered: the elastic, Prony / three-parameter integral (both recursion rules) and Prony /
     three-parameter differential laws (exact types, at most MAX_TERMS terms), local and
-    span-averaged strain, Constant, Harmonic and Held excitations, methods "rk4" and "etdrk4".
+    span-averaged strain, both frames, Constant, Harmonic and Held excitations, methods "rk4" and
+    "etdrk4".
     Not covered (numpy only): HereditaryKernel and other laws, Function and other excitations,
     the adaptive method."""
     if method not in METHODS:
@@ -219,7 +225,9 @@ def model_spec(model: StringModel, method: str, max_step: float, keep: list, bas
     spec = _Spec(abi_version=ABI_VERSION, n_modes=model.n_modes,
                  quadrature_intervals=model.basis.quadrature_intervals, strain=STRAINS[model.strain_kind],
                  law=law, rule=RULES[getattr(mat, "scheme", "linear")], method=METHODS[method],
-                 track_dissipation=int(model.track_dissipation), k1=float(mat.k1), max_step=float(max_step))
+                 track_dissipation=int(model.track_dissipation), k1=float(mat.k1), max_step=float(max_step),
+                 frame=frame_kind(model.frame).code, inflow_strain=float(model.inflow_strain),
+                 record_capacity=INITIAL_RECORD_CAPACITY)
     if law != LAW_ELASTIC:
         g, lam = (np.ascontiguousarray(a, float) for a in (mat.g, mat.lam))
         keep += [g, lam]

@@ -12,6 +12,7 @@
  * change the last bits against numpy.
  */
 #include "vs_kernel.h"
+#include "vs_frame.h"
 
 #include <math.h>
 #include <stdint.h>
@@ -75,6 +76,12 @@ static void matvec_transposed(const double *AT, const double *x, size_t rows, si
     }
 }
 
+/* the same product for vs_frame.c */
+void vs_matvec_transposed(const double *AT, const double *x, size_t rows, size_t cols, double *y)
+{
+    matvec_transposed(AT, x, rows, cols, y);
+}
+
 /* ============================================================================================
  * The model: validation, memory layout, basis
  * ============================================================================================ */
@@ -84,7 +91,9 @@ struct vs_model {
     vs_allocator alloc;
     int N, M, P, J;
     int strain, law, rule, method, track;
-    size_t n_internal;         /* internal ODE variables in y (J * P for the differential law) */
+    size_t n_internal;         /* internal ODE variables in y (J * zstride for the differential law) */
+    size_t zstride;            /* internal variables per term: P, or the moment block (material frame) */
+    vs_frame frame;            /* material frame (frame.on = 0: spatial frame or no memory) */
     size_t size;               /* length of y */
     size_t history_size;       /* hereditary memory (J * P for the integral law) */
     size_t work_doubles;
@@ -96,7 +105,7 @@ struct vs_model {
     size_t off_K, off_G, off_C, off_Pm, off_w, off_g, off_lam, off_cg, off_glam, off_L;
     /* workspace layout (offsets in doubles) */
     size_t w_cache, w_slots, w_etd, w_vec, w_enew, w_vx, w_e, w_s, w_u, w_h, w_beta, w_v, w_gv,
-        w_q, w_diss;
+        w_q, w_diss, w_frame;
 };
 
 #define MARR(m, off) ((const double *)((const char *)(m) + (m)->off))
@@ -105,6 +114,41 @@ struct vs_model {
 static size_t round_up(size_t bytes) { return (bytes + 15u) / 16u * 16u; }
 
 static int spec_quadrature(const vs_model_spec *s) { return s->quadrature_intervals ? s->quadrature_intervals : 2 * s->n_modes + 1; }
+
+/* ---- material frame: the frame of a spec, the record capacity rule (vs_frame.c) ---- */
+static double spec_lam_min(const vs_model_spec *s)
+{
+    double lam_min = s->lam[0];
+    int i;
+    for (i = 1; i < s->n_terms; ++i)
+        if (s->lam[i] < lam_min) lam_min = s->lam[i];
+    return lam_min;
+}
+
+static int vs_frame_record_capacity_unchecked(const vs_model_spec *s, double c_min, double min_interval,
+                                              size_t *entries)
+{
+    if (!is_finite(c_min) || c_min < 0.0 || !is_finite(min_interval) || !(min_interval > 0.0))
+        return VS_ERR_ARGUMENT;
+    *entries = vs_frame_entries(spec_lam_min(s), c_min, min_interval, s->max_step);
+    return *entries ? VS_OK : VS_ERR_ARGUMENT;
+}
+
+/* The material frame of a (validated) spec; frame.on = 0 without a frame memory. */
+static vs_frame frame_of_spec(const vs_model_spec *s)
+{
+    vs_frame fr;
+    memset(&fr, 0, sizeof fr);
+    if (s->frame == VS_FRAME_MATERIAL && s->law != VS_LAW_ELASTIC) {
+        int local = s->strain == VS_STRAIN_LOCAL;
+        size_t capacity = s->record_capacity;
+        if (capacity == 0) vs_frame_record_capacity_unchecked(s, 0.0, s->max_step, &capacity);
+        vs_frame_setup(&fr, s->law == VS_LAW_PRONY_INTEGRAL, s->rule, local, s->n_terms,
+                       local ? 2 * s->n_modes + 1 : 1, local ? spec_quadrature(s) + 1 : 1, s->inflow_strain,
+                       spec_lam_min(s), capacity);
+    }
+    return fr;
+}
 
 static int validate_spec(const vs_model_spec *s)
 {
@@ -135,6 +179,15 @@ static int validate_spec(const vs_model_spec *s)
         if (sum_g > 1.0 + SUM_G_SLACK) return VS_ERR_ARGUMENT;
     }
     if (s->method == VS_METHOD_ETDRK4 && s->law != VS_LAW_PRONY_DIFFERENTIAL) return VS_ERR_UNSUPPORTED;
+    /* -- material frame -- */
+    if (s->frame != VS_FRAME_SPATIAL && s->frame != VS_FRAME_MATERIAL) return VS_ERR_ARGUMENT;
+    if (!is_finite(s->inflow_strain) || s->record_capacity == 1) return VS_ERR_ARGUMENT;
+    if (s->frame == VS_FRAME_MATERIAL && s->law != VS_LAW_ELASTIC) {
+        size_t entries;
+        if (s->track_dissipation) return VS_ERR_UNSUPPORTED;
+        if (s->record_capacity == 0 && vs_frame_record_capacity_unchecked(s, 0.0, s->max_step, &entries) != VS_OK)
+            return VS_ERR_ARGUMENT;
+    }
     if (s->strain == VS_STRAIN_LOCAL) {
         int given = (s->slope_matrix != NULL) + (s->projection_matrix != NULL) + (s->weights != NULL);
         if (given != 0 && given != 3) return VS_ERR_NULL;
@@ -156,7 +209,9 @@ static size_t layout(const vs_model_spec *s, struct vs_model *m)
     int P = s->strain == VS_STRAIN_LOCAL ? M + 1 : 1;
     size_t nN = (size_t)N, nP = (size_t)P, nJ = (size_t)J;
     size_t local = s->strain == VS_STRAIN_LOCAL;
-    size_t n_internal = s->law == VS_LAW_PRONY_DIFFERENTIAL ? nJ * nP : 0;
+    vs_frame fr = frame_of_spec(s);
+    size_t zstride = fr.on ? fr.block : nP, K1 = (size_t)fr.K1, frP = (size_t)fr.P;
+    size_t n_internal = s->law == VS_LAW_PRONY_DIFFERENTIAL ? nJ * zstride : 0;
     size_t size = 2 * nN + n_internal + (size_t)s->track_dissipation;
     size_t off = round_up(sizeof(struct vs_model)), w = 0;
 #define TAKE(field, count) do { if (m) m->field = off; off = round_up(off + (count) * sizeof(double)); } while (0)
@@ -171,11 +226,24 @@ static size_t layout(const vs_model_spec *s, struct vs_model *m)
     TAKE(off_glam, nJ);
     TAKE(off_L, size);
 #undef TAKE
+#define FTAKE(field, count) do { fr.field = off; off = round_up(off + (count) * sizeof(double)); } while (0)
+    if (fr.on) {                           /* the material frame's spectrum (vs_frame_build) */
+        FTAKE(off_F, K1 * frP);
+        FTAKE(off_inv, K1 * frP);
+        FTAKE(off_H, K1 * K1);
+        FTAKE(off_kpi, K1);
+        FTAKE(off_signs, K1);
+        FTAKE(off_nu, K1);
+    }
+#undef FTAKE
     if (m) {
         m->N = N; m->M = M; m->P = P; m->J = J;
         m->n_internal = n_internal;
+        m->zstride = zstride;
+        m->frame = fr;
         m->size = size;
-        m->history_size = s->law == VS_LAW_PRONY_INTEGRAL ? nJ * nP : 0;
+        m->history_size = fr.on ? vs_frame_memory_doubles(&fr, fr.capacity)
+                                : (s->law == VS_LAW_PRONY_INTEGRAL ? nJ * nP : 0);
     }
     /* workspace, in doubles */
 #define WTAKE(field, count) do { if (m) m->field = w; w += (count); } while (0)
@@ -195,6 +263,7 @@ static size_t layout(const vs_model_spec *s, struct vs_model *m)
     WTAKE(w_gv, nN);
     WTAKE(w_q, nN);
     WTAKE(w_diss, nP);
+    WTAKE(w_frame, fr.on ? vs_frame_work_doubles(&fr) : 0);
 #undef WTAKE
     if (m) m->work_doubles = w;
     return off;
@@ -275,7 +344,31 @@ static void build_model(const vs_model_spec *s, struct vs_model *m)
     for (k = 0; k < m->size; ++k) L[k] = 0.0;
     if (m->law == VS_LAW_PRONY_DIFFERENTIAL)
         for (i = 0; i < m->J; ++i)
-            for (j = 0; j < m->P; ++j) L[2 * (size_t)N + (size_t)i * (size_t)m->P + (size_t)j] = -lam[i];
+            for (k = 0; k < m->zstride; ++k) L[2 * (size_t)N + (size_t)i * m->zstride + k] = -lam[i];
+    if (m->frame.on)
+        vs_frame_build(&m->frame, m->M, MARR(m, off_w), MARR_MUT(m, frame.off_F), MARR_MUT(m, frame.off_inv),
+                       MARR_MUT(m, frame.off_H), MARR_MUT(m, frame.off_kpi), MARR_MUT(m, frame.off_signs),
+                       MARR_MUT(m, frame.off_nu));
+}
+
+/* The model data of the material frame as pointers (vs_frame.c works on them). */
+static vs_frame_view frame_view(const vs_model *m)
+{
+    vs_frame_view v;
+    v.fr = &m->frame;
+    v.F = MARR(m, frame.off_F);
+    v.inv = MARR(m, frame.off_inv);
+    v.H = MARR(m, frame.off_H);
+    v.kpi = MARR(m, frame.off_kpi);
+    v.signs = MARR(m, frame.off_signs);
+    v.nu = MARR(m, frame.off_nu);
+    v.g = MARR(m, off_g);
+    v.lam = MARR(m, off_lam);
+    v.cg = MARR(m, off_cg);
+    v.w = MARR(m, off_w);
+    v.k1sq = m->k1sq;
+    v.g_inf = m->g_inf;
+    return v;
 }
 
 static int check_model(const vs_model *m)
@@ -414,6 +507,7 @@ typedef struct {
     int affine;                /* s = alpha e + beta */
     double alpha;
     const double *beta;        /* [P] */
+    double *frame_slot;        /* material frame: the frozen stage data (vs_frame_stage) */
 } stage;
 
 typedef struct {
@@ -670,7 +764,12 @@ static void rhs(const vs_model *m, const stage *st, const double *y, double *out
         double *e = work + m->w_e, *s = work + m->w_s;
         const double *z = y + 2 * N, *q_eff = NULL;
         strain_of(m, f, e, vx);
-        law->stress(m, e, z, st, s, work + m->w_h, &q_eff);
+        if (m->frame.on) {             /* material frame: stress from the moments, their rates */
+            vs_frame_view v = frame_view(m);
+            vs_frame_stress(&v, st->frame_slot, e, z, s, out + 2 * N, work + m->w_frame);
+        } else {
+            law->stress(m, e, z, st, s, work + m->w_h, &q_eff);
+        }
         if (m->strain == VS_STRAIN_LOCAL) {
             for (p = 0; p < P; ++p) u[p] = s[p] * vx[p];
             matvec_transposed(MARR(m, off_Pm), u, (size_t)N, (size_t)P, q);
@@ -678,7 +777,7 @@ static void rhs(const vs_model *m, const stage *st, const double *y, double *out
             for (n = 0; n < N; ++n) q[n] = -s[0] * K[n] * f[n];
         }
         modal_acceleration(m, st, f, g, q, work, out + N);
-        if (m->n_internal) law->rate(m, st, e, z, out + 2 * N);
+        if (m->n_internal && !m->frame.on) law->rate(m, st, e, z, out + 2 * N);
         if (m->track) {
             double *diss = work + m->w_diss;
             law->dissipation(m, e, q_eff, diss);
@@ -690,14 +789,16 @@ static void rhs(const vs_model *m, const stage *st, const double *y, double *out
 /* ============================================================================================
  * Steppers (integrate.Stepper._rk4, _etdrk4) and the step sequence (_advance_fixed)
  * ============================================================================================ */
-/* The three stage memories of a step: offsets 0, d/2, d (model.stage_memory). */
-static void prepare_stages(const vs_model *m, const vs_state *state, const vs_inputs *in, double tau,
-                           double d, double *work, stage st[3])
+/* The three stage memories of a step: offsets 0, d/2, d (model.stage_memory). VS_OK, or the
+   material frame's VS_ERR_SPEED with the time in *tau_fail. */
+static int prepare_stages(const vs_model *m, const vs_state *state, const vs_inputs *in, double tau,
+                          double d, double *work, stage st[3], double *tau_fail)
 {
     const law_ops *law = &LAWS[m->law];
-    double times[3];
+    double times[3], thetas[3];
     int k;
     times[0] = tau; times[1] = tau + 0.5 * d; times[2] = tau + d;
+    thetas[0] = 0.0; thetas[1] = 0.5 * d; thetas[2] = d;
     for (k = 0; k < 3; ++k) {
         double *beta = work + m->w_beta + (size_t)k * (size_t)m->P;
         excitation_at(in, times[k], &st[k].c, &st[k].dc, &st[k].T);
@@ -705,9 +806,24 @@ static void prepare_stages(const vs_model *m, const vs_state *state, const vs_in
         st[k].e_ref = state->e_ref;
         if (m->J > 0) st[k].w = slot_at(m, work, k);
         else memset(&st[k].w, 0, sizeof(slot));
-        st[k].affine = !m->track && law->affine(m, state->history, state->e_ref, &st[k].w, &st[k].alpha, beta);
+        st[k].affine = !m->track && !m->frame.on
+            && law->affine(m, state->history, state->e_ref, &st[k].w, &st[k].alpha, beta);
         st[k].beta = beta;
+        st[k].frame_slot = NULL;
     }
+    if (m->frame.on) {                 /* material frame: speed, outflow data, recursion per offset */
+        vs_frame_view v = frame_view(m);
+        double *fw = work + m->w_frame, *ehat_ref = fw + 3 * vs_frame_slot_doubles(&m->frame);
+        if (m->frame.integral) vs_frame_coefficients(&v, state->e_ref, ehat_ref);
+        for (k = 0; k < 3; ++k) {
+            int status;
+            st[k].frame_slot = fw + (size_t)k * vs_frame_slot_doubles(&m->frame);
+            status = vs_frame_stage(&v, state->history, ehat_ref, tau, thetas[k], st[0].c, st[0].dc, st[k].c,
+                                    st[k].dc, st[k].frame_slot, fw, tau_fail);
+            if (status != VS_OK) return status;
+        }
+    }
+    return VS_OK;
 }
 
 static void rk4_step(const vs_model *m, const stage st[3], const double *y, double d, double *work,
@@ -731,7 +847,7 @@ static size_t etd_index(const vs_model *m, size_t i)
 {
     size_t lo = 2 * (size_t)m->N;
     if (i < lo || i >= lo + m->n_internal) return 0;
-    return 1 + (i - lo) / (size_t)m->P;
+    return 1 + (i - lo) / m->zstride;
 }
 
 static void etdrk4_step(const vs_model *m, const stage st[3], const double *y, double *work, double *y_new)
@@ -773,8 +889,10 @@ static int take_step(const vs_model *m, vs_state *state, const vs_inputs *in, do
     stage st[3];
     double *y_new = work + m->w_vec + 7 * m->size, *e_new = work + m->w_enew;
     size_t i;
+    int status;
     ensure_coefficients(m, work, d);
-    prepare_stages(m, state, in, tau, d, work, st);
+    status = prepare_stages(m, state, in, tau, d, work, st, &report->tau_fail);
+    if (status != VS_OK) return status;
     if (m->method == VS_METHOD_ETDRK4) etdrk4_step(m, st, state->y, work, y_new);
     else rk4_step(m, st, state->y, d, work, y_new);
     for (i = 0; i < m->size; ++i)
@@ -783,7 +901,15 @@ static int take_step(const vs_model *m, vs_state *state, const vs_inputs *in, do
             return VS_NONFINITE_STATE;
         }
     strain_of(m, y_new, e_new, work + m->w_vx);
-    if (m->history_size) {
+    if (m->frame.on) {                 /* material frame: moments and the inflow record */
+        vs_frame_view v = frame_view(m);
+        status = vs_frame_commit(&v, state->history, e_new, y_new + 2 * m->N, tau, d, st[0].c, st[0].dc, st[2].c,
+                                 st[2].dc, work + m->w_frame, &report->tau_fail);
+        if (status != VS_OK) {
+            if (status == VS_ERR_CAPACITY) report->tau_fail = tau_new;
+            return status;
+        }
+    } else if (m->history_size) {
         slot w = slot_at(m, work, 2);
         LAWS[m->law].commit(m, state->history, state->e_ref, e_new, &w);
     }
@@ -861,19 +987,31 @@ static double diag_energy(const vs_model *m, const vs_state *state, const vs_inp
 {
     const double *f = state->y, *g = state->y + m->N, *K = MARR(m, off_K), *q;
     double *e = work + m->w_e, *s = work + m->w_s, *stored = work + m->w_diss;
-    double c, dc, T, kff = 0.0;
+    double c, dc, T, kff = 0.0, stored_total;
     int n;
     excitation_at(in, state->tau, &c, &dc, &T);
-    q = boundary_internal(m, state, work, e, s);
-    LAWS[m->law].stored(m, e, q, stored);
+    if (m->frame.on) {
+        vs_frame_view v = frame_view(m);
+        strain_of(m, state->y, e, work + m->w_vx);
+        stored_total = vs_frame_stored_energy(&v, state->history, e, state->y + 2 * m->N, work + m->w_frame);
+    } else {
+        q = boundary_internal(m, state, work, e, s);
+        LAWS[m->law].stored(m, e, q, stored);
+        stored_total = integrate_points(m, stored);
+    }
     for (n = 0; n < m->N; ++n) kff += K[n] * (f[n] * f[n]);
-    return 0.25 * dot(g, g, m->N) + 0.25 * (T - c * c) * kff + integrate_points(m, stored);
+    return 0.25 * dot(g, g, m->N) + 0.25 * (T - c * c) * kff + stored_total;
 }
 
 static double diag_mean_stress(const vs_model *m, const vs_state *state, const vs_inputs *in, double *work)
 {
     double *e = work + m->w_e, *s = work + m->w_s;
     (void)in;
+    if (m->frame.on) {
+        vs_frame_view v = frame_view(m);
+        strain_of(m, state->y, e, work + m->w_vx);
+        return vs_frame_mean_stress(&v, state->history, e, state->y + 2 * m->N, work + m->w_frame);
+    }
     boundary_internal(m, state, work, e, s);
     return integrate_points(m, s);
 }
@@ -935,6 +1073,10 @@ const char *vs_status_message(int status)
     case VS_ERR_TIME: return "the target time lies before the current time, or output times decrease";
     case VS_ERR_VERSION: return "the caller's structures have another layout (abi_version)";
     case VS_NONFINITE_STATE: return "the state became non-finite; the last finite state is kept";
+    case VS_ERR_SPEED: return "material frame: the transport speed is negative, or a step is longer than the "
+                              "transit time 1/c; the last state is kept";
+    case VS_ERR_CAPACITY: return "material frame: the inflow record is full (give the state a larger record, "
+                                 "see vs_frame_record_capacity); the last state is kept";
     default: return "unknown status";
     }
 }
@@ -947,6 +1089,17 @@ int vs_model_size(const vs_model_spec *spec, size_t *bytes)
     if (status != VS_OK) return status;
     *bytes = layout(spec, NULL);
     return VS_OK;
+}
+
+int vs_frame_record_capacity(const vs_model_spec *spec, double c_min, double min_interval, size_t *entries)
+{
+    int status;
+    if (entries == NULL) return VS_ERR_NULL;
+    status = validate_spec(spec);
+    if (status != VS_OK) return status;
+    *entries = 0;
+    if (spec->frame != VS_FRAME_MATERIAL || spec->law == VS_LAW_ELASTIC) return VS_OK;
+    return vs_frame_record_capacity_unchecked(spec, c_min, min_interval, entries);
 }
 
 int vs_model_init(const vs_model_spec *spec, void *memory, size_t bytes, vs_model **model)
@@ -1022,8 +1175,13 @@ static int check_state(const vs_model *m, const vs_state *state)
 {
     if (state == NULL || state->y == NULL || state->e_ref == NULL) return VS_ERR_NULL;
     if (m->history_size && state->history == NULL) return VS_ERR_NULL;
-    if (state->y_size < m->size || state->e_ref_size < (size_t)m->P || state->history_size < m->history_size)
+    if (state->y_size < m->size || state->e_ref_size < (size_t)m->P
+        || (!m->frame.on && state->history_size < m->history_size))
         return VS_ERR_SIZE;
+    if (m->frame.on) {                 /* the frame memory's record: its own capacity */
+        int status = vs_frame_check_memory(&m->frame, state->history, state->history_size);
+        if (status != VS_OK) return status;
+    }
     if (!is_finite(state->tau) || !is_finite(state->layer_step) || state->layer_step < 0.0
         || !is_finite(state->step_hint))
         return VS_ERR_ARGUMENT;
@@ -1104,6 +1262,10 @@ int vs_state_init(const vs_model *model, const double *f0, const double *df0, do
         }
     } else {
         strain_of(model, state->y, state->e_ref, NULL);
+    }
+    if (model->frame.on) {
+        vs_frame_view v = frame_view(model);
+        vs_frame_init(&v, state->e_ref, tau0, state->history, state->y + 2 * model->N);
     }
     state->tau = tau0;
     state->step_hint = model->max_step;

@@ -12,6 +12,21 @@
  * with P = M + 1 quadrature nodes (local strain; M = 2N + 1 intervals by default) or P = 1
  * (span-averaged strain).
  *
+ * Material frame (spec.frame = VS_FRAME_MATERIAL; docs/material_frame.md): the internal variables
+ * travel with the material, which enters at x = 0 relaxed at spec.inflow_strain. With K1 = 2N + 1
+ * cosine coefficients (local strain) or K1 = 1 (averaged), z in y is per term the moment block
+ * [Mz (K1), Sz (K1), A (K1), B (K1), Z2] (differential law; none for the integral law), and the
+ * hereditary memory is the frame memory (history_size = 3 + fields + R (3 + 2 J) doubles):
+ *   [0] record capacity R, [1] index of the oldest record entry, [2] entries in use (1..R)
+ *   integral law only: Re Z, Im Z, Re W, Im W (J x K1 each), Z2 (J), z1 (J)
+ *   the inflow record, a ring buffer by columns: t (R), s (R), c (R), Y (J x R), dY (J x R)
+ * Each step appends one record entry; entries no future step can read are dropped. R is
+ * spec.record_capacity in the memory vs_state_init lays out (a caller may pass a larger ring:
+ * the kernel reads R from the header and checks the array holds it). A step that would need more
+ * entries than R is not taken (VS_ERR_CAPACITY); vs_frame_record_capacity gives an R that never
+ * runs out. The speed must stay >= 0 (VS_ERR_SPEED otherwise). The elastic law has no memory and
+ * is the same in both frames.
+ *
  * Extension points: a constitutive law is one block of functions behind the law table in
  * vs_kernel.c (stage stress, affine form, internal-variable rate, commit of the memory, energy
  * densities) plus a VS_LAW_* code; a diagnostic is one function plus a VS_DIAG_* index.
@@ -51,9 +66,9 @@ extern "C" {
 
 /* -- versions and limits --------------------------------------------------------------------- */
 #define VS_KERNEL_VERSION_MAJOR 1
-#define VS_KERNEL_VERSION_MINOR 0
+#define VS_KERNEL_VERSION_MINOR 1
 /* Layout version of the public structs below; bumped whenever one of them changes. */
-#define VS_KERNEL_ABI_VERSION 1
+#define VS_KERNEL_ABI_VERSION 2
 
 #define VS_MAX_MODES 256              /* = viscostring.core.parameters.MAX_MODES */
 #define VS_MAX_TERMS 64               /* Prony terms of one law */
@@ -68,7 +83,10 @@ typedef enum vs_status {
     VS_ERR_UNSUPPORTED = 4,    /* a valid combination the kernel does not cover */
     VS_ERR_TIME = 5,           /* a target time before the current time, or decreasing outputs */
     VS_ERR_VERSION = 6,        /* the caller's structs have another layout (abi_version) */
-    VS_NONFINITE_STATE = 7     /* a step gave NaN/inf: stopped, last finite state kept */
+    VS_NONFINITE_STATE = 7,    /* a step gave NaN/inf: stopped, last finite state kept */
+    VS_ERR_SPEED = 8,          /* material frame: a speed c < 0, or a step longer than the transit
+                                  time 1 / c: stopped, last state kept, the time in tau_fail */
+    VS_ERR_CAPACITY = 9        /* material frame: the inflow record is full: stopped, last state kept */
 } vs_status;
 
 /* Constitutive laws (codes = the FMU's material codes for the registered laws). */
@@ -77,6 +95,8 @@ enum { VS_LAW_ELASTIC = 0, VS_LAW_PRONY_INTEGRAL = 1, VS_LAW_PRONY_DIFFERENTIAL 
 enum { VS_RULE_LINEAR = 0, VS_RULE_LEE_ROGERS = 1 };
 /* Strain measure (codes = the FMU's strain codes). */
 enum { VS_STRAIN_LOCAL = 0, VS_STRAIN_AVERAGED = 1 };
+/* Frame of the hereditary law (codes = the FMU's frame codes). */
+enum { VS_FRAME_SPATIAL = 0, VS_FRAME_MATERIAL = 1 };
 /* Fixed-step time integration method. */
 enum { VS_METHOD_RK4 = 0, VS_METHOD_ETDRK4 = 1 };
 /* Excitation over the advanced interval. */
@@ -114,6 +134,11 @@ typedef struct vs_model_spec {
     const double *slope_matrix;       /* [P * N] row-major: n pi cos(n pi x_j) */
     const double *projection_matrix;  /* [N * P] row-major: -2 w_j n pi cos(n pi x_j) */
     const double *weights;            /* [P] trapezoidal weights */
+    /* Material frame (zero: the spatial frame). */
+    int frame;                        /* VS_FRAME_*; MATERIAL needs track_dissipation = 0 */
+    double inflow_strain;             /* strain of the entering material, finite */
+    size_t record_capacity;           /* inflow-record entries R of vs_state_init's memory, >= 2;
+                                         0: vs_frame_record_capacity(spec, 0, max_step) */
 } vs_model_spec;
 
 typedef struct vs_model vs_model;    /* opaque */
@@ -201,6 +226,13 @@ VS_API int vs_advance(const vs_model *model, vs_state *state, const vs_inputs *i
 VS_API int vs_run(const vs_model *model, vs_state *state, const vs_inputs *inputs,
                   const double *tau_out, size_t n_out, const vs_record *record,
                   void *work, size_t work_bytes, vs_report *report);
+
+/* Material frame: inflow-record entries that never run out for a run whose speed stays >= c_min
+   (0: any speed >= 0) and whose every vs_advance call (every vs_run output interval that advances)
+   spans at least min_interval: ceil(min(40 / lam_min, 1 / c_min) / min(min_interval, max_step / 2))
+   + 70 (the steps of the record's live window, the graded initial layer and the kept entries). */
+VS_API int vs_frame_record_capacity(const vs_model_spec *spec, double c_min, double min_interval,
+                                    size_t *entries);
 
 /* Diagnostics at the state's time: out[VS_DIAG_*] for every bit (1u << VS_DIAG_*) in which. */
 VS_API int vs_diagnose(const vs_model *model, const vs_state *state, const vs_inputs *inputs,
