@@ -1,6 +1,8 @@
 """The compiled kernel against the numpy Stepper: the same step sequence, the same state arrays,
-the same numbers to 1e-13; cross-backend state restore; non-finite states; the backend switch."""
+the same numbers to 1e-13, in both frames of the hereditary law; cross-backend state restore;
+non-finite states; the backend switch."""
 
+import ctypes
 import math
 import os
 import subprocess
@@ -67,7 +69,10 @@ def _held_inputs(k, tau):
 
 
 class Trajectory:
-    """Everything a stepper holds and reports, stacked over the outputs of a run."""
+    """Everything a stepper holds and reports, stacked over the outputs of a run. In the material
+    frame the memory is recorded by its parts (the integral-law fields and each column of the
+    live inflow record, oldest entry first): the record's length varies, so those rows are joined
+    and their lengths kept, which must agree between the backends."""
 
     def __init__(self):
         self.rows = {}
@@ -76,14 +81,27 @@ class Trajectory:
         n = st.model.n_modes
         parts = {"tau": [st.tau], "n_steps": [st.n_steps], "layer": [st._layer], "f": st.y[:n],
                  "df": st.y[n:2 * n], "z": st.y[2 * n:2 * n + st.model.n_internal], "D": st.y[2 * n + st.model.n_internal:],
-                 "e_ref": st.e_ref, "history": np.zeros(0) if st.history is None else st.history.ravel(),
-                 "energy": [st.energy()], "mean_stress": [st.mean_stress()],
+                 "e_ref": st.e_ref, "energy": [st.energy()], "mean_stress": [st.mean_stress()],
                  "top_energy_fraction": [st.top_energy_fraction()]}
+        frame = st.model.frame_law
+        if frame is None:
+            parts["history"] = np.zeros(0) if st.history is None else st.history.ravel()
+        else:
+            lay = frame.layout
+            parts["memory_fields"] = st.history[lay.HEADER:lay.ring]
+            parts.update({f"record_{k}": v.ravel() for k, v in frame.memory.live_records(st.history).items()})
         for key, value in parts.items():
             self.rows.setdefault(key, []).append(np.array(value, float))
 
     def arrays(self):
-        return {key: np.array(value) for key, value in self.rows.items()}
+        out = {}
+        for key, value in self.rows.items():
+            if key.startswith("record_"):
+                out[key] = np.concatenate(value)
+                out[key + "_length"] = np.array([v.size for v in value])
+            else:
+                out[key] = np.array(value)
+        return out
 
 
 def relative_gap(a, b):
@@ -101,9 +119,10 @@ def relative_gap(a, b):
 
 def compare(runs, label):
     c, ref = runs["c"].arrays(), runs["numpy"].arrays()
-    for key in ("tau", "n_steps", "layer"):            # the step sequence itself: identical
+    exact = ("tau", "n_steps", "layer") + tuple(k for k in ref if k.endswith("_length"))
+    for key in exact:            # the step sequence and the record's length: identical
         assert np.array_equal(c[key], ref[key]), f"{label}: {key} differs: {c[key].ravel()[:5]} vs {ref[key].ravel()[:5]}"
-    gaps = {key: relative_gap(c[key], ref[key]) for key in c if key not in ("tau", "n_steps", "layer")}
+    gaps = {key: relative_gap(c[key], ref[key]) for key in c if key not in exact}
     worst = max(gaps, key=gaps.get)
     assert gaps[worst] <= BACKEND_TOL, f"{label}: {worst} differs by {gaps[worst]:.2e} relative ({gaps})"
     return gaps
@@ -203,6 +222,173 @@ def test_kernel_initial_state_equals_numpy(law, method, strain, n):
     assert (history is None) == (st.history is None)
     if history is not None:
         assert np.array_equal(history, st.history.ravel())
+
+
+# -- the material frame ------------------------------------------------------------------------------
+#: The registry's laws with a memory at k3 = 1 (and the two-term Prony laws with a rate 2 term):
+#: their relaxation is slow enough that the outflow trace reads the inflow record.
+FRAME_ND = NondimensionalParameters(k1=20.0, k2=0.5, k3=1.0)
+#: Speed ~0.7, 150 outputs of 3 steps of 4e-3 (tau <= 1.8): the first material leaves the span at
+#: tau ~ 1.4, so the last ~25 % of the 450 steps read the record, and prune it.
+FRAME_STEP, FRAME_OUTPUTS, FRAME_SUBSTEPS = 4e-3, 150, 3
+FRAME_SPEED = 0.7
+#: A fifth of F0, DF0: at c = 0.7 the local-strain wave steepens from F0 within these runs (top-mode
+#: fraction 0.1-0.2), and the steepening amplifies round-off to 1e-13 by tau = 1.8 in either
+#: backend; at this amplitude the runs stay resolved (measured gaps <= 9e-15).
+F0_FRAME, DF0_FRAME = [0.002, 0.0006], [0.0, 0.004]
+
+
+def _frame_laws():
+    laws = {}
+    for entry in REGISTRY:
+        for scheme in ("linear", "lee-rogers"):
+            mat = entry.build(FRAME_ND, scheme)
+            if mat.name == "elastic" or (scheme == "lee-rogers" and not isinstance(mat, Prony)):
+                continue
+            key = f"{entry.name}/{scheme}" if isinstance(mat, Prony) else entry.name
+            laws[key] = (lambda e=entry, s=scheme: e.build(FRAME_ND, s))
+    # rates 2 and 200: 2 lam d = 1.6 at FRAME_STEP keeps RK4 stable on int z^2 (see
+    # integrate._check_frame_rk4_step)
+    laws["prony/linear"] = lambda: Prony(20.0, [0.3, 0.2], [2.0, 200.0])
+    laws["prony-differential"] = lambda: PronyDifferential(20.0, [0.3, 0.2], [2.0, 200.0])
+    return laws
+
+
+FRAME_LAWS = _frame_laws()
+FRAME_LAW_METHODS = [(law, None) for law in FRAME_LAWS] + [
+    (law, "rk4") for law, make in FRAME_LAWS.items() if default_method(StringModel(1, make())) == "etdrk4"]
+#: N = 2, 16 and 64 run in the slow lane (the fast lane keeps N = 1 and 4).
+FRAME_MODES = (1, pytest.param(2, marks=pytest.mark.slow), 4, pytest.param(16, marks=pytest.mark.slow),
+               pytest.param(64, marks=pytest.mark.slow))
+
+
+def _frame_excitation(kind):
+    return {"constant": lambda: Constant(FRAME_SPEED, tension=1.1),
+            "harmonic": lambda: Harmonic(b0=FRAME_SPEED, b1=0.1, Omega0=5.0, nu=0.1, Omega_f=7.0),
+            "held": Held}[kind]()
+
+
+def _frame_held_inputs(k, tau):
+    return (FRAME_SPEED + 0.05 * math.sin(0.7 * k), 0.3 * math.cos(1.3 * k), 1.0 + 0.1 * math.sin(0.4 * k), tau)
+
+
+def frame_stepper(law, method, strain, n, excitation, backend, inflow_strain=0.0):
+    model = StringModel(n, FRAME_LAWS[law](), strain=strain, excitation=_frame_excitation(excitation),
+                        frame="material", inflow_strain=inflow_strain)
+    return Stepper(model, F0_FRAME[:n], DF0_FRAME[:n], method=method, max_step=FRAME_STEP, backend=backend)
+
+
+def frame_drive(st, k0, k1):
+    h = FRAME_SUBSTEPS * FRAME_STEP
+    for k in range(k0, k1):
+        if isinstance(st.model.excitation, Held):
+            st.model.excitation.set(*_frame_held_inputs(k, st.tau))
+        st.advance_to((k + 1) * h)
+
+
+def frame_paired_run(law, method, strain, n, excitation, inflow_strain=0.0):
+    runs, steppers = {}, {}
+    for backend in ("numpy", "c"):
+        steppers[backend] = frame_stepper(law, method, strain, n, excitation, backend, inflow_strain)
+        runs[backend] = Trajectory()
+        runs[backend].record(steppers[backend])
+    for k in range(FRAME_OUTPUTS):
+        for backend, st in steppers.items():
+            frame_drive(st, k, k + 1)
+            runs[backend].record(st)
+    st = steppers["numpy"]
+    y1 = st.model.frame_law.memory.trace(st.history, *st.model.frame_law.memory.newest(st.history))
+    assert np.abs(y1).max() > 0.0, "the run did not reach the inflow record"
+    assert st.model.frame_law.layout.header(st.history)[1] > 0, "the record was never pruned"
+    return runs
+
+
+@pytest.mark.parametrize("excitation", ["constant", "harmonic", "held"])
+@pytest.mark.parametrize("n", FRAME_MODES)
+@pytest.mark.parametrize("strain", STRAINS)
+@pytest.mark.parametrize("law, method", FRAME_LAW_METHODS)
+def test_kernel_equals_numpy_in_the_material_frame(law, method, strain, n, excitation):
+    """StringModel(frame="material"): f, f', the moment blocks, e_ref, the integral-law fields, every
+    column of the live inflow record and the diagnostics after each of 150 outputs (450 steps, the
+    record read and pruned in the last ~110) agree to BACKEND_TOL; the step sequence and the
+    record's length are identical. Measured <= 9e-15 (the record's dY at N = 64)."""
+    compare(frame_paired_run(law, method, strain, n, excitation), f"frame/{law}/{method}/{strain}/N={n}/{excitation}")
+
+
+@pytest.mark.parametrize("strain", STRAINS)
+@pytest.mark.parametrize("law, method", [("three-parameter/linear", None), ("three-parameter-differential", None)])
+def test_kernel_equals_numpy_with_an_inflow_strain(law, method, strain):
+    compare(frame_paired_run(law, method, strain, 4, "harmonic", inflow_strain=2e-4),
+            f"frame/{law}/{strain}/inflow strain")
+
+
+@pytest.mark.parametrize("strain", STRAINS)
+@pytest.mark.parametrize("law, method", FRAME_LAW_METHODS)
+def test_material_frame_state_continues_under_either_backend(law, method, strain):
+    """A material-frame state saved (to_bytes) under one backend with the record in use restores
+    in the other and continues to BACKEND_TOL (bit for bit in the same backend)."""
+    for saver, loader in (("numpy", "c"), ("c", "numpy"), ("c", "c"), ("numpy", "numpy")):
+        a = frame_stepper(law, method, strain, 4, "held", saver)
+        frame_drive(a, 0, 110)                    # tau = 1.32: past the first outflow of entered material
+        blob = a.get_state().to_bytes()
+        b = frame_stepper(law, method, strain, 4, "held", loader)
+        b.set_state(StepperState.from_bytes(blob))
+        assert b.tau == a.tau and np.array_equal(b.y, a.y)
+        assert np.array_equal(b.model.history_values(b.history), a.model.history_values(a.history))
+        frame_drive(a, 110, 150)
+        frame_drive(b, 110, 150)
+        assert b.tau == a.tau
+        if saver == loader:
+            assert np.array_equal(b.y, a.y), f"{law}: {saver} -> {loader} not bit-identical"
+        else:
+            gap = relative_gap(b.y, a.y)
+            assert gap <= BACKEND_TOL, f"{law}/{strain}: {saver} -> {loader} continues {gap:.2e} apart"
+        y1 = a.model.frame_law.memory.trace(a.history, *a.model.frame_law.memory.newest(a.history))
+        assert np.abs(y1).max() > 0.0, "the continued run did not read the inflow record"
+
+
+@pytest.mark.parametrize("n", (1, 4, 64))
+@pytest.mark.parametrize("strain", STRAINS)
+@pytest.mark.parametrize("law, method", FRAME_LAW_METHODS)
+def test_kernel_initial_frame_state_equals_numpy(law, method, strain, n):
+    """vs_state_init lays out the frame memory (and the moment blocks) exactly as numpy does; the
+    speed of the first record entry is unset until the first step."""
+    st = frame_stepper(law, method, strain, n, "constant", "c")
+    y, e_ref, history, layer = st._kernel.initial_state(st.y[:n], st.y[n:2 * n], 0.0)
+    assert relative_gap(y, st.y) <= BACKEND_TOL and layer == st._layer
+    assert relative_gap(e_ref, st.e_ref) <= BACKEND_TOL
+    assert history.shape == st.history.shape and relative_gap(history, st.history) <= BACKEND_TOL
+    assert st.model.frame_law.memory.live_records(history)["c"][0] == -1.0
+
+
+def test_kernel_record_capacity_rule():
+    """vs_frame_record_capacity: ceil(min(40 / lam_min, 1 / c_min) / min(h, max_step / 2)) + 70;
+    0 for the spatial frame; bad arguments refused."""
+    lib = kernel.library()
+    model = StringModel(4, FRAME_LAWS["three-parameter/linear"](), excitation=Constant(0.5), frame="material")
+    keep: list = []
+    spec = kernel.model_spec(model, "rk4", 1e-3, keep)
+    entries = ctypes.c_size_t()
+    for c_min, h, expected in ((0.0, 1e-3, 80070), (0.2, 1e-3, 10070), (0.2, 1e-4, 50070), (50.0, 1e-3, 110)):
+        status = lib.vs_frame_record_capacity(ctypes.addressof(spec), c_min, h, ctypes.addressof(entries))
+        assert status == kernel.OK and entries.value == expected, (c_min, h, entries.value, expected)
+    assert lib.vs_frame_record_capacity(ctypes.addressof(spec), -1.0, 1e-3, ctypes.addressof(entries)) == kernel.ERR_ARGUMENT
+    spatial = kernel.model_spec(StringModel(4, FRAME_LAWS["three-parameter/linear"]()), "rk4", 1e-3, keep)
+    assert lib.vs_frame_record_capacity(ctypes.addressof(spatial), 0.0, 1e-3, ctypes.addressof(entries)) == kernel.OK
+    assert entries.value == 0
+
+
+def test_full_record_is_an_error_and_the_state_is_kept():
+    """A record of 8 entries in the kernel (the binding normally reserves room first): the step that
+    needs a 9th live entry is refused with VS_ERR_CAPACITY and changes nothing."""
+    st = frame_stepper("three-parameter/linear", None, "local", 4, "constant", "c")
+    st.history = st.model.frame_law.memory.relayout(st.history, 8)
+    before = (st.tau, st.y.copy(), st.history.copy())
+    st._kernel._sync_in(st)
+    status, _ = st._kernel.advance(st, 1.0)
+    assert status == kernel.ERR_CAPACITY, kernel.status_message(status)
+    assert st.n_steps == 7 and np.array_equal(st.model.frame_law.layout.header(st.history), (8, 0, 8))
+    assert abs(st.tau - 7 * FRAME_STEP) < 1e-15 and np.isfinite(st.y).all()
 
 
 # -- state across backends ------------------------------------------------------------------------

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.materials import MATERIALS, REGISTRY, material_kind
-from ..core.model import STRAIN_REGISTRY, STRAINS, strain_kind
+from ..core.model import FRAME_REGISTRY, FRAMES, STRAIN_REGISTRY, STRAINS, frame_kind, strain_kind
 from ..core.parameters import (PhysicalParameters, check_finite, check_mode_count, check_nonnegative,
                                check_positive)
 from ..core.span import Span
@@ -112,6 +112,14 @@ class Case:
     strain: str = field(default=strain_kind(_fmu_start("strain")).name, metadata=_meta(
         "model", " | ".join(STRAINS), "", "Strain measure: " + "; ".join(f"{k.name} = {k.description}" for k in STRAIN_REGISTRY) + ".",
         choices=STRAINS))
+    frame: str = field(default="spatial", metadata=_meta(
+        "model", " | ".join(FRAMES), "", "Frame of the hereditary law: " + "; ".join(
+            f"{k.name} = {k.description}" for k in FRAME_REGISTRY) + " (docs/material_frame.md; needs a "
+        "viscoelastic law and a speed >= 0; the elastic law is the same in both).", choices=FRAMES))
+    inflow_strain: float = field(default=0.0, metadata=_meta(
+        "model", "strain of the entering material (material frame)", "1",
+        "Material frame: the strain at which the material entering the span is relaxed (nondimensional; "
+        "0 = it enters straight)."))
     # initial nondimensional modal amplitudes and rates d/dtau
     f0: list = field(default_factory=lambda: [_fmu_start("f0")], metadata=_meta(
         "initial", "f_n(0) of modes 1, 2, ... (one number: mode 1)", "1",
@@ -150,6 +158,12 @@ class Case:
         if self.output_interval > self.duration:
             raise ValueError(f"output_interval must be <= duration = {self.duration!r}, got "
                              f"{self.output_interval!r}")
+        if self.frame == "spatial" and self.inflow_strain != 0.0:
+            raise ValueError(f"inflow_strain = {self.inflow_strain!r} is the strain of the material entering in "
+                             f"the material frame; with frame = \"spatial\" it must be 0")
+        if self.frame == "material" and self.speed - abs(self.speed_amplitude) < 0.0:
+            raise ValueError(f"frame = \"material\" carries the material from x = 0 to x = L: the speed must stay "
+                             f">= 0, got speed = {self.speed!r} m/s with speed_amplitude = {self.speed_amplitude!r} m/s")
         for name in ("f0", "df0"):
             if len(getattr(self, name)) > self.modes:
                 raise ValueError(f"{name} has {len(getattr(self, name))} values, more than modes = {self.modes}")
@@ -185,13 +199,15 @@ class Case:
     def span(self) -> Span:
         """The core span of this case, following its speed and tension programme."""
         return Span(self.physical(), self.modes, material=self.material, strain=self.strain,
-                    f0=self.f0, df0=self.df0, programme=self.programme)
+                    frame=self.frame, inflow_strain=self.inflow_strain, f0=self.f0, df0=self.df0, programme=self.programme)
 
     def fmu_start_values(self) -> dict:
         """Start values of the ViscoelasticString FMU parameters for this case."""
         values = {name: getattr(self, name) for name in ("L", "rho", "A", "E1", "E2", "eta2", "T0")}
         values["material"] = material_kind(self.material).code
         values["strain"] = strain_kind(self.strain).code
+        values["frame"] = frame_kind(self.frame).code
+        values["inflow_strain"] = self.inflow_strain
         for i in range(self.modes):
             values[f"f0[{i + 1}]"] = self.f0[i] if i < len(self.f0) else 0.0
             values[f"df0[{i + 1}]"] = self.df0[i] if i < len(self.df0) else 0.0
@@ -234,6 +250,8 @@ FIELD_CHECKS = {
     "modes": check_mode_count,
     "material": _one_of(MATERIALS),
     "strain": _one_of(STRAINS),
+    "frame": _one_of(FRAMES),
+    "inflow_strain": check_finite,
     "f0": _modal_values,
     "df0": _modal_values,
     "speed": check_finite,

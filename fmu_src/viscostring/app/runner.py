@@ -83,6 +83,21 @@ def fmu_mode_count(fmu_path) -> int:
     return sum(1 for v in md.modelVariables if v.name.startswith("f[") and v.causality == "output")
 
 
+def fmu_start_values(case: Case, fmu_path) -> dict:
+    """The case's start values for the parameters the FMU declares; a case setting that the FMU
+    cannot take (a parameter it does not have, at a value other than the built-in one) is an error."""
+    from fmpy import read_model_description
+    declared = {v.name for v in read_model_description(str(fmu_path)).modelVariables}
+    values = case.fmu_start_values()
+    defaults = Case().fmu_start_values()
+    missing = sorted(k for k in values if k not in declared and values[k] != defaults.get(k))
+    if missing:
+        raise ValueError(f"the FMU {str(fmu_path)!r} has no parameter {', '.join(missing)} (the case sets "
+                         + ", ".join(f"{k} = {getattr(case, k, values[k])!r}" for k in missing)
+                         + "): run with the core engine (--engine core)")
+    return {k: v for k, v in values.items() if k in declared}
+
+
 def run_fmu(case: Case, fmu_path, progress: Callable[[int, int], None] | None = None) -> RunResult:
     """Run the case through a built ViscoelasticString FMU with fmpy.simulate_fmu (co-simulation,
     communication step = case.output_interval, inputs held over each step)."""
@@ -100,7 +115,7 @@ def run_fmu(case: Case, fmu_path, progress: Callable[[int, int], None] | None = 
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        res = simulate_fmu(str(fmu_path), start_values=case.fmu_start_values(), input=input_signals(case),
+        res = simulate_fmu(str(fmu_path), start_values=fmu_start_values(case, fmu_path), input=input_signals(case),
                            output=names, stop_time=float(t[-1]), output_interval=case.output_interval,
                            step_finished=None if progress is None else step_cb)
     if res["time"].size < t.size or not math.isclose(res["time"][-1], t[-1], rel_tol=1e-9, abs_tol=1e-12):
@@ -141,7 +156,8 @@ def plot_amplitudes(result: RunResult, case: Case, path) -> Path:
     axes[-1].grid(alpha=0.3)
     p = case.physical().to_nondimensional()
     status = "converged in N" if result.converged else "NOT converged in N (top-mode energy above threshold)"
-    axes[0].set_title(f"{case.material}, {case.strain} strain, N = {case.modes} ({result.engine} engine), "
+    axes[0].set_title(f"{case.material}, {case.strain} strain, {case.frame} frame, N = {case.modes} "
+                      f"({result.engine} engine), "
                       f"k1 = {p.k1:.3g}, k2 = {p.k2:.3g}, k3 = {p.k3:.4g}\n"
                       f"speed {case.speed:.4g} m/s, tension {case.tension:.4g} N; {status}", fontsize=9)
     fig.tight_layout()

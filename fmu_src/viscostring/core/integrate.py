@@ -24,7 +24,7 @@ import numpy as np
 
 from . import kernel
 from .kernel import KernelUnavailableError
-from .material_frame import check_speed, record_reserve
+from .material_frame import RK4_REAL_STABILITY, check_speed, record_reserve
 from .model import StringModel
 from .parameters import check_finite, check_positive
 
@@ -151,6 +151,20 @@ def default_max_step(model: StringModel, method: str | None = None) -> float:
         factor = ETD_STIFF_FACTOR if method == "etdrk4" else STIFF_STEP_FACTOR
         d = min(d, factor / float(np.max(model.material.lam)))
     return d
+
+
+def _check_frame_rk4_step(model: StringModel, method: str, max_step: float) -> None:
+    """RK4 on the material frame's differential law: its int z^2 relaxes at 2 lam, so a step beyond
+    RK4's stability there would let that diagnostic (W) grow without bound while the motion looks
+    right; refuse it (the automatic step keeps lam d <= STIFF_STEP_FACTOR)."""
+    frame = model.frame_law
+    if method != "rk4" or frame is None or frame.memory.integral:
+        return
+    limit = RK4_REAL_STABILITY / (2.0 * float(np.max(model.material.lam)))
+    if max_step > limit:
+        raise ValueError(f"max_step={max_step!r} is beyond RK4's stability for the material frame's int z^2 "
+                         f"(it relaxes at 2 lam_max = {2.0 * float(np.max(model.material.lam)):g}): allowed range "
+                         f"(0, {limit:.6g}]; or use method='etdrk4' (the default for this law)")
 
 
 _LOG = logging.getLogger("viscostring")
@@ -313,6 +327,7 @@ class Stepper:
         f0 = _as_modal("f0", f0, n)
         df0 = _as_modal("df0", df0, n)
         self.max_step = default_max_step(model, method) if max_step is None else check_positive("max_step", max_step)
+        _check_frame_rk4_step(model, method, self.max_step)
         self.rtol = check_positive("rtol", rtol)
         self.atol = check_positive("atol", atol)
         self.tau = check_finite("tau0", tau0)

@@ -62,6 +62,9 @@ RECORD_MARGIN = 70
 #: Speed of the first record entry until the first step sets it: the stepper's initial state is
 #: built before the inputs of a co-simulation are known (= VS_FRAME_UNSET_SPEED).
 UNSET_SPEED = -1.0
+#: RK4's stability limit on the negative real axis (|1 + z + z^2/2 + z^3/6 + z^4/24| <= 1 for
+#: z >= -2.7853): the differential form's int z^2 relaxes at 2 lam, so RK4 needs 2 lam_max d below it.
+RK4_REAL_STABILITY = 2.7853
 #: Relative slack between the stepper's time and the time of the newest record entry (the last
 #: step of an interval ends at t + d, the stepper lands on the target, which differ by rounding).
 _TIME_SLACK = 1e-9
@@ -235,7 +238,7 @@ class MemoryLayout:
         if tau is not None:
             t_last = self.columns(mem)[0][(int(head) + int(n) - 1) % int(R)]
             if not abs(t_last - tau) <= _TIME_SLACK * max(1.0, abs(tau)):
-                raise ValueError(f"frame memory belongs to tau={t_last!r}, the state to tau={tau!r}")
+                raise ValueError(f"frame memory belongs to tau={float(t_last)!r}, the state to tau={tau!r}")
 
 
 class FrameStage(NamedTuple):
@@ -653,8 +656,11 @@ class MaterialFrame:
                                   self.model.excitation, tau, d)
 
     def linear_rates(self) -> np.ndarray:
-        """Diagonal linear part for ETDRK4: -lam_i on every entry of term i's block."""
-        return -np.repeat(self.memory.lam, self.n_points)
+        """Diagonal linear part for ETDRK4 on the moment blocks: -lam_i on the moments of term i
+        (their rotation c k pi is explicit), -2 lam_i on its int z^2, exactly the rate it relaxes at."""
+        L = -np.repeat(self.memory.lam, self.n_points).reshape(self.memory.n_terms, self.n_points)
+        L[:, -1] = -2.0 * self.memory.lam
+        return L.ravel()
 
     def memory_values(self, history) -> np.ndarray:
         """The memory's own state for the adaptive error estimate: the integral-law fields Z, W,
@@ -737,16 +743,18 @@ class MaterialFrame:
         return self.law.k1sq * e_mean - float(self._k1g @ Mz[:, 0])
 
     def end_stress(self, y, history) -> tuple[float, float]:
-        """Stress at the supports: the entering material carries z_in at x = 0, the leaving one
-        the outflow trace z(1) (local strain; the span average for the averaged strain)."""
+        """Stress at the supports as the Galerkin force sees it: k1^2 e - sum_i k1^2 g_i zhat_i at
+        x = 0 and 1, zhat the L2 projection of the moments (the unresolved part of a thin inflow
+        layer is not in it; at c = 0 it is the spatial frame's); the span average for the averaged
+        strain."""
         model = self.model
         if not model.local:
             s = self.mean_stress(y, history)
             return s, s
         e, _ = model.strain(y[:model.n_modes])
-        z1 = self.fields(y, history)[3]
-        k1sq, zin = self.law.k1sq, self.memory.z_in
-        return (k1sq * e[0] - float(self._k1g.sum()) * zin, k1sq * e[-1] - float(self._k1g @ z1))
+        Mz = self.fields(y, history)[0]
+        s = self.law.k1sq * e - self._k1g @ self.spectrum.projection(Mz)
+        return float(s[0]), float(s[-1])
 
 
 def prescribed_strain_run(law: Material, n_modes: int, ehat, excitation: Excitation, tau_end: float,

@@ -233,10 +233,14 @@ class StringModel:
 
     def linear_rates(self) -> np.ndarray:
         """Diagonal linear part L of the state for ETDRK4: -lam_i on the internal variables of
-        term i (at every strain point, or on every entry of its moment block), 0 on f, f' and D."""
+        term i (at every strain point; in the material frame on its moments, and -2 lam_i on its
+        int z^2), 0 on f, f' and D."""
         L = np.zeros(self.size)
         n2 = 2 * self.n_modes
-        L[n2:n2 + self.n_internal] = -np.repeat(self.material.lam, self.n_points)
+        if self.frame_law is not None:
+            L[n2:n2 + self.n_internal] = self.frame_law.linear_rates()
+        else:
+            L[n2:n2 + self.n_internal] = -np.repeat(self.material.lam, self.n_points)
         return L
 
     def stage_memory(self, history, e_ref: np.ndarray, d: float, tau: float = 0.0):

@@ -28,13 +28,13 @@ import numpy as np
 from .excitation import Held, Programme
 from .integrate import CONVERGENCE_THRESHOLD, Stepper, StepperState, default_max_step
 from .materials import make_material, material_kind
-from .model import StringModel, strain_kind
+from .model import StringModel, frame_kind, strain_kind
 from .parameters import PhysicalParameters, check_finite, check_nonnegative, check_positive
 
 #: Names of the physical parameters (SI) of a span, as PhysicalParameters fields.
 PHYSICAL_PARAMETERS = tuple(f.name for f in fields(PhysicalParameters))
 #: Every parameter :meth:`Span.from_parameters` reads; the string FMU's parameters have these names.
-PARAMETERS = PHYSICAL_PARAMETERS + ("material", "strain", "max_step", "f0", "df0")
+PARAMETERS = PHYSICAL_PARAMETERS + ("material", "strain", "max_step", "f0", "df0", "frame", "inflow_strain")
 
 #: Header of a serialized Span state (followed by the time [s] and the stepper's own bytes).
 _STATE_MAGIC = b"VSSPAN01"
@@ -53,6 +53,11 @@ class Span:
         Constitutive law by registry name or code (``core.materials.REGISTRY``).
     strain : str or int
         Strain measure by name or code (``core.model.STRAIN_REGISTRY``).
+    frame : str or int
+        Frame of the hereditary law by name or code (``core.model.FRAME_REGISTRY``): "spatial"
+        (0, the paper's) or "material" (1, the stress history travels with the material).
+    inflow_strain : float
+        Material frame: the strain at which the entering material is relaxed (nondimensional).
     f0, df0 : array_like, shape (<= N,), or float
         Initial nondimensional amplitudes f_n(0) and rates df_n/dtau (a scalar is mode 1; missing
         entries are zero).
@@ -70,7 +75,8 @@ class Span:
     """
 
     def __init__(self, physical: PhysicalParameters, n_modes: int, *, material="three-parameter",
-                 strain="local", f0=None, df0=None, max_step: float | None = 0.0,
+                 strain="local", frame="spatial", inflow_strain: float = 0.0, f0=None, df0=None,
+                 max_step: float | None = 0.0,
                  start_time: float = 0.0, programme: Callable[[float], tuple] | None = None,
                  scheme: str = "linear", **stepper_options):
         if not isinstance(physical, PhysicalParameters):
@@ -78,6 +84,7 @@ class Span:
         self.physical = physical
         self.material = material_kind(material)
         self.strain = strain_kind(strain)
+        self.frame = frame_kind(frame)
         max_step = check_nonnegative("max_step", 0.0 if max_step is None else max_step)
         start_time = check_finite("start_time", start_time)
         if programme is None:
@@ -87,7 +94,8 @@ class Span:
             excitation = Programme(physical, programme)
         self.programme = programme
         law = make_material(self.material.code, physical.to_nondimensional(), scheme)
-        model = StringModel(n_modes, law, strain=self.strain.name, excitation=excitation)
+        model = StringModel(n_modes, law, strain=self.strain.name, excitation=excitation,
+                            frame=self.frame.name, inflow_strain=inflow_strain)
         self.model = model
         self._automatic = default_max_step(model)
         self.stepper = Stepper(model, f0, df0, tau0=physical.tau(start_time),

@@ -494,6 +494,9 @@ def end_stress(model, y: np.ndarray, history) -> tuple[float, float]:
         Nondimensional stresses (sigma A / T0) at x = 0 and x = 1.
     """
     n = model.n_modes
+    if model.frame_law is not None:           # material frame: z_in enters, the trace z(1) leaves
+        s0, s1 = model.frame_law.end_stress(y, history)
+        return (s0, s1) if not model.local else (3.0 * s0, 3.0 * s1)
     if not model.local:
         s = model.mean_stress(y, history)
         return s, s

@@ -17,6 +17,8 @@
 #define PHI_TERMS 9
 #define NEWTON_ITERATIONS 4
 #define PI 3.14159265358979323846
+/* marks a stage slot whose cached recursion weights are valid for the key stored with them */
+#define WEIGHTS_MAGIC 4321.8765
 
 /* ============================================================================================
  * Complex helpers (numpy's formulas)
@@ -132,9 +134,40 @@ size_t vs_frame_memory_doubles(const vs_frame *fr, size_t capacity)
     return VS_FRAME_HEADER + fr->fields + capacity * fr->entry;
 }
 
+/* stage slot: c, y1 (J), Zf, Wf, w1 (2 J K1 each); then the cached weights of the last
+   (theta, dsigma): key (5 + J: magic, theta, dsigma, rule, K1, lam[J]), a, w0 (2 J K1 each) */
+static size_t slot_frozen(const vs_frame *fr) { return 1 + (size_t)fr->J + 6 * (size_t)fr->J * (size_t)fr->K1; }
+
 size_t vs_frame_slot_doubles(const vs_frame *fr)
 {
-    return 1 + (size_t)fr->J + 6 * (size_t)fr->J * (size_t)fr->K1;
+    return slot_frozen(fr) + 5 + (size_t)fr->J + 4 * (size_t)fr->J * (size_t)fr->K1;
+}
+
+/* the weights a, w0 (in the slot's cache) and w1 (in the slot) of offset theta and advected
+   distance dsigma, recomputed only when the key differs (at constant speed a run has three) */
+static void stage_weights(const vs_frame_view *v, double theta, double dsigma, double *slot, const double **a,
+                          const double **w0)
+{
+    const vs_frame *fr = v->fr;
+    size_t J = (size_t)fr->J, K1 = (size_t)fr->K1, JK = J * K1, i, k;
+    double *key = slot + slot_frozen(fr), *ca = key + 5 + J, *cw0 = ca + 2 * JK, *w1 = slot + 1 + J + 4 * JK;
+    int valid = key[0] == WEIGHTS_MAGIC && key[1] == theta && key[2] == dsigma && key[3] == (double)fr->rule
+        && key[4] == (double)fr->K1;
+    for (i = 0; valid && i < J; ++i) valid = key[5 + i] == v->lam[i];
+    *a = ca;
+    *w0 = cw0;
+    if (valid) return;
+    for (i = 0; i < J; ++i)
+        for (k = 0; k < K1; ++k) {
+            size_t o = i * K1 + k;
+            weights_t w = weights(fr->rule, v->lam[i], theta, v->kpi[k], dsigma);
+            ca[o] = w.ar; ca[JK + o] = w.ai;
+            cw0[o] = w.w0r; cw0[JK + o] = w.w0i;
+            w1[o] = w.w1r; w1[JK + o] = w.w1i;
+        }
+    key[1] = theta; key[2] = dsigma; key[3] = (double)fr->rule; key[4] = (double)fr->K1;
+    for (i = 0; i < J; ++i) key[5 + i] = v->lam[i];
+    key[0] = WEIGHTS_MAGIC;
 }
 
 /* the scratch part of the frame workspace (after the three stage slots and ehat_ref) */
@@ -405,7 +438,8 @@ int vs_frame_stage(const vs_frame_view *v, const double *mem, const double *ehat
     const vs_frame *fr = v->fr;
     size_t J = (size_t)fr->J, K1 = (size_t)fr->K1, JK = J * K1, i, k;
     record_t r = record_of(fr, mem);
-    double dsigma, *Zf, *Wf, *w1;
+    double dsigma, *Zf, *Wf;
+    const double *ca, *cw0;
     scratch_t sc = scratch_of(fr, work);
     const double *base = mem + VS_FRAME_HEADER;
     if (!(c1 >= 0.0) || !(c0 >= 0.0)) {
@@ -421,7 +455,7 @@ int vs_frame_stage(const vs_frame_view *v, const double *mem, const double *ehat
     if (!fr->integral) return VS_OK;
     Zf = slot + 1 + J;
     Wf = Zf + 2 * JK;
-    w1 = Wf + 2 * JK;
+    stage_weights(v, theta, dsigma, slot, &ca, &cw0);
     strain_moments(v, ehat_ref, sc.sre, sc.sim);
     for (i = 0; i < J; ++i) {
         double lam = v->lam[i], z1 = base[4 * JK + J + i];
@@ -429,18 +463,15 @@ int vs_frame_stage(const vs_frame_view *v, const double *mem, const double *ehat
                      *Wi = base + 3 * JK + i * K1;
         for (k = 0; k < K1; ++k) {
             size_t o = i * K1 + k;
-            weights_t w = weights(fr->rule, lam, theta, v->kpi[k], dsigma);
             double Sr = lam * sc.sre[k] - c0 * (v->signs[k] * z1 - fr->z_in), Si = lam * sc.sim[k];
             double le = lam * ehat_ref[k], ar, ai, br, bi;
-            cmul(w.ar, w.ai, Zr[k], Zi[k], &ar, &ai);
-            cmul(w.w0r, w.w0i, Sr, Si, &br, &bi);
+            cmul(ca[o], ca[JK + o], Zr[k], Zi[k], &ar, &ai);
+            cmul(cw0[o], cw0[JK + o], Sr, Si, &br, &bi);
             Zf[o] = ar + br;
             Zf[JK + o] = ai + bi;
-            cmul(w.ar, w.ai, Wr[k], Wi[k], &ar, &ai);
-            Wf[o] = ar + w.w0r * le;
-            Wf[JK + o] = ai + w.w0i * le;
-            w1[o] = w.w1r;
-            w1[JK + o] = w.w1i;
+            cmul(ca[o], ca[JK + o], Wr[k], Wi[k], &ar, &ai);
+            Wf[o] = ar + cw0[o] * le;
+            Wf[JK + o] = ai + cw0[JK + o] * le;
         }
     }
     return VS_OK;

@@ -250,7 +250,8 @@ static size_t layout(const vs_model_spec *s, struct vs_model *m)
     WTAKE(w_cache, 5 + 2 * nJ);            /* magic, d, k1sq, rule, J, g[J], lam[J] */
     WTAKE(w_slots, 4 * (4 * nJ + 2));      /* offsets 0, d/2, d (cached), 0 (diagnostics): a, 1-a,
                                               b, k1^2 g a; alpha, cgq */
-    WTAKE(w_etd, 6 * (nJ + 1));            /* E, E2, Q, f1, f2, f3 per distinct linear rate */
+    WTAKE(w_etd, 6 * (2 * nJ + 1));        /* E, E2, Q, f1, f2, f3 per distinct linear rate: 0,
+                                              -lam_i, and -2 lam_i (the frame's int z^2) */
     WTAKE(w_vec, 8 * size);                /* stage vectors */
     WTAKE(w_enew, nP);
     WTAKE(w_vx, nP);
@@ -345,6 +346,8 @@ static void build_model(const vs_model_spec *s, struct vs_model *m)
     if (m->law == VS_LAW_PRONY_DIFFERENTIAL)
         for (i = 0; i < m->J; ++i)
             for (k = 0; k < m->zstride; ++k) L[2 * (size_t)N + (size_t)i * m->zstride + k] = -lam[i];
+    if (m->law == VS_LAW_PRONY_DIFFERENTIAL && m->frame.on)    /* int z^2 relaxes at 2 lam */
+        for (i = 0; i < m->J; ++i) L[2 * (size_t)N + (size_t)i * m->zstride + 4 * (size_t)m->frame.K1] = -2.0 * lam[i];
     if (m->frame.on)
         vs_frame_build(&m->frame, m->M, MARR(m, off_w), MARR_MUT(m, frame.off_F), MARR_MUT(m, frame.off_inv),
                        MARR_MUT(m, frame.off_H), MARR_MUT(m, frame.off_kpi), MARR_MUT(m, frame.off_signs),
@@ -480,6 +483,8 @@ static void ensure_coefficients(const vs_model *m, double *work, double d)
         double *etd = work + m->w_etd;
         etd_entry(d, 0.0, etd);
         for (i = 0; i < J; ++i) etd_entry(d, -lam[i], etd + 6 * (i + 1));
+        if (m->frame.on)
+            for (i = 0; i < J; ++i) etd_entry(d, -2.0 * lam[i], etd + 6 * (J + i + 1));
     }
     key[1] = d; key[2] = m->k1sq; key[3] = (double)m->rule; key[4] = (double)(m->J + 1000 * m->method);
     for (i = 0; i < J; ++i) { key[5 + i] = g[i]; key[5 + J + i] = lam[i]; }
@@ -842,12 +847,15 @@ static void rk4_step(const vs_model *m, const stage st[3], const double *y, doub
     for (i = 0; i < n; ++i) y_new[i] = y[i] + d6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
 }
 
-/* ETDRK4 coefficient index of state component i: 0 for L = 0, 1 + term for the internal variables */
+/* ETDRK4 coefficient index of state component i: 0 for L = 0, 1 + term for the internal variables,
+   1 + J + term for the material frame's int z^2 of a term (L = -2 lam) */
 static size_t etd_index(const vs_model *m, size_t i)
 {
-    size_t lo = 2 * (size_t)m->N;
+    size_t lo = 2 * (size_t)m->N, term;
     if (i < lo || i >= lo + m->n_internal) return 0;
-    return 1 + (i - lo) / m->zstride;
+    term = (i - lo) / m->zstride;
+    if (m->frame.on && (i - lo) % m->zstride == 4 * (size_t)m->frame.K1) return 1 + (size_t)m->J + term;
+    return 1 + term;
 }
 
 static void etdrk4_step(const vs_model *m, const stage st[3], const double *y, double *work, double *y_new)
