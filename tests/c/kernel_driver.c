@@ -10,7 +10,11 @@
  *    finite, reproducible and equal between the two ways of stepping;
  * 3. known answers: the linear string follows a cos(pi tau); the kernel's own basis agrees with
  *    a caller-given one; a diverging run stops with VS_NONFINITE_STATE and a finite state;
- *    two interleaved instances equal their solo runs.
+ *    two interleaved instances equal their solo runs;
+ * 4. the material frame: c = 0 gives the spatial frame to rounding; a run that reads and prunes
+ *    the inflow record gives the same bits in a ring of the rule's capacity (wrapping around) as
+ *    in one that never wraps; a full ring stops with VS_ERR_CAPACITY, a negative speed with
+ *    VS_ERR_SPEED, both keeping the state; a corrupt record header is refused.
  * Prints one line per failed check and "kernel driver: N checks, 0 failed"; exit 1 on failure.
  */
 #include "vs_kernel.h"
@@ -40,6 +44,7 @@ typedef struct {
 static vs_model_spec make_spec(int n_modes, int strain, int law, int rule, int method, int track,
                                int n_terms, const double *g, const double *lam, double max_step)
 {
+    /* frame, inflow_strain, record_capacity: zero (the spatial frame) */
     vs_model_spec s;
     memset(&s, 0, sizeof s);
     s.abi_version = VS_KERNEL_ABI_VERSION;
@@ -143,6 +148,23 @@ static void check_bad_arguments(void)
     s = spec; s.law = VS_LAW_ELASTIC; EXPECT_STATUS(vs_model_size(&s, &bytes), VS_ERR_ARGUMENT);  /* n_terms 1 */
     s = spec; s.method = VS_METHOD_ETDRK4; EXPECT_STATUS(vs_model_size(&s, &bytes), VS_ERR_UNSUPPORTED);
     s = spec; s.slope_matrix = g; EXPECT_STATUS(vs_model_size(&s, &bytes), VS_ERR_NULL);       /* partial basis */
+    s = spec; s.frame = 2; EXPECT_STATUS(vs_model_size(&s, &bytes), VS_ERR_ARGUMENT);
+    s = spec; s.frame = VS_FRAME_MATERIAL; s.inflow_strain = nan; EXPECT_STATUS(vs_model_size(&s, &bytes), VS_ERR_ARGUMENT);
+    s = spec; s.frame = VS_FRAME_MATERIAL; s.record_capacity = 1; EXPECT_STATUS(vs_model_size(&s, &bytes), VS_ERR_ARGUMENT);
+    s = spec; s.frame = VS_FRAME_MATERIAL; s.track_dissipation = 1;
+    EXPECT_STATUS(vs_model_size(&s, &bytes), VS_ERR_UNSUPPORTED);
+    s = spec; s.frame = VS_FRAME_MATERIAL; s.law = VS_LAW_ELASTIC; s.n_terms = 0; s.track_dissipation = 1;
+    EXPECT_STATUS(vs_model_size(&s, &bytes), VS_OK);                                  /* no memory */
+    s = spec; s.frame = VS_FRAME_MATERIAL;
+    EXPECT_STATUS(vs_frame_record_capacity(&s, 0.0, 1e-3, NULL), VS_ERR_NULL);
+    EXPECT_STATUS(vs_frame_record_capacity(&s, -0.1, 1e-3, &bytes), VS_ERR_ARGUMENT);
+    EXPECT_STATUS(vs_frame_record_capacity(&s, 0.0, 0.0, &bytes), VS_ERR_ARGUMENT);
+    EXPECT_STATUS(vs_frame_record_capacity(&s, nan, 1e-3, &bytes), VS_ERR_ARGUMENT);
+    EXPECT_STATUS(vs_frame_record_capacity(&s, 0.5, 1e-3, &bytes), VS_OK);
+    /* lam = 1000: the age window 40 / lam = 0.04 beats the transit 2; steps >= min(1e-3, max_step / 2) */
+    CHECK(bytes == 40 + 70, "record capacity %lu, expected 110", (unsigned long)bytes);
+    EXPECT_STATUS(vs_frame_record_capacity(&spec, 0.5, 1e-3, &bytes), VS_OK);
+    CHECK(bytes == 0, "spatial frame: no record, got %lu", (unsigned long)bytes);
 
     EXPECT_STATUS(vs_model_size(&spec, &bytes), VS_OK);
     block = malloc(bytes + 8);
@@ -240,7 +262,8 @@ static void check_bad_arguments(void)
 /* -- 2. every code path ------------------------------------------------------------------------ */
 #define N_OUT 40
 
-static int run_case(int n, int strain, int law, int rule, int method, int track, int input_kind, int caller_memory)
+static int run_case(int n, int strain, int law, int rule, int method, int track, int input_kind, int caller_memory,
+                    int frame)
 {
     static const double g[2] = {0.3, 0.2}, lam[2] = {2.0, 400.0};
     double max_step = method == VS_METHOD_ETDRK4 || law == VS_LAW_ELASTIC ? 0.004 : 0.002;
@@ -262,7 +285,10 @@ static int run_case(int n, int strain, int law, int rule, int method, int track,
     inputs.kind = input_kind;
     inputs.c = 0.2; inputs.dc = 0.3; inputs.tension = 1.1; inputs.tau_k = 0.0;
     inputs.b0 = 0.2; inputs.b1 = 0.05; inputs.omega0 = 5.0; inputs.nu = 0.1; inputs.omega_f = 7.0;
-    CHECK(open_instance(&a, &spec, caller_memory) == VS_OK, "open n=%d law=%d", n, law);
+    spec.frame = frame;
+    spec.inflow_strain = frame ? 1e-5 : 0.0;
+    spec.record_capacity = 0;                       /* the rule for any speed >= 0 */
+    CHECK(open_instance(&a, &spec, caller_memory) == VS_OK, "open n=%d law=%d frame=%d", n, law, frame);
     CHECK(a.dims.state_size <= 600, "state size");
     /* vs_run through all outputs with every record */
     EXPECT_STATUS(vs_state_init(a.model, f0, df0, 0.0, &a.state), VS_OK);
@@ -296,19 +322,22 @@ static int run_case(int n, int strain, int law, int rule, int method, int track,
 static void check_every_path(void)
 {
     static const int modes[3] = {1, 4, 17};
-    int law, strain, rule, method, track, kind, m, cases = 0, ok = 0;
-    for (law = 0; law < VS_LAW_COUNT; ++law)
-        for (strain = 0; strain < 2; ++strain)
-            for (rule = 0; rule < 2; ++rule)
-                for (method = 0; method < 2; ++method)
-                    for (track = 0; track < 2; ++track)
-                        for (kind = 0; kind < 3; ++kind)
-                            for (m = 0; m < 3; ++m) {
-                                if (method == VS_METHOD_ETDRK4 && law != VS_LAW_PRONY_DIFFERENTIAL) continue;
-                                if (rule == VS_RULE_LEE_ROGERS && law != VS_LAW_PRONY_INTEGRAL) continue;
-                                ++cases;
-                                ok += run_case(modes[m], strain, law, rule, method, track, kind, (cases % 2) == 0);
-                            }
+    int law, strain, rule, method, track, kind, m, frame, cases = 0, ok = 0;
+    for (frame = 0; frame < 2; ++frame)
+        for (law = 0; law < VS_LAW_COUNT; ++law)
+            for (strain = 0; strain < 2; ++strain)
+                for (rule = 0; rule < 2; ++rule)
+                    for (method = 0; method < 2; ++method)
+                        for (track = 0; track < 2; ++track)
+                            for (kind = 0; kind < 3; ++kind)
+                                for (m = 0; m < 3; ++m) {
+                                    if (method == VS_METHOD_ETDRK4 && law != VS_LAW_PRONY_DIFFERENTIAL) continue;
+                                    if (rule == VS_RULE_LEE_ROGERS && law != VS_LAW_PRONY_INTEGRAL) continue;
+                                    if (frame && track && law != VS_LAW_ELASTIC) continue;   /* unsupported */
+                                    ++cases;
+                                    ok += run_case(modes[m], strain, law, rule, method, track, kind, (cases % 2) == 0,
+                                                   frame);
+                                }
     CHECK(ok == cases, "%d of %d path cases failed", cases - ok, cases);
 }
 
@@ -455,6 +484,155 @@ static void check_instances_and_allocator(void)
     CHECK(counted_allocations == 0, "allocations after destroy %d", counted_allocations);
 }
 
+
+/* -- 4. the material frame ----------------------------------------------------------------------- */
+static vs_inputs constant_inputs(double c)
+{
+    vs_inputs inputs;
+    memset(&inputs, 0, sizeof inputs);
+    inputs.kind = VS_INPUT_CONSTANT;
+    inputs.c = c;
+    inputs.tension = 1.0;
+    return inputs;
+}
+
+static double max_abs_diff(const double *a, const double *b, size_t n)
+{
+    double worst = 0.0;
+    size_t i;
+    for (i = 0; i < n; ++i)
+        if (fabs(a[i] - b[i]) > worst) worst = fabs(a[i] - b[i]);
+    return worst;
+}
+
+static void check_frame_zero_speed(void)
+{
+    /* c = 0 with a fluctuating tension: the moments are those of the spatial z, which is itself
+       a cosine polynomial of the strain's degree: the same solution to rounding */
+    double g[1] = {0.5}, lam[1] = {1000.0}, f0[6] = {0.01, 0.002, -0.001, 0.0, 0.0, 0.0};
+    int law, strain;
+    for (law = VS_LAW_PRONY_INTEGRAL; law <= VS_LAW_PRONY_DIFFERENTIAL; ++law)
+        for (strain = 0; strain < 2; ++strain) {
+            int method = law == VS_LAW_PRONY_DIFFERENTIAL ? VS_METHOD_ETDRK4 : VS_METHOD_RK4;
+            vs_model_spec spec = make_spec(6, strain, law, VS_RULE_LINEAR, method, 0, 1, g, lam, 1e-3);
+            vs_inputs inputs;
+            vs_report report;
+            instance a, b;
+            memset(&inputs, 0, sizeof inputs);
+            inputs.kind = VS_INPUT_HARMONIC;
+            inputs.nu = 0.2;
+            inputs.omega_f = 7.0;
+            CHECK(open_instance(&a, &spec, 1) == VS_OK, "open spatial");
+            spec.frame = VS_FRAME_MATERIAL;
+            spec.record_capacity = 600;
+            CHECK(open_instance(&b, &spec, 0) == VS_OK, "open material");
+            EXPECT_STATUS(vs_state_init(a.model, f0, NULL, 0.0, &a.state), VS_OK);
+            EXPECT_STATUS(vs_state_init(b.model, f0, NULL, 0.0, &b.state), VS_OK);
+            EXPECT_STATUS(vs_advance(a.model, &a.state, &inputs, 0.4, a.work, a.dims.work_bytes, &report), VS_OK);
+            EXPECT_STATUS(vs_advance(b.model, &b.state, &inputs, 0.4, b.work, b.dims.work_bytes, &report), VS_OK);
+            CHECK(max_abs_diff(a.state.y, b.state.y, 12) < 1e-15 && fabs(a.state.y[0]) > 1e-3,
+                  "law %d strain %d: frames differ by %.3g at c = 0", law, strain, max_abs_diff(a.state.y, b.state.y, 12));
+            close_instance(&a);
+            close_instance(&b);
+        }
+}
+
+/* a material-frame instance whose record holds `capacity` entries (0: the spec's) */
+static int open_frame(instance *in, int law, double max_step, size_t capacity, const double *g, const double *lam)
+{
+    vs_model_spec spec = make_spec(4, VS_STRAIN_LOCAL, law, VS_RULE_LINEAR,
+                                   law == VS_LAW_PRONY_DIFFERENTIAL ? VS_METHOD_ETDRK4 : VS_METHOD_RK4, 0, 1, g, lam,
+                                   max_step);
+    spec.frame = VS_FRAME_MATERIAL;
+    spec.record_capacity = capacity;
+    return open_instance(in, &spec, 1);
+}
+
+static void check_frame_record(void)
+{
+    /* k3 = 1, c = 0.6, tau <= 6 in 60 calls of 20 steps: the record is read from tau = 1.7 on and
+       pruned to the ~330 entries of one transit; the rule's capacity for c_min = 0.5 and calls of
+       0.1 (870 entries) takes the 1200 entries by wrapping around, a ring of 5000 without; both
+       give the same bits */
+    double g[1] = {0.5}, lam[1] = {1.0}, f0[4] = {0.005, 0.0, 0.0, 0.0}, max_step = 5e-3;
+    int law;
+    for (law = VS_LAW_PRONY_INTEGRAL; law <= VS_LAW_PRONY_DIFFERENTIAL; ++law) {
+        vs_model_spec spec = make_spec(4, VS_STRAIN_LOCAL, law, VS_RULE_LINEAR, VS_METHOD_RK4, 0, 1, g, lam, max_step);
+        vs_inputs inputs = constant_inputs(0.6);
+        vs_report report;
+        instance small, big;
+        size_t capacity = 0;
+        int k, status = VS_OK;
+        spec.frame = VS_FRAME_MATERIAL;
+        EXPECT_STATUS(vs_frame_record_capacity(&spec, 0.5, 0.1, &capacity), VS_OK);
+        CHECK(capacity == 800 + 70, "rule capacity %lu", (unsigned long)capacity);
+        CHECK(open_frame(&small, law, max_step, capacity, g, lam) == VS_OK, "open small");
+        CHECK(open_frame(&big, law, max_step, 5000, g, lam) == VS_OK, "open big");
+        EXPECT_STATUS(vs_state_init(small.model, f0, NULL, 0.0, &small.state), VS_OK);
+        EXPECT_STATUS(vs_state_init(big.model, f0, NULL, 0.0, &big.state), VS_OK);
+        for (k = 1; k <= 60 && status == VS_OK; ++k) {
+            status = vs_advance(small.model, &small.state, &inputs, 0.1 * k, small.work, small.dims.work_bytes, &report);
+            EXPECT_STATUS(vs_advance(big.model, &big.state, &inputs, 0.1 * k, big.work, big.dims.work_bytes, &report),
+                          VS_OK);
+        }
+        EXPECT_STATUS(status, VS_OK);
+        CHECK(memcmp(small.state.y, big.state.y, small.dims.state_size * sizeof(double)) == 0,
+              "law %d: the ring's capacity changed the result by %.3g", law,
+              max_abs_diff(small.state.y, big.state.y, small.dims.state_size));
+        CHECK(small.state.history[2] > 300.0 && small.state.history[2] < (double)capacity,
+              "live record entries %g (capacity %lu)", small.state.history[2], (unsigned long)capacity);
+        CHECK(big.state.history[1] > 500.0, "the record was not pruned (oldest entry %g)", big.state.history[1]);
+        close_instance(&small);
+        close_instance(&big);
+    }
+}
+
+static void check_frame_errors(void)
+{
+    double g[1] = {0.5}, lam[1] = {1.0}, f0[4] = {0.005, 0.0, 0.0, 0.0}, y[8], head[3];
+    vs_inputs inputs = constant_inputs(0.6);
+    vs_report report;
+    instance a;
+    int status;
+    /* a full ring: 8 entries, the 8th step needs a 9th live one */
+    CHECK(open_frame(&a, VS_LAW_PRONY_INTEGRAL, 0.01, 8, g, lam) == VS_OK, "open");
+    EXPECT_STATUS(vs_state_init(a.model, f0, NULL, 0.0, &a.state), VS_OK);
+    EXPECT_STATUS(vs_advance(a.model, &a.state, &inputs, 1.0, a.work, a.dims.work_bytes, &report), VS_ERR_CAPACITY);
+    CHECK(report.n_steps == 7 && fabs(a.state.tau - 0.07) < 1e-15 && a.state.history[2] == 8.0,
+          "full ring: %lld steps, tau %g, %g entries", report.n_steps, a.state.tau, a.state.history[2]);
+    CHECK(all_finite(a.state.y, a.dims.state_size), "the kept state must be finite");
+    /* a negative speed: refused at the first stage, the state kept */
+    memcpy(y, a.state.y, sizeof y);
+    inputs.c = -0.1;
+    EXPECT_STATUS(vs_advance(a.model, &a.state, &inputs, 0.08, a.work, a.dims.work_bytes, &report), VS_ERR_SPEED);
+    CHECK(fabs(report.tau_fail - 0.07) < 1e-15 && memcmp(y, a.state.y, sizeof y) == 0, "negative speed: tau_fail %g",
+          report.tau_fail);
+    /* a step longer than the transit time 1 / c: refused (the outflow trace has no data) */
+    inputs.c = 200.0;
+    status = vs_advance(a.model, &a.state, &inputs, 0.08, a.work, a.dims.work_bytes, &report);
+    CHECK(status == VS_ERR_SPEED || status == VS_ERR_CAPACITY, "c d = 2 > 1: status %d", status);
+    /* corrupt record headers and short arrays */
+    inputs.c = 0.6;
+    memcpy(head, a.state.history, sizeof head);
+    a.state.history[0] = 7.5;
+    EXPECT_STATUS(vs_advance(a.model, &a.state, &inputs, 0.08, a.work, a.dims.work_bytes, &report), VS_ERR_ARGUMENT);
+    a.state.history[0] = head[0];
+    a.state.history[1] = head[0];
+    EXPECT_STATUS(vs_advance(a.model, &a.state, &inputs, 0.08, a.work, a.dims.work_bytes, &report), VS_ERR_ARGUMENT);
+    a.state.history[1] = head[1];
+    a.state.history[2] = 0.0;
+    EXPECT_STATUS(vs_diagnose(a.model, &a.state, &inputs, 1u, a.work, a.dims.work_bytes, y), VS_ERR_ARGUMENT);
+    a.state.history[2] = head[2];
+    a.state.history[0] = 1e12;                      /* a capacity the array cannot hold */
+    EXPECT_STATUS(vs_advance(a.model, &a.state, &inputs, 0.08, a.work, a.dims.work_bytes, &report), VS_ERR_SIZE);
+    a.state.history[0] = head[0];
+    a.state.history_size -= 1;
+    EXPECT_STATUS(vs_advance(a.model, &a.state, &inputs, 0.08, a.work, a.dims.work_bytes, &report), VS_ERR_SIZE);
+    a.state.history_size += 1;
+    EXPECT_STATUS(vs_advance(a.model, &a.state, &inputs, 0.08, a.work, a.dims.work_bytes, &report), VS_ERR_CAPACITY);
+    close_instance(&a);
+}
+
 int main(void)
 {
     check_bad_arguments();
@@ -463,6 +641,9 @@ int main(void)
     check_basis_override();
     check_nonfinite();
     check_instances_and_allocator();
+    check_frame_zero_speed();
+    check_frame_record();
+    check_frame_errors();
     printf("kernel driver: %d checks, %d failed\n", n_checks, n_failed);
     return n_failed == 0 ? 0 : 1;
 }
