@@ -112,6 +112,9 @@ def test_readme_generated_blocks_are_current():
     (["simulate", "--engine", "fmu", "--fmu", "/nonexistent.fmu"], "does not exist"),
     (["simulate", "--modes", "four"], "invalid"),
     (["simulate", "--no-such"], "unrecognized arguments"),
+    (["simulate", "--frame", "lagrangian"], "invalid choice: 'lagrangian'"),
+    (["simulate", "--inflow-strain", "0.01"], "inflow_strain = 0.01 is the strain of the material entering"),
+    (["simulate", "--frame", "material", "--speed", "-1"], "the speed must stay >= 0, got speed = -1.0"),
     (["frobnicate"], "invalid choice"),
     ([], "required"),
 ])
@@ -125,6 +128,62 @@ def test_usage_errors_give_one_line_and_exit_2(capsys, args, message):
     lines = err.strip().splitlines()
     assert len(lines) == 1 and message in lines[0] and "error: " in lines[0], err
     assert lines[0].startswith("viscostring"), f"one prefix style: {lines[0]}"
+
+
+#: k3 = 1 (eta2 1000 times the default) over tau = 2.9: the material frame changes f1 by ~1e-4.
+FRAME_CASE = ["--eta2", "614231226.8", "--modes", "4", "--duration", "0.03", "--output-interval", "0.003", "--quiet"]
+
+
+def test_simulate_in_the_material_frame(capsys, tmp_path):
+    """--frame material runs StringModel(frame="material") through the case's span: the CSV equals
+    the library run of the same case, and differs from the spatial frame by the frame's effect."""
+    runs = {}
+    for frame in ("spatial", "material"):
+        code, out, err = cli(capsys, "simulate", "--engine", "core", *FRAME_CASE, "--frame", frame, "--out", tmp_path,
+                             "--name", frame)
+        assert code == 0, err
+        runs[frame] = read_csv(tmp_path / f"{frame}.csv")[1]
+    case = Case(eta2=614231226.8, modes=4, duration=0.03, output_interval=0.003, frame="material")
+    span = case.span()
+    assert span.model.frame == "material" and span.model.frame_law is not None
+    for t in case.times():
+        span.advance_to(float(t))
+    assert np.abs(runs["material"][-1, 1:5] - span.f).max() < 1e-12, "CLI and library differ"
+    gap = np.abs(runs["material"][:, 1:5] - runs["spatial"][:, 1:5]).max()
+    assert 1e-6 < gap < 1e-3, f"frames differ by {gap:.2e} (k3 = 1: expected ~1e-4)"
+
+
+def test_frame_in_case_files_and_help(capsys, tmp_path):
+    path = tmp_path / "frame.toml"
+    path.write_text('[model]\nframe = "material"\ninflow_strain = 1e-4\n')
+    case = load_case(path)
+    assert case.frame == "material" and case.inflow_strain == 1e-4
+    assert load_case(tmp_path / "frame.toml", frame="material").span().model.inflow_strain == 1e-4
+    assert 'frame = "material"' in case_to_toml(case) and "inflow_strain = 0.0001" in case_to_toml(case)
+    code, out, _ = cli(capsys, "simulate", "--help")
+    text = " ".join(out.split())
+    assert code == 0 and "--frame {spatial,material}" in text and "(default: spatial)" in text
+    assert "--inflow-strain" in text and "(default: 0)" in text
+    assert case.fmu_start_values()["frame"] == 1
+
+
+def test_the_fmu_engine_without_a_frame_parameter_refuses_the_material_frame(tmp_path, monkeypatch):
+    """Until the FMU declares ``frame``, a material-frame case cannot run through it: one clear error
+    (a spatial case passes the parameters the FMU has)."""
+    from viscostring.app import runner
+
+    class Variable:
+        def __init__(self, name):
+            self.name = name
+
+    class Description:
+        modelVariables = [Variable(n) for n in Case().fmu_start_values()
+                          if n not in ("frame", "inflow_strain")]
+    monkeypatch.setattr("fmpy.read_model_description", lambda path: Description())
+    spatial = runner.fmu_start_values(Case(), "any.fmu")
+    assert "frame" not in spatial and spatial["material"] == Case().fmu_start_values()["material"]
+    with pytest.raises(ValueError, match="has no parameter frame .*frame = 'material'.*--engine core"):
+        runner.fmu_start_values(Case(frame="material"), "any.fmu")
 
 
 @pytest.mark.parametrize("body, message", [
