@@ -30,4 +30,7 @@ def test_one_case_row_and_its_files(tmp_path):
     with written[0].open() as fh:
         table = list(csv.DictReader(fh))
     assert len(table) == 1 and float(table[0]["domega_rel"]) == row["domega_rel"]
-    assert written[1].suffix == ".png" and written[1].stat().st_size > 5000
+    assert all(p.suffix == ".png" and p.stat().st_size > 5000 for p in written[1:3]), written
+    with written[3].open() as fh:
+        traces = list(csv.reader(fh))
+    assert len(traces) == 1 + row["tau"].size and len(traces[0]) == 3, traces[0]

@@ -14,7 +14,8 @@ pytestmark = pytest.mark.slow       # long runs: left out of the fast lane (-m '
 
 SECTIONS = ["conclusion-1", "conclusion-2", "conclusion-3", "conclusion-4", "trend-fig4", "trend-fig5",
             "trend-speed", "check-7.1", "check-7.2-7.3", "check-7.4", "check-7.5", "check-7.6", "check-7.7",
-            "erratum-eq13-A3", "erratum-eq15-17", "erratum-eq16b", "erratum-tension", "erratum-values", "regime"]
+            "erratum-eq13-A3", "erratum-eq15-17", "erratum-eq16b", "erratum-tension", "erratum-values", "regime",
+            "frame-material", "material-frame"]
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +31,7 @@ def page(tmp_path_factory, results):
 
 
 def _items(results):
-    return {it.ident: it for group in ("conclusions", "trends", "checks", "errata") for it in results[group]}
+    return {it.ident: it for group in ("conclusions", "trends", "checks", "errata", "frame") for it in results[group]}
 
 
 def test_page_has_every_claim_section(page):
@@ -55,7 +56,7 @@ def test_figure_links_resolve(page):
 
 def test_no_check_fails_and_every_item_has_a_measured_headline(results):
     items = _items(results)
-    assert set(SECTIONS) - {"regime"} <= set(items), f"items missing: {set(SECTIONS) - set(items)}"
+    assert set(SECTIONS) - {"regime", "material-frame"} <= set(items), f"items missing: {set(SECTIONS) - set(items)}"
     for ident, it in items.items():
         assert "FAIL" not in it.verdict and "NOT confirmed" not in it.verdict, f"{ident}: {it.verdict}"
         assert P.headline(it) not in ("", "-") or ident == "erratum-tension", f"{ident}: no headline"
@@ -82,6 +83,23 @@ def test_claims_carry_the_measured_trends(results):
     assert par["scan_N2"] and par["tongue_scaling"], "the report's parametric claims come from Floquet multipliers"
     assert par["both_frequencies_resonate"], f"tongue scaling {par['tongue_scaling']}"
     assert items["check-7.5"].numbers["growth"] == pytest.approx(items["check-7.5"].numbers["theory"], rel=0.05)
+
+
+def test_material_frame_section_carries_the_measured_changes(results, page):
+    """The frame section: every case x strain with its changes; at k3 = 1000 the averaged-strain
+    frequency moves by < 1e-3 relative, for k3 <= 10 by more than its N-dependence; the frame
+    figures and tables are written next to the page."""
+    frame = _items(results)["frame-material"].numbers
+    rows = frame["rows"]
+    assert len(rows) == 12 and {r["strain"] for r in rows} == {"local", "averaged"}
+    stiff = [r for r in rows if r["k3"] >= 1000.0 and r["strain"] == "averaged"]
+    assert all(abs(r["domega_rel"]) < 1e-3 for r in stiff), [r["domega_rel"] for r in stiff]
+    slow = [r for r in rows if r["k3"] < 1000.0]
+    assert all(abs(r["domega_rel"]) > r["domega_rel_N"] for r in slow), [(r["domega_rel"], r["domega_rel_N"]) for r in slow]
+    path, text = page
+    for name in ("frame_changes.png", "frame_f1.png", "frame_study.csv", "frame_f1.csv"):
+        assert (path.parent / P.DEFAULT_FIGURES_DIR / name).is_file(), f"{name} not written"
+        assert name in text, f"{name} not linked"
 
 
 def test_regime_table_lists_every_converged_case(results):

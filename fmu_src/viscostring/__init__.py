@@ -25,7 +25,8 @@ from .core.kernel import KernelUnavailableError
 from .core.materials import (MATERIALS, REGISTRY, Elastic, HereditaryKernel, Material, MaterialKind,
                              Prony, PronyDifferential, ThreeParameter, ThreeParameterDifferential,
                              make_material, material_kind, three_parameter_relaxation)
-from .core.model import STRAIN_REGISTRY, STRAINS, StrainKind, StringModel, linear_frequencies, strain_kind
+from .core.model import (FRAME_REGISTRY, FRAMES, STRAIN_REGISTRY, STRAINS, FrameKind, StrainKind, StringModel,
+                         frame_kind, linear_frequencies, strain_kind)
 from .core.parameters import FIG4, NondimensionalParameters, PhysicalParameters, fig4_physical
 from .core.span import Span
 
@@ -40,7 +41,8 @@ __all__ = [
     "Prony", "ThreeParameter", "PronyDifferential", "ThreeParameterDifferential", "HereditaryKernel",
     "three_parameter_relaxation",
     # model and time integration
-    "STRAINS", "STRAIN_REGISTRY", "StrainKind", "strain_kind", "StringModel", "linear_frequencies",
+    "STRAINS", "STRAIN_REGISTRY", "StrainKind", "strain_kind", "FRAMES", "FRAME_REGISTRY", "FrameKind",
+    "frame_kind", "StringModel", "linear_frequencies",
     "Stepper", "StepperState", "simulate", "SimulationResult", "default_max_step", "default_method",
     "CONVERGENCE_THRESHOLD", "ConvergenceWarning", "NonFiniteStateError", "KernelUnavailableError",
     # one span in SI units

@@ -16,7 +16,8 @@ script prints:
   difference is only read where it exceeds the truncation error.
 
 Run ``python -m viscostring.studies.frame_study [--quick] [--out DIR]``; with --out it writes
-frame_study.csv and one PNG per case (f1 in both frames and their difference).
+frame_study.csv, frame_f1.csv and two figures (``write_outputs``). The validation report runs the
+same measurement (``viscostring validate``, section "The material frame").
 """
 
 from __future__ import annotations
@@ -133,32 +134,85 @@ def format_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+#: Files write_outputs writes into its folder.
+TABLE_FILE, TRACES_FILE = "frame_study.csv", "frame_f1.csv"
+CHANGES_FIGURE, TRACES_FIGURE = "frame_changes.png", "frame_f1.png"
+
+
+def _row_label(r: dict) -> str:
+    return f"{r['case']}, {r['strain']}"
+
+
 def write_outputs(rows: list[dict], out: Path) -> list[Path]:
-    """frame_study.csv and one PNG per row (f1 in both frames and the difference)."""
+    """The frame comparison as files in ``out``: frame_study.csv (one row per case x strain),
+    frame_f1.csv (f1 in both frames at every output), frame_changes.png (the relative change of
+    frequency and decay rate per row, with its N-dependence; rows not converged in N hatched) and
+    frame_f1.png (f1 material - spatial per case). Returns the paths, the table first."""
     out.mkdir(parents=True, exist_ok=True)
-    written = [out / "frame_study.csv"]
+    written = [out / TABLE_FILE, out / CHANGES_FIGURE, out / TRACES_FIGURE, out / TRACES_FILE]
     with written[0].open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(COLUMNS)
         for r in rows:
             w.writerow([r[c] for c in COLUMNS])
-    from matplotlib.figure import Figure
-    for r in rows:
-        fig = Figure(figsize=(7, 5))
-        ax1, ax2 = fig.subplots(2, 1, sharex=True)
-        ax1.plot(r["tau"], r["f1_spatial"], label="spatial frame (paper)")
-        ax1.plot(r["tau"], r["f1_material"], "--", label="material frame")
-        ax1.set_ylabel("f1")
-        ax1.legend(loc="upper right")
-        ax1.set_title(f"{r['case']}, {r['strain']} strain, N = {r['N']}")
-        ax2.plot(r["tau"], r["f1_material"] - r["f1_spatial"])
-        ax2.set_ylabel("f1 material - spatial")
-        ax2.set_xlabel("tau")
-        name = f"frame_{r['case']}_{r['strain']}".replace(" ", "").replace(",", "_").replace("/", "-")
-        path = out / f"{name.replace('.', '').replace('=', '')}.png"
-        fig.savefig(path, dpi=90)
-        written.append(path)
+    with written[3].open("w", newline="") as fh:
+        w = csv.writer(fh)
+        names = [f"{_row_label(r)}, {frame}".replace(",", ";") for r in rows for frame in ("spatial", "material")]
+        w.writerow(["tau"] + names)
+        for k, t in enumerate(rows[0]["tau"]):
+            w.writerow([f"{t:.6g}"] + [f"{r[f'f1_{frame}'][k]:.10g}" for r in rows for frame in ("spatial", "material")])
+    _plot_changes(rows, written[1])
+    _plot_traces(rows, written[2])
     return written
+
+
+def _plot_changes(rows: list[dict], path: Path) -> None:
+    from .plotting import subplots
+    fig, axes = subplots(1, 2, figsize=(11, 0.45 * len(rows) + 1.8))
+    y = np.arange(len(rows))
+    for ax, key, title in ((axes[0], "domega_rel", "frequency: omega(material) / omega(spatial) - 1"),
+                           (axes[1], "ddecay_rel", "energy decay rate: material / spatial - 1")):
+        values = np.array([r[key] for r in rows])
+        spread = np.array([r[key + "_N"] for r in rows])
+        colours = ["tab:blue" if r["strain"] == "local" else "tab:orange" for r in rows]
+        bars = ax.barh(y, values, xerr=spread, color=colours, ecolor="k", capsize=2)
+        for bar, r in zip(bars, rows):
+            if not r["converged"]:
+                bar.set_hatch("//")
+        ax.set_xscale("symlog", linthresh=1e-5)
+        top = max(1e-4, float(np.abs(values).max()) * 1.5)
+        ticks = [t for t in (1e-4, 1e-2, 1.0) if t <= top]
+        ax.set_xticks([-t for t in ticks[::-1]] + [0.0] + ticks,
+                      [f"-{t:g}" for t in ticks[::-1]] + ["0"] + [f"{t:g}" for t in ticks], fontsize=7)
+        ax.axvline(0.0, color="k", lw=0.8)
+        ax.set_title(title, fontsize=9)
+        ax.grid(alpha=0.3, axis="x")
+    axes[0].set_yticks(y, [_row_label(r) for r in rows], fontsize=8)
+    axes[1].set_yticks(y, [""] * len(rows))
+    axes[0].invert_yaxis()
+    axes[1].invert_yaxis()
+    fig.suptitle(f"Material frame against the paper's spatial frame (N = {rows[0]['N']}; error bars: change "
+                 "between the two N; hatched: not converged in N)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+
+
+def _plot_traces(rows: list[dict], path: Path) -> None:
+    from .plotting import subplots
+    labels = list(dict.fromkeys(r["case"] for r in rows))
+    fig, axes = subplots(len(labels), 1, figsize=(8, 1.5 * len(labels) + 0.6), sharex=True)
+    for ax, label in zip(np.atleast_1d(axes), labels):
+        for r in rows:
+            if r["case"] == label:
+                ax.plot(r["tau"], r["f1_material"] - r["f1_spatial"], lw=0.8, label=f"{r['strain']} strain")
+        ax.set_ylabel("df1", fontsize=8)
+        ax.set_title(label, fontsize=8, loc="left")
+        ax.grid(alpha=0.3)
+    np.atleast_1d(axes)[0].legend(fontsize=7, loc="upper right")
+    np.atleast_1d(axes)[-1].set_xlabel("tau")
+    fig.suptitle("f1 in the material frame minus f1 in the spatial frame", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
 
 
 def main(argv=None) -> int:

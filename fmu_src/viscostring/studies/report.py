@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import figures as F
+from . import frame_study
 from . import markdown as md
 from .. import stability as st
 from ..core.excitation import Constant, Harmonic
@@ -915,6 +916,109 @@ def erratum_tension() -> Item:
 
 
 # =============================================================================================
+# The material frame (docs/material_frame.md)
+# =============================================================================================
+
+def _frame_trend(rows, frame, strain, cases, increasing):
+    omegas = [next(r[f"omega_{frame}"] for r in rows if r["case"] == c and r["strain"] == strain) for c in cases]
+    return _monotone(omegas, increasing), omegas
+
+
+def frame_comparison(quick: bool = False) -> tuple[Item, list]:
+    """The paper's Fig. 4/6 speeds and Fig. 7 rates in both frames of the hereditary law: the change
+    of frequency and energy decay, and whether the paper's speed and k3 trends survive
+    (``studies.frame_study``). Returns the Item and the rows (for the figures)."""
+    rows = frame_study.measure(quick=quick)
+    labels = [c[0] for c in frame_study.CASES]
+    speed_cases, k3_cases = labels[:3], [labels[3], labels[4], labels[5]]
+    k3_all = k3_cases + [labels[0]]              # k3 = 0.1, 1, 10 and the paper's 1000 (c = 0.2)
+    table = [[r["case"], r["strain"], md.fmt(r["omega_spatial"], 6), md.fmt(r["omega_material"], 6),
+              f"{r['domega_rel']:+.2e} ({md.fmt(r['domega_rel_N'], 1)})", md.fmt(r["decay_spatial"], 3),
+              md.fmt(r["decay_material"], 3), f"{r['ddecay_rel']:+.2e} ({md.fmt(r['ddecay_rel_N'], 1)})",
+              md.fmt(r["top_fraction"], 2), "yes" if r["converged"] else "**no**"] for r in rows]
+    trends = {}
+    for strain in frame_study.STRAINS:
+        for frame in ("spatial", "material"):
+            trends[("speed", frame, strain)] = _frame_trend(rows, frame, strain, speed_cases, increasing=False)
+            trends[("k3", frame, strain)] = _frame_trend(rows, frame, strain, k3_cases, increasing=False)
+            trends[("k3 to 1000", frame, strain)] = _frame_trend(rows, frame, strain, k3_all, increasing=False)
+    survive = {kind: all(trends[(kind, "material", s)][0] == trends[(kind, "spatial", s)][0] == True  # noqa: E712
+                         for s in frame_study.STRAINS) for kind in ("speed", "k3")}
+    stiff = [r for r in rows if r["k3"] >= 1000.0]
+    slow = [r for r in rows if r["k3"] < 1000.0]
+    unconverged = [f"{r['case']} ({r['strain']})" for r in rows if not r["converged"]]
+    resolved = [r for r in rows if abs(r["domega_rel"]) > r["domega_rel_N"] and abs(r["ddecay_rel"]) > r["ddecay_rel_N"]]
+
+    def trend_text(kind, strain):
+        out = []
+        for frame in ("spatial", "material"):
+            ok, w = trends[(kind, frame, strain)]
+            out.append(f"{frame} {', '.join(f'{x:.5f}' for x in w)} ({'falls' if ok else 'does NOT fall'})")
+        return "; ".join(out)
+
+    n_lo = "8" if quick else "16"
+    measured = (
+        "Each case runs in both frames with the same Galerkin model (three-parameter differential law, ETDRK4, "
+        f"d = {frame_study.STEP:g}, k1 = {frame_study.K1:g}, k2 = {frame_study.K2:g}, f1(0) = {frame_study.F1:g}, "
+        f"tau <= {rows[0]['tau'][-1]:g}) at N = {n_lo} and {rows[0]['N']}; the table gives N = {rows[0]['N']}. "
+        "omega: mean angular frequency of f1 (zero crossings). Decay: the mean loss rate of the span's vibration "
+        "energy W (kinetic, tension and stored), -(dW/dtau) / W(0) by a least-squares line. Changes are material "
+        "over spatial minus 1, with in brackets how much that change moves between the two N. 'top' is the "
+        f"convergence indicator (the larger of the two frames); rows above {CONVERGENCE_THRESHOLD:g} are not "
+        "converged in N (`integrate.CONVERGENCE_THRESHOLD`): read them as indications only.\n\n"
+        + md.table(["case", "strain", "omega spatial", "omega material", "d omega / omega (N)", "decay spatial",
+                    "decay material", "d decay / decay (N)", "top", "converged in N"], table)
+        + "\n\n"
+        f"- At the paper's k3 = 1000 the frame hardly moves the frequency: |d omega / omega| <= "
+        f"{md.fmt(max(abs(r['domega_rel']) for r in stiff if r['strain'] == 'averaged'), 2)} with the averaged strain, "
+        f"<= {md.fmt(max(abs(r['domega_rel']) for r in stiff if r['strain'] == 'local'), 2)} with the local strain; "
+        f"the energy decay changes by {md.fmt(min(abs(r['ddecay_rel']) for r in stiff if r['strain'] == 'averaged'), 2)}"
+        f"-{md.fmt(max(abs(r['ddecay_rel']) for r in stiff if r['strain'] == 'averaged'), 2)} (averaged) and by "
+        f"{md.fmt(min(abs(r['ddecay_rel']) for r in stiff if r['strain'] == 'local'), 2)}-"
+        f"{md.fmt(max(abs(r['ddecay_rel']) for r in stiff if r['strain'] == 'local'), 2)} (local strain, not "
+        "converged in N at c = 0.5 and 0.8: the wave steepens). The inflow layer is only c / k3 wide: the entering "
+        "material relaxes within it, and in the bulk the frame adds a Kelvin-like damping (k1^2 k2 / k3) c e_x.\n"
+        f"- For k3 = 0.1-10 (c = 0.2) the entering material is still unrelaxed over much of the span: the material "
+        f"frame raises the frequency by {md.fmt(min(r['domega_rel'] for r in slow), 2)} to "
+        f"{md.fmt(max(r['domega_rel'] for r in slow), 2)} and slows the energy decay by "
+        f"{md.fmt(min(-r['ddecay_rel'] for r in slow), 2)} to {md.fmt(max(-r['ddecay_rel'] for r in slow), 2)} "
+        "(relative).\n"
+        f"- {len(resolved)} of {len(rows)} rows change by more than their N-dependence in both frequency and decay.\n"
+        f"- Speed (Figs. 4 and 6, k3 = 1000): the frequency falls with c in both frames — local strain: "
+        f"{trend_text('speed', 'local')}; averaged: {trend_text('speed', 'averaged')}. The frame changes are "
+        "orders of magnitude below the speed effect.\n"
+        f"- k3 (Fig. 7, c = 0.2; section 6.1: the frequency falls as k3 grows): local strain: "
+        f"{trend_text('k3', 'local')}; averaged: {trend_text('k3', 'averaged')}. Extended to the paper's "
+        f"k3 = 1000 the frequency falls monotonically in "
+        f"{', '.join(f'the {fr} frame ({st})' for st in frame_study.STRAINS for fr in ('spatial', 'material') if trends[('k3 to 1000', fr, st)][0]) or 'no frame'}"
+        f"; it has a minimum below k3 = 1000 in "
+        f"{', '.join(f'the {fr} frame ({st})' for st in frame_study.STRAINS for fr in ('spatial', 'material') if not trends[('k3 to 1000', fr, st)][0]) or 'none'}.\n\n"
+        f"Not converged in N (indicator above the threshold): {', '.join(unconverged) if unconverged else 'none'}."
+        " These are the local-strain runs, which steepen late in the span in both frames; their frequency "
+        "changes are still resolved against the N-dependence where the table says so, their decay changes only "
+        "as indications.")
+    verdict = ("the speed and k3 trends survive in the material frame" if survive["speed"] and survive["k3"]
+               else "the trends do NOT all survive: " + ", ".join(k for k, v in survive.items() if not v))
+    headline = (f"k3 = 1000: |d omega/omega| <= "
+                f"{md.fmt(max(abs(r['domega_rel']) for r in stiff if r['strain'] == 'averaged'), 2)} (averaged strain; "
+                f"local <= {md.fmt(max(abs(r['domega_rel']) for r in stiff if r['strain'] == 'local'), 2)}, not converged); "
+                f"k3 = 0.1-10: d omega/omega +{md.fmt(min(r['domega_rel'] for r in slow), 2)} to "
+                f"+{md.fmt(max(r['domega_rel'] for r in slow), 2)}, decay "
+                f"-{md.fmt(min(-r['ddecay_rel'] for r in slow), 2)} to -{md.fmt(max(-r['ddecay_rel'] for r in slow), 2)}")
+    item = Item("frame-material", "The material frame: the paper's cases with the stress history carried by the material",
+                "The paper evaluates the hereditary integral at a fixed point of the span (spatial frame). A "
+                "viscoelastic material remembers its own history; in the material frame it travels with the "
+                "particles and enters relaxed (docs/material_frame.md; `StringModel(frame=\"material\")`, "
+                "`viscostring simulate --frame material`).",
+                measured, verdict, ["frame_changes", "frame_f1"],
+                {"rows": [{k: v for k, v in r.items() if not isinstance(v, np.ndarray)} for r in rows],
+                 "speed_survives": survive["speed"], "k3_survives": survive["k3"],
+                 "trends": {f"{k[0]}/{k[1]}/{k[2]}": v for k, v in trends.items()},
+                 "unconverged": unconverged}, headline)
+    return item, rows
+
+
+# =============================================================================================
 # Regime of validity
 # =============================================================================================
 
@@ -971,7 +1075,7 @@ def measure(quick: bool = False, progress=None) -> dict:
     settings = REPORT_QUICK if quick else REPORT_FULL
     start, cpu = time.perf_counter(), time.process_time()
     names = list(F.FIGURES)
-    steps = names + ["conclusions", "trends", "checks", "errata"]
+    steps = names + ["conclusions", "trends", "checks", "errata", "material frame"]
     done = 0
 
     def tick(label):
@@ -998,7 +1102,10 @@ def measure(quick: bool = False, progress=None) -> dict:
     errata = [erratum_relaxation(), erratum_coefficients(), erratum_acceleration(), erratum_tension(),
               erratum_values()]
     tick("errata")
+    frame_item, frame_rows = frame_comparison(quick)
+    tick("material frame")
     return {"figures": figs, "conclusions": conclusions, "trends": trends, "checks": checks, "errata": errata,
+            "frame": [frame_item], "frame_rows": frame_rows,
             "regime": regime_table(figs), "quick": quick, "fig_settings": fig_settings, "settings": settings,
             "timing": {"figures_wall": fig_wall, "figures_cpu": fig_cpu,
                        "total_wall": time.perf_counter() - start, "total_cpu": time.process_time() - cpu}}

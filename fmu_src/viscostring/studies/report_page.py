@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import figure_output, markdown as md
+from . import figure_output, frame_study, markdown as md
 from . import figures as F
 from ..core.integrate import CONVERGENCE_THRESHOLD
 from .report import PLOT_ACCURACY, Item, case_runs, case_status, cases, measure
@@ -157,8 +157,8 @@ def render(results: dict, fig_rel: Path = DEFAULT_FIGURES_DIR) -> str:
         "",
     ]
     summary = []
-    for group in ("conclusions", "trends", "checks", "errata"):
-        for it in results[group]:
+    for group in ("conclusions", "trends", "checks", "errata", "frame"):
+        for it in results.get(group, []):
             summary.append([f"[{it.title}](#{it.ident})", headline(it), it.verdict,
                             ", ".join(_link(n, fig_rel) for n in it.figures) or "-"])
     lines += [md.table(["item", "this model gives", "verdict", "figures"], summary), ""]
@@ -188,6 +188,14 @@ def render(results: dict, fig_rel: Path = DEFAULT_FIGURES_DIR) -> str:
               "The rows of docs/model.md 5, each verified here. (The k3 contradiction between conclusion 2 and "
               "section 6.1 is [conclusion 2](#conclusion-2).)", ""]
     lines += [_render_item(it, fig_rel) for it in results["errata"]]
+    if results.get("frame"):
+        files = (frame_study.CHANGES_FIGURE, frame_study.TRACES_FIGURE, frame_study.TABLE_FILE, frame_study.TRACES_FILE)
+        links = ", ".join(f"[{name}]({(fig_rel / name).as_posix()})" for name in files)
+        lines += ['<a id="material-frame"></a>', "## The material frame (docs/material_frame.md)", "",
+                  "Beyond the paper: the same cases with the hereditary law in the material frame, validated "
+                  "against an independent finite-volume reference in the test suite. Figures and tables: "
+                  f"{links}.", ""]
+        lines += [_render_item(it, fig_rel) for it in results["frame"]]
     lines += ['<a id="figures"></a>', "## Figures", "",
               "PNG and CSV (first column the abscissa, then `<case>_<quantity>`; `top` = convergence "
               "indicator) per figure. Recompute with `viscostring figures` (`viscostring.studies.figure_output.reproduce_figures(out_dir)`).", ""]
@@ -234,6 +242,8 @@ def write_validation_report(path="VALIDATION.md", figures_dir=None, quick: bool 
         results = measure(quick=quick, progress=progress)
     for data in results["figures"].values():
         figure_output.save_figure(data, figures_dir)
+    if results.get("frame_rows"):
+        frame_study.write_outputs(results["frame_rows"], figures_dir)
     rel = Path(os.path.relpath(figures_dir.resolve(), path.parent.resolve()))
     path.write_text(render(results, rel), encoding="utf-8")
     return path
