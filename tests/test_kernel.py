@@ -35,19 +35,20 @@ MODES = (1, 2, 4, 16, 64)
 F0, DF0 = [0.01, 0.003], [0.0, 0.02]
 
 
-def _laws():
-    """Every registered law with each hereditary rule it has, plus two-term Prony laws."""
+def _laws(nd=ND, fast_rate=400.0, memoryless=True):
+    """Every registered law with each hereditary rule it has, plus two-term Prony laws (rates 2 and
+    ``fast_rate``); ``memoryless=False`` leaves out the elastic law."""
     laws = {}
     for entry in REGISTRY:
         for scheme in ("linear", "lee-rogers"):
-            mat = entry.build(ND, scheme)
-            if scheme == "lee-rogers" and not isinstance(mat, Prony):
+            mat = entry.build(nd, scheme)
+            if (scheme == "lee-rogers" and not isinstance(mat, Prony)) or (not memoryless and mat.name == "elastic"):
                 continue                            # the rule only matters for integral laws
             key = f"{entry.name}/{scheme}" if isinstance(mat, Prony) else entry.name
-            laws[key] = (lambda e=entry, s=scheme: e.build(ND, s))
+            laws[key] = (lambda e=entry, s=scheme: e.build(nd, s))
     for scheme in ("linear", "lee-rogers"):
-        laws[f"prony/{scheme}"] = (lambda s=scheme: Prony(20.0, [0.3, 0.2], [2.0, 400.0], scheme=s))
-    laws["prony-differential"] = lambda: PronyDifferential(20.0, [0.3, 0.2], [2.0, 400.0])
+        laws[f"prony/{scheme}"] = (lambda s=scheme: Prony(20.0, [0.3, 0.2], [2.0, fast_rate], scheme=s))
+    laws["prony-differential"] = lambda: PronyDifferential(20.0, [0.3, 0.2], [2.0, fast_rate])
     return laws
 
 
@@ -238,23 +239,9 @@ FRAME_SPEED = 0.7
 F0_FRAME, DF0_FRAME = [0.002, 0.0006], [0.0, 0.004]
 
 
-def _frame_laws():
-    laws = {}
-    for entry in REGISTRY:
-        for scheme in ("linear", "lee-rogers"):
-            mat = entry.build(FRAME_ND, scheme)
-            if mat.name == "elastic" or (scheme == "lee-rogers" and not isinstance(mat, Prony)):
-                continue
-            key = f"{entry.name}/{scheme}" if isinstance(mat, Prony) else entry.name
-            laws[key] = (lambda e=entry, s=scheme: e.build(FRAME_ND, s))
-    # rates 2 and 200: 2 lam d = 1.6 at FRAME_STEP keeps RK4 stable on int z^2 (see
-    # integrate._check_frame_rk4_step)
-    laws["prony/linear"] = lambda: Prony(20.0, [0.3, 0.2], [2.0, 200.0])
-    laws["prony-differential"] = lambda: PronyDifferential(20.0, [0.3, 0.2], [2.0, 200.0])
-    return laws
-
-
-FRAME_LAWS = _frame_laws()
+#: Rates 2 and 200 in the two-term laws: 2 lam d = 1.6 at FRAME_STEP keeps RK4 stable on the
+#: frame's int z^2 (integrate._check_frame_rk4_step); the elastic law has no frame memory.
+FRAME_LAWS = _laws(FRAME_ND, fast_rate=200.0, memoryless=False)
 FRAME_LAW_METHODS = [(law, None) for law in FRAME_LAWS] + [
     (law, "rk4") for law, make in FRAME_LAWS.items() if default_method(StringModel(1, make())) == "etdrk4"]
 #: N = 2, 16 and 64 run in the slow lane (the fast lane keeps N = 1 and 4).
