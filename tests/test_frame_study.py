@@ -33,4 +33,5 @@ def test_one_case_row_and_its_files(tmp_path):
     assert all(p.suffix == ".png" and p.stat().st_size > 5000 for p in written[1:3]), written
     with written[3].open() as fh:
         traces = list(csv.reader(fh))
-    assert len(traces) == 1 + row["tau"].size and len(traces[0]) == 3, traces[0]
+    n_rows = -(-row["tau"].size // frame_study.TRACE_STRIDE)
+    assert len(traces) == 1 + n_rows and len(traces[0]) == 3, (len(traces), traces[0])

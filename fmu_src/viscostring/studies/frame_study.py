@@ -136,6 +136,8 @@ def format_table(rows: list[dict]) -> str:
 
 #: Files write_outputs writes into its folder.
 TABLE_FILE, TRACES_FILE = "frame_study.csv", "frame_f1.csv"
+#: The traces' CSV keeps every TRACE_STRIDE-th output (tau step 0.02 at the full settings).
+TRACE_STRIDE = 4
 CHANGES_FIGURE, TRACES_FIGURE = "frame_changes.png", "frame_f1.png"
 
 
@@ -145,7 +147,7 @@ def _row_label(r: dict) -> str:
 
 def write_outputs(rows: list[dict], out: Path) -> list[Path]:
     """The frame comparison as files in ``out``: frame_study.csv (one row per case x strain),
-    frame_f1.csv (f1 in both frames at every output), frame_changes.png (the relative change of
+    frame_f1.csv (f1 in both frames at every TRACE_STRIDE-th output), frame_changes.png (the relative change of
     frequency and decay rate per row, with its N-dependence; rows not converged in N hatched) and
     frame_f1.png (f1 material - spatial per case). Returns the paths, the table first."""
     out.mkdir(parents=True, exist_ok=True)
@@ -159,7 +161,8 @@ def write_outputs(rows: list[dict], out: Path) -> list[Path]:
         w = csv.writer(fh)
         names = [f"{_row_label(r)}, {frame}".replace(",", ";") for r in rows for frame in ("spatial", "material")]
         w.writerow(["tau"] + names)
-        for k, t in enumerate(rows[0]["tau"]):
+        for k in range(0, rows[0]["tau"].size, TRACE_STRIDE):
+            t = rows[0]["tau"][k]
             w.writerow([f"{t:.6g}"] + [f"{r[f'f1_{frame}'][k]:.10g}" for r in rows for frame in ("spatial", "material")])
     _plot_changes(rows, written[1])
     _plot_traces(rows, written[2])
