@@ -5,7 +5,9 @@ error-controlled adaptive option; on numpy or on the compiled kernel (``backend`
 Inside a step from tau_R the hereditary memory is frozen at tau_R; each stage evaluates the
 material's one-step update from tau_R to the stage time with the stage strain (docs/model.md section 4);
 after the step the memory is committed with the final strain. Steps land exactly on requested
-times, so a co-simulation master can ask for any communication point.
+times, so a co-simulation master can ask for any communication point. The memory goes through the
+model (``init_history``, ``stage_memory``, ``commit``, ...), which serves both frames of the
+hereditary law (``StringModel(frame=...)``, docs/material_frame.md).
 
 The numpy code here is the readable specification; ``core/kernel/vs_kernel.c`` does the same
 fixed-step work in C on the same state arrays (tests hold the two to 1e-13).

@@ -174,7 +174,8 @@ class StringModel:
         return -s[0] * self._K * f
 
     def internal(self, y: np.ndarray) -> np.ndarray:
-        """Internal ODE variables z, shape (n_internal_per_point, P)."""
+        """Internal ODE variables z, shape (n_internal_per_point, P) (material frame: (terms,
+        moment block), see ``core.material_frame``)."""
         n2 = 2 * self.n_modes
         return y[n2:n2 + self.n_internal].reshape(self._zshape)
 
