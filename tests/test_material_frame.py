@@ -16,7 +16,7 @@ from numpy.polynomial.legendre import leggauss
 from scipy.integrate import simpson
 from scipy.optimize import brentq
 
-from backends import BACKENDS
+from backends import BACKENDS, needs_kernel
 
 from viscostring.core.excitation import Constant, Harmonic
 from viscostring.core.integrate import Stepper, StepperState, simulate
@@ -376,9 +376,15 @@ BUDGET = [
 ]
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-@pytest.mark.parametrize("strain", ["local", "averaged"])
-@pytest.mark.parametrize("label, make, band", BUDGET, ids=[b[0] for b in BUDGET])
+#: The Prony differential law with the local strain on numpy takes ~2.4 s: slow lane (the other
+#: seven cases, each law and strain on some backend, stay fast).
+BUDGET_CASES = [pytest.param(*law, strain, backend, id=f"{law[0]}-{strain}-{backend}",
+                             marks=([pytest.mark.slow] if (law[0], strain, backend) == ("prony-differential", "local", "numpy")
+                                    else []) + ([needs_kernel] if backend == "c" else []))
+                for law in BUDGET for strain in ("local", "averaged") for backend in ("numpy", "c")]
+
+
+@pytest.mark.parametrize("label, make, band, strain, backend", BUDGET_CASES)
 def test_energy_budget_closes_with_the_end_flux(label, make, band, strain, backend):
     """dW/dtau = -D - c [Phi_v]_0^1 + c int s_v e_x dx at constant c, T (the last term is zero for
     the span-averaged strain), on the states of either backend; the kernel's W is numpy's."""
