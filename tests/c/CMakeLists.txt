@@ -12,6 +12,9 @@ set(KERNEL_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../../fmu_src/viscostring/core/kerne
 
 set(STRICT_WARNINGS -Wall -Wextra -pedantic -Werror -ffp-contract=off)
 set(SANITIZERS -fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=all)
+# the configuration of the library the Python binding loads (setup.py): exported API and the
+# default malloc allocator of vs_model_create, which the driver exercises
+add_compile_definitions(VS_KERNEL_SHARED=1)
 
 add_executable(kernel_driver_sanitized kernel_driver.c ${KERNEL_DIR}/vs_kernel.c)
 target_include_directories(kernel_driver_sanitized PRIVATE ${KERNEL_DIR})

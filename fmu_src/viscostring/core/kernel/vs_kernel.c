@@ -15,8 +15,10 @@
 
 #include <math.h>
 #include <stdint.h>
-#include <stdlib.h>
 #include <string.h>
+#if defined(VS_KERNEL_SHARED)
+#include <stdlib.h>   /* the default allocator only */
+#endif
 
 /* -- constants shared with the numpy code (viscostring.core) --------------------------------- */
 /* integrate._STEP_SLACK: relative slack when deciding how many fixed steps fit into an interval */
@@ -963,8 +965,11 @@ int vs_model_init(const vs_model_spec *spec, void *memory, size_t bytes, vs_mode
     return VS_OK;
 }
 
+#if defined(VS_KERNEL_SHARED)
+/* the default allocator of the standalone library (see vs_kernel.h: build configurations) */
 static void *default_allocate(void *context, size_t bytes) { (void)context; return malloc(bytes); }
 static void default_release(void *context, void *memory) { (void)context; free(memory); }
+#endif
 
 int vs_model_create(const vs_model_spec *spec, const vs_allocator *allocator, vs_model **model)
 {
@@ -975,10 +980,19 @@ int vs_model_create(const vs_model_spec *spec, const vs_allocator *allocator, vs
     if (model == NULL) return VS_ERR_NULL;
     *model = NULL;
     if (allocator != NULL && (allocator->allocate == NULL || allocator->release == NULL)) return VS_ERR_NULL;
+#if !defined(VS_KERNEL_SHARED)
+    if (allocator == NULL) return VS_ERR_NULL;   /* embedded: memory only from the caller */
+#endif
     status = vs_model_size(spec, &need);
     if (status != VS_OK) return status;
-    if (allocator != NULL) alloc = *allocator;
-    else { alloc.allocate = default_allocate; alloc.release = default_release; alloc.context = NULL; }
+#if defined(VS_KERNEL_SHARED)
+    if (allocator == NULL) {
+        alloc.allocate = default_allocate;
+        alloc.release = default_release;
+        alloc.context = NULL;
+    } else
+#endif
+    alloc = *allocator;
     memory = alloc.allocate(alloc.context, need);
     if (memory == NULL) return VS_ERR_SIZE;
     if (!aligned_for_double(memory)) {

@@ -43,8 +43,25 @@
 extern "C" {
 #endif
 
-#if defined(_WIN32) && defined(VS_KERNEL_SHARED)
+/* Two build configurations:
+ *   VS_KERNEL_SHARED defined (setup.py: the standalone library the Python binding loads): the
+ *     API is exported, and vs_model_create without an allocator uses malloc/free.
+ *   not defined (vs_kernel.c compiled into another binary, e.g. a native FMU, which lists it
+ *     among its sources): the API stays internal to that binary (hidden ELF visibility: the
+ *     binary exports only its own interface, and two such binaries in one process never bind to
+ *     each other's kernel), and the kernel calls no allocation function at all -- all its memory
+ *     comes from the caller, for an FMU from the host's callbacks (vs_model_create then needs an
+ *     allocator and answers VS_ERR_NULL without one). */
+#if defined(VS_KERNEL_SHARED)
+#if defined(_WIN32)
 #define VS_API __declspec(dllexport)
+#elif defined(__GNUC__) && __GNUC__ >= 4
+#define VS_API __attribute__((visibility("default")))
+#else
+#define VS_API
+#endif
+#elif defined(__GNUC__) && __GNUC__ >= 4 && !defined(_WIN32) && !defined(__CYGWIN__)
+#define VS_API __attribute__((visibility("hidden")))
 #else
 #define VS_API
 #endif
@@ -184,7 +201,8 @@ VS_API const char *vs_status_message(int status);
 VS_API int vs_model_size(const vs_model_spec *spec, size_t *bytes);
 /* Build a model in caller memory of at least vs_model_size bytes, aligned for double. */
 VS_API int vs_model_init(const vs_model_spec *spec, void *memory, size_t bytes, vs_model **model);
-/* Build a model in memory from the allocator (NULL: malloc); free it with vs_model_destroy. */
+/* Build a model in memory from the allocator (NULL: malloc, in the VS_KERNEL_SHARED build only);
+   free it with vs_model_destroy. */
 VS_API int vs_model_create(const vs_model_spec *spec, const vs_allocator *allocator, vs_model **model);
 VS_API int vs_model_destroy(vs_model *model);
 VS_API int vs_model_dims(const vs_model *model, vs_dims *dims);

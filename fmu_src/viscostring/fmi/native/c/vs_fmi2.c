@@ -86,8 +86,8 @@ static int is_parameter(const vs_variable *v) { return v->causality == VS_PARAME
 
 /* -- model lifecycle ------------------------------------------------------------------------- */
 
-static fmi2Status model_status(vs_instance *s, vs_status status) {
-    if (status >= VS_ERROR) s->phase = status == VS_FATAL ? VS_FATAL_STATE : VS_ERROR_STATE;
+static fmi2Status model_status(vs_instance *s, vs_fmu_status status) {
+    if (status >= VS_FMU_ERROR) s->phase = status == VS_FMU_FATAL ? VS_FATAL_STATE : VS_ERROR_STATE;
     return (fmi2Status)status;
 }
 
@@ -101,7 +101,7 @@ static void release_model(vs_instance *s) {
 
 /* Build the model from the current parameters (each checked against the table first). */
 fmi2Status vs_configure(vs_instance *s) {
-    vs_status status;
+    vs_fmu_status status;
     size_t n;
     for (size_t i = 0; i < VS_TABLE.n_variables; i++) {
         const vs_variable *v = &VS_TABLE.variables[i];
@@ -114,7 +114,7 @@ fmi2Status vs_configure(vs_instance *s) {
     release_model(s);
     if (VS_MODEL.data_size > 0) memset(s->data, 0, VS_MODEL.data_size);
     status = VS_MODEL.configure(s, s->data, s->values, s->start_time);
-    if (status >= VS_ERROR) return model_status(s, status);
+    if (status >= VS_FMU_ERROR) return model_status(s, status);
     s->configured = 1;
     s->parameters_changed = 0;
     s->outputs_valid = 0;
@@ -667,7 +667,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     const double t = currentCommunicationPoint, h = communicationStepSize;
     vs_repr_buf a, b;
     double tolerance;
-    vs_status status;
+    vs_fmu_status status;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (s == NULL) return fmi2Error;
     s->call_words = VS_WORDS_REJECTED;   /* "fmi2DoStep at t = ... s rejected: " */
@@ -690,8 +690,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     s->call_words = VS_WORDS_BY_STATUS;  /* the model's messages: failed, rejected or plain */
     s->outputs_valid = 0;
     status = VS_MODEL.step(s, s->data, s->values, t, h);
-    if (status >= VS_ERROR) return model_status(s, status);
-    if (status == VS_DISCARD) {
+    if (status >= VS_FMU_ERROR) return model_status(s, status);
+    if (status == VS_FMU_DISCARD) {
         s->phase = VS_STEP_FAILED;
         return fmi2Discard;
     }
@@ -717,7 +717,7 @@ static fmi2Status status_kind(vs_instance *s, fmi2StatusKind kind, int wanted, c
         return vs_fail(s, fmi2Error, "s = %d is not an fmi2StatusKind (allowed range: 0 .. 3)",
                        (int)kind);
     if ((int)kind != wanted) {
-        vs_log(s, VS_DISCARD, "%s is not a status of this type (use the fmi2Get...Status "
+        vs_log(s, VS_FMU_DISCARD, "%s is not a status of this type (use the fmi2Get...Status "
                "function of its type)", KINDS[kind]);
         return fmi2Discard;
     }
@@ -734,7 +734,7 @@ static fmi2Status inquire(fmi2Component c, const vs_function *f, fmi2StatusKind 
     if (s == NULL) return fmi2Error;
     status = status_kind(s, kind, wanted, value);
     if (status != fmi2OK || unavailable == NULL) return status;
-    vs_log(s, VS_DISCARD, "%s", unavailable);
+    vs_log(s, VS_FMU_DISCARD, "%s", unavailable);
     return fmi2Discard;
 }
 

@@ -14,7 +14,7 @@
  *  - configure() may be called again (new parameters, reset, FMU state restore); the layer calls
  *    release() before every later configure() and before freeing the data. Memory a model needs
  *    beyond data_size comes from vs_calloc / vs_free (the host's callbacks), never from malloc.
- *  - A hook reports failure by returning VS_ERROR (or VS_DISCARD from step: the step is
+ *  - A hook reports failure by returning VS_FMU_ERROR (or VS_FMU_DISCARD from step: the step is
  *    refused, the state is unchanged) after one vs_log() call saying what failed, naming the
  *    variable, its value and the allowed range; the layer prefixes the FMI function.
  *  - No static or global mutable data: several instances run in one process and in threads.
@@ -26,7 +26,12 @@
 #include <stddef.h>
 #include "vs_table.h"
 
-typedef enum { VS_OK = 0, VS_WARNING = 1, VS_DISCARD = 2, VS_ERROR = 3, VS_FATAL = 4 } vs_status;
+/* The names vs_fmu_status, VS_FMU_* and vs_fmu_model leave vs_status, VS_OK and vs_model to the
+ * compiled step kernel (core/kernel/vs_kernel.h), which the string model includes beside this
+ * header. */
+typedef enum {
+    VS_FMU_OK = 0, VS_FMU_WARNING = 1, VS_FMU_DISCARD = 2, VS_FMU_ERROR = 3, VS_FMU_FATAL = 4
+} vs_fmu_status;
 
 /* The calling instance as a model sees it: a handle for logging and memory. */
 typedef struct vs_instance vs_ctx;
@@ -39,7 +44,7 @@ typedef struct vs_instance vs_ctx;
 
 /* Log a message with the given status (Error and Fatal always reach the host's logger; the
  * others only when their log category is enabled). The layer prefixes "fmi2Xxx: ". */
-VS_INTERNAL void vs_log(vs_ctx *ctx, vs_status status, const char *format, ...) VS_PRINTF(3, 4);
+VS_INTERNAL void vs_log(vs_ctx *ctx, vs_fmu_status status, const char *format, ...) VS_PRINTF(3, 4);
 
 /* Zeroed memory from the host's allocateMemory callback (NULL on failure or n*size == 0). */
 VS_INTERNAL void *vs_calloc(vs_ctx *ctx, size_t n, size_t size);
@@ -56,24 +61,24 @@ typedef struct {
     /* Bytes of private data (a plain struct); 0 for none. */
     size_t data_size;
     /* Build the model from the parameter values at start_time [s]: check combinations of
-     * parameters the table cannot (VS_ERROR with a message), set up the initial state. */
-    vs_status (*configure)(vs_ctx *ctx, void *data, const double *values, double start_time);
+     * parameters the table cannot (VS_FMU_ERROR with a message), set up the initial state. */
+    vs_fmu_status (*configure)(vs_ctx *ctx, void *data, const double *values, double start_time);
     /* Free what configure took with vs_calloc (may be NULL). */
     void (*release)(vs_ctx *ctx, void *data);
     /* Advance from t to t + h [s] (t is the FMU's current time, h > 0 finite); inputs are in
-     * values. VS_DISCARD refuses the step, VS_ERROR is a persistent failure. */
-    vs_status (*step)(vs_ctx *ctx, void *data, const double *values, double t, double h);
+     * values. VS_FMU_DISCARD refuses the step, VS_FMU_ERROR is a persistent failure. */
+    vs_fmu_status (*step)(vs_ctx *ctx, void *data, const double *values, double t, double h);
     /* Write every output into values at the current state (inputs may act directly). */
     void (*outputs)(const void *data, double *values);
     /* Length of the dynamic state vector of the configured model. */
     size_t (*state_size)(const void *data);
     void (*save_state)(const void *data, double *state);
-    /* Restore a vector from save_state into the freshly configured model (VS_ERROR if it is
+    /* Restore a vector from save_state into the freshly configured model (VS_FMU_ERROR if it is
      * not a valid state, e.g. non-finite). */
-    vs_status (*load_state)(vs_ctx *ctx, void *data, const double *state);
-} vs_model;
+    vs_fmu_status (*load_state)(vs_ctx *ctx, void *data, const double *state);
+} vs_fmu_model;
 
 /* Defined by the model's model.c. */
-VS_INTERNAL extern const vs_model VS_MODEL;
+VS_INTERNAL extern const vs_fmu_model VS_MODEL;
 
 #endif /* VS_MODEL_H */

@@ -296,7 +296,7 @@ fmi2Status vs_state_apply(vs_instance *s, const unsigned char *blob, size_t size
                        (unsigned long)s->state_buffer_size);
     }
     for (size_t i = 0; i < n_state; i++) s->state_buffer[i] = get_f64(&r);
-    if (n_state > 0 && VS_MODEL.load_state(s, s->data, s->state_buffer) >= VS_ERROR) {
+    if (n_state > 0 && VS_MODEL.load_state(s, s->data, s->state_buffer) >= VS_FMU_ERROR) {
         s->phase = VS_ERROR_STATE;
         return fmi2Error;
     }

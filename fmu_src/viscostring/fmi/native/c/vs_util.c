@@ -68,7 +68,7 @@ static void emit(vs_instance *s, fmi2Status status, const char *format, va_list 
     vs_log_raw(s->logger, s->environment, s->name, on, status, text);
 }
 
-void vs_log(vs_ctx *ctx, vs_status status, const char *format, ...) {
+void vs_log(vs_ctx *ctx, vs_fmu_status status, const char *format, ...) {
     va_list args;
     va_start(args, format);
     emit(ctx, (fmi2Status)status, format, args);

@@ -117,20 +117,20 @@ static void tensions(const drive *p, double *T_tight, double *T_slack) {
     *T_slack = p->T_pre - p->k_slack * stretch_term;
 }
 
-/* BeltDrive.check_tensions: VS_ERROR (logged) if a span tension is <= 0 now. */
-static vs_status check_tensions(vs_ctx *ctx, const drive *p, const char *lead) {
+/* BeltDrive.check_tensions: VS_FMU_ERROR (logged) if a span tension is <= 0 now. */
+static vs_fmu_status check_tensions(vs_ctx *ctx, const drive *p, const char *lead) {
     double T[2];
     static const char *const SPANS[2] = {"tight", "slack"};
     tensions(p, &T[0], &T[1]);
     for (int i = 0; i < 2; i++) {
         if (!(T[i] > 0.0)) {
-            vs_log(ctx, VS_ERROR, "%s%s span tension %.4g N <= 0 at t=%.6g s (rpm=%g): the belt "
-                   "goes slack and the taut Kelvin-belt drive model does not apply", lead,
+            vs_log(ctx, VS_FMU_ERROR, "%s%s span tension %.4g N <= 0 at t=%.6g s (rpm=%g): the "
+                   "belt goes slack and the taut Kelvin-belt drive model does not apply", lead,
                    SPANS[i], T[i], p->t, p->rpm);
-            return VS_ERROR;
+            return VS_FMU_ERROR;
         }
     }
-    return VS_OK;
+    return VS_FMU_OK;
 }
 
 static void rk4(drive *p, double t, double h) {
@@ -145,37 +145,37 @@ static void rk4(drive *p, double t, double h) {
 }
 
 /* BeltDrive.advance_to: RK4 steps of at most max_step, the last one landing on t_end. */
-static vs_status advance_to(vs_ctx *ctx, drive *p, double t_end) {
+static vs_fmu_status advance_to(vs_ctx *ctx, drive *p, double t_end) {
     const double span = t_end - p->t, t0 = p->t;
     double n, h;
     vs_repr_buf a, b;
     if (span < -VS_BELT_TIME_EPS * fmax(1.0, fabs(t_end))) {
-        vs_log(ctx, VS_ERROR, "the step ends at t = %s s, before the drive's time %s s",
+        vs_log(ctx, VS_FMU_ERROR, "the step ends at t = %s s, before the drive's time %s s",
                vs_repr(t_end, &a), vs_repr(p->t, &b));
-        return VS_ERROR;
+        return VS_FMU_ERROR;
     }
-    if (span <= 0.0) return VS_OK;
+    if (span <= 0.0) return VS_FMU_OK;
     n = fmax(1.0, ceil(span / p->max_step * (1.0 - VS_BELT_TIME_EPS)));
     if (!(n <= MAX_SUBSTEPS)) {
-        vs_log(ctx, VS_ERROR, "the step of %s s needs %.3g internal steps of at most max_step = "
-               "%s s (allowed: at most %.0e per doStep)", vs_repr(span, &a), n,
+        vs_log(ctx, VS_FMU_ERROR, "the step of %s s needs %.3g internal steps of at most "
+               "max_step = %s s (allowed: at most %.0e per doStep)", vs_repr(span, &a), n,
                vs_repr(p->max_step, &b), MAX_SUBSTEPS);
-        return VS_ERROR;
+        return VS_FMU_ERROR;
     }
     h = span / n;
     for (double i = 0.0; i < n; i += 1.0) {
         rk4(p, t0 + i * h, h);
         p->t = t0 + (i + 1.0) * h;
         if (!(isfinite(p->d) && isfinite(p->omega2))) {
-            vs_log(ctx, VS_ERROR, "the drive state became non-finite at t=%.6g s (stretch = %s m, "
-                   "alternator_speed = %s rad/s)", p->t, vs_repr(p->d, &a),
+            vs_log(ctx, VS_FMU_ERROR, "the drive state became non-finite at t=%.6g s (stretch "
+                   "= %s m, alternator_speed = %s rad/s)", p->t, vs_repr(p->d, &a),
                    vs_repr(p->omega2, &b));
-            return VS_ERROR;
+            return VS_FMU_ERROR;
         }
-        if (check_tensions(ctx, p, "") != VS_OK) return VS_ERROR;
+        if (check_tensions(ctx, p, "") != VS_FMU_OK) return VS_FMU_ERROR;
     }
     p->t = t_end;
-    return VS_OK;
+    return VS_FMU_OK;
 }
 
 static void apply_feedback(drive *p, const double *values) {
@@ -187,17 +187,17 @@ static void apply_feedback(drive *p, const double *values) {
 
 /* -- the model interface --------------------------------------------------------------------- */
 
-static vs_status configure(vs_ctx *ctx, void *data, const double *v, double start_time) {
+static vs_fmu_status configure(vs_ctx *ctx, void *data, const double *v, double start_time) {
     drive *p = (drive *)data;
     const double eps = v[VS_VR_eps_idle] * pow(v[VS_VR_rpm_idle] / v[VS_VR_rpm], 2.0);
     const double omega_e = 2.0 * VS_PI * v[VS_VR_rpm] / 60.0;
     vs_repr_buf a, b, c;
     if (!(eps < 1.0)) {
-        vs_log(ctx, VS_ERROR, "invalid parameters: the crank speed fluctuation eps = eps_idle "
+        vs_log(ctx, VS_FMU_ERROR, "invalid parameters: the crank speed fluctuation eps = eps_idle "
                "(rpm_idle/rpm)^2 = %g must be < 1 (crank speed stays positive); got rpm=%s, "
                "eps_idle=%s, rpm_idle=%s", eps, vs_repr(v[VS_VR_rpm], &a),
                vs_repr(v[VS_VR_eps_idle], &b), vs_repr(v[VS_VR_rpm_idle], &c));
-        return VS_ERROR;
+        return VS_FMU_ERROR;
     }
     p->r1 = v[VS_VR_r1];
     p->r2 = v[VS_VR_r2];
@@ -222,7 +222,7 @@ static vs_status configure(vs_ctx *ctx, void *data, const double *v, double star
     return check_tensions(ctx, p, "invalid parameters: ");
 }
 
-static vs_status step(vs_ctx *ctx, void *data, const double *values, double t, double h) {
+static vs_fmu_status step(vs_ctx *ctx, void *data, const double *values, double t, double h) {
     drive *p = (drive *)data;
     apply_feedback(p, values);
     return advance_to(ctx, p, t + h);
@@ -259,17 +259,17 @@ static void save_state(const void *data, double *state) {
     state[2] = p->omega2;
 }
 
-static vs_status load_state(vs_ctx *ctx, void *data, const double *state) {
+static vs_fmu_status load_state(vs_ctx *ctx, void *data, const double *state) {
     drive *p = (drive *)data;
     if (!(isfinite(state[0]) && isfinite(state[1]) && isfinite(state[2]))) {
-        vs_log(ctx, VS_ERROR, "the FMU state holds a non-finite drive state");
-        return VS_ERROR;
+        vs_log(ctx, VS_FMU_ERROR, "the FMU state holds a non-finite drive state");
+        return VS_FMU_ERROR;
     }
     p->t = state[0];
     p->d = state[1];
     p->omega2 = state[2];
-    return VS_OK;
+    return VS_FMU_OK;
 }
 
-const vs_model VS_MODEL = {1u, sizeof(drive), configure, NULL, step, outputs,
+const vs_fmu_model VS_MODEL = {1u, sizeof(drive), configure, NULL, step, outputs,
                            state_size, save_state, load_state};

@@ -5,14 +5,14 @@
 #include "model_variables.h"
 #include "vs_model.h"
 
-static vs_status configure(vs_ctx *ctx, void *data, const double *values, double start_time) {
+static vs_fmu_status configure(vs_ctx *ctx, void *data, const double *values, double start_time) {
     (void)ctx, (void)data, (void)values, (void)start_time;
-    return VS_OK;
+    return VS_FMU_OK;
 }
 
-static vs_status step(vs_ctx *ctx, void *data, const double *values, double t, double h) {
+static vs_fmu_status step(vs_ctx *ctx, void *data, const double *values, double t, double h) {
     (void)ctx, (void)data, (void)values, (void)t, (void)h;
-    return VS_OK;
+    return VS_FMU_OK;
 }
 
 static void outputs(const void *data, double *values) {
@@ -27,10 +27,10 @@ static size_t state_size(const void *data) {
 
 static void save_state(const void *data, double *state) { (void)data, (void)state; }
 
-static vs_status load_state(vs_ctx *ctx, void *data, const double *state) {
+static vs_fmu_status load_state(vs_ctx *ctx, void *data, const double *state) {
     (void)ctx, (void)data, (void)state;
-    return VS_OK;
+    return VS_FMU_OK;
 }
 
-const vs_model VS_MODEL = {1u, 0, configure, NULL, step, outputs, state_size, save_state,
+const vs_fmu_model VS_MODEL = {1u, 0, configure, NULL, step, outputs, state_size, save_state,
                            load_state};
