@@ -4,14 +4,16 @@
     python build_fmu.py --modes 16 --output /tmp/String16.fmu
     python build_fmu.py --model BeltDrive --output /tmp/BeltDrive.fmu
     python build_fmu.py --backend native    # native C FMUs (no Python at run time) in models/native/
+    python build_fmu.py --backend native --modes 16 --output /tmp/String16.fmu
 
-Building all models (the default) also writes models/belt_drive.ssp, the belt-drive system
-(BeltDrive + two ViscoelasticString spans) as an SSP archive (viscostring.studies.belt).
+Building all models (the default) also writes belt_drive.ssp beside the FMUs (models/ or
+models/native/), the belt-drive system (BeltDrive + two ViscoelasticString spans) as an SSP
+archive (viscostring.studies.belt) that holds the FMUs of that backend.
 
-Each FMU is a pythonfmu slave script in fmu_src/ plus its variable table; the generic machinery
+Each pythonfmu FMU is a slave script in fmu_src/ plus its variable table; the generic machinery
 (vendoring the package, configuration, documentation, checks) is viscostring.fmi.build. The
-native backend (``--backend native``: the C FMI layer and a model.c per model, compiled with
-fmpy's CMake project) is viscostring.fmi.native.build; so far it builds the BeltDrive.
+native backend (``--backend native``: the C FMI layer and a model.c per model, the string on
+the compiled step kernel, compiled with fmpy's CMake project) is viscostring.fmi.native.build.
 Exit code 0 on success, 1 if a build or its checks failed, 2 on bad arguments.
 """
 
@@ -64,11 +66,23 @@ TARGETS = {
 
 
 def build(name: str, output: Path | None = None, folder: Path = MODELS, **options) -> Path:
-    """Build the FMU ``name`` (a key of TARGETS) with build options; returns its path."""
+    """Build the pythonfmu FMU ``name`` (a key of TARGETS) with build options; returns its path."""
     from viscostring.fmi.build import build_fmu
     target = TARGETS[name]
     output = Path(output) if output is not None else Path(folder) / f"{name}.fmu"
     return build_fmu(target.script, output, target.info(), options)
+
+
+def build_native(name: str, output: Path | None = None, folder: Path = MODELS / "native",
+                 **options) -> Path:
+    """Build the native (C) FMU ``name`` with build options; returns its path."""
+    from viscostring.fmi.native.build import build_native_fmu
+    output = Path(output) if output is not None else Path(folder) / f"{name}.fmu"
+    return build_native_fmu(name, output, options)
+
+
+#: backend -> (builder, subfolder of --dir for its FMUs and the belt-drive SSP)
+BACKENDS = {"pythonfmu": (build, ""), "native": (build_native, "native")}
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -81,15 +95,16 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--modes", type=int, default=DEFAULT_MODES,
                    help=f"number of sine modes N of the string (default {DEFAULT_MODES}); the "
                         f"FMU then has outputs f[1]..f[N]")
-    p.add_argument("--backend", choices=("pythonfmu", "native"), default="pythonfmu",
+    p.add_argument("--backend", choices=tuple(BACKENDS), default="pythonfmu",
                    help="pythonfmu (default): Python slaves, need Python with numpy/scipy at run "
                         "time; native: C code compiled with the system C compiler, needs nothing "
-                        "at run time (written to models/native/)")
+                        "at run time (written to the native/ subfolder of --dir)")
     p.add_argument("--output", type=Path,
                    help="path of the .fmu to write (only with a single model, default "
                         "ViscoelasticString; default path models/<ModelName>.fmu)")
     p.add_argument("--dir", type=Path, default=MODELS,
-                   help="folder of the FMUs and of belt_drive.ssp when building all (default models/)")
+                   help="folder of the FMUs and of belt_drive.ssp when building all (default "
+                        "models/; the native backend writes into its native/ subfolder)")
     return p
 
 
@@ -106,26 +121,31 @@ def main(argv=None) -> int:
             TARGETS[name].info().resolve_config(options[name])
         except ValueError as exc:
             parser.error(f"--modes: {exc}" if "n_modes" in options[name] else str(exc))
-    if args.backend == "native":
-        from viscostring.fmi.native.build import build_models
-        return build_models(args.model or (names if args.output is not None else None),
-                            args.output, args.dir / "native",
-                            lambda name: TARGETS[name].options(args))
+    builder, subfolder = BACKENDS[args.backend]
+    folder = args.dir / subfolder
     from viscostring.fmi.build import BuildError
+    if args.backend == "native":
+        from viscostring.fmi.native.build import find_tools
+        try:
+            find_tools()              # one line, before any work, when there is no compiler
+        except BuildError as exc:
+            print(f"build_fmu: {exc}", file=sys.stderr)
+            return 1
     status = 0
     for name in names:
         try:
-            path = build(name, args.output, args.dir, **options[name])
+            path = builder(name, args.output, folder, **options[name])
         except (BuildError, ValueError) as exc:
             print(f"build_fmu: {name}: {exc}", file=sys.stderr)
             status = 1
             continue
-        print(f"wrote {path} ({TARGETS[name].describe(options[name])})")
+        print(f"wrote {path} ({TARGETS[name].describe(options[name])}, {args.backend})")
     if status == 0 and args.output is None and {"ViscoelasticString", "BeltDrive"} <= set(names):
         from viscostring.studies.belt import write_belt_ssp
-        ssp = write_belt_ssp(args.dir / "belt_drive.ssp", args.dir / "ViscoelasticString.fmu",
-                             args.dir / "BeltDrive.fmu")
-        print(f"wrote {ssp} (the belt-drive system: BeltDrive and two ViscoelasticString spans)")
+        ssp = write_belt_ssp(folder / "belt_drive.ssp", folder / "ViscoelasticString.fmu",
+                             folder / "BeltDrive.fmu")
+        print(f"wrote {ssp} (the belt-drive system: BeltDrive and two ViscoelasticString spans, "
+              f"{args.backend})")
     return status
 
 

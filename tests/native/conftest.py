@@ -13,18 +13,18 @@ from pathlib import Path
 
 import pytest
 
-from native_support import MEMORY_SANITIZERS
+from native_support import MEMORY_SANITIZERS, STRING_MODES
 
 ROOT = Path(__file__).resolve().parents[2]
 DRIVERS = Path(__file__).resolve().parent / "c"
 
 
-def _build(name: str, out: Path) -> Path:
+def _build(name: str, out: Path, *options: str) -> Path:
     if name == "Nothing":   # the benchmark floor has no build_fmu.py target
         cmd = [sys.executable, "-m", "viscostring.fmi.native.build", name, str(out)]
     else:
         cmd = [sys.executable, str(ROOT / "build_fmu.py"), "--backend", "native", "--model",
-               name, "--output", str(out)]
+               name, "--output", str(out), *options]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert proc.returncode == 0, f"native build of {name} failed:\n{proc.stdout}{proc.stderr}"
     return out
@@ -32,9 +32,11 @@ def _build(name: str, out: Path) -> Path:
 
 @pytest.fixture(scope="session")
 def native_fmus(tmp_path_factory) -> dict[str, Path]:
-    """{"BeltDrive": path, "Nothing": path} of native FMUs built for this session."""
+    """{"BeltDrive": path, "Nothing": path, "ViscoelasticString": path (N = 4)} of native FMUs
+    built for this session."""
     folder = tmp_path_factory.mktemp("native_fmus")
-    return {name: _build(name, folder / f"{name}.fmu") for name in ("BeltDrive", "Nothing")}
+    return {name: _build(name, folder / f"{name}.fmu")
+            for name in ("BeltDrive", "Nothing", "ViscoelasticString")}
 
 
 @pytest.fixture(scope="session")
@@ -45,6 +47,27 @@ def native_drive_fmu(native_fmus) -> Path:
 @pytest.fixture(scope="session")
 def native_nothing_fmu(native_fmus) -> Path:
     return native_fmus["Nothing"]
+
+
+@pytest.fixture(scope="session")
+def native_string_fmu(native_fmus) -> Path:
+    """The native ViscoelasticString FMU with the default 4 modes."""
+    return native_fmus["ViscoelasticString"]
+
+
+@pytest.fixture(scope="session")
+def build_native_string(native_fmus, tmp_path_factory):
+    """build_native_string(n_modes) -> path of a native ViscoelasticString FMU with n_modes."""
+    built = {STRING_MODES: native_fmus["ViscoelasticString"]}
+    folder = tmp_path_factory.mktemp("native_strings")
+
+    def build(n_modes: int) -> Path:
+        if n_modes not in built:
+            built[n_modes] = _build("ViscoelasticString", folder / f"String{n_modes}.fmu",
+                                    "--modes", str(n_modes))
+        return built[n_modes]
+
+    return build
 
 
 def _cmake() -> str:

@@ -8,6 +8,10 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
 
+#: The mode count of the default native string build, and of the other one the tests check
+#: (the pythonfmu Fig. 4 test's N).
+STRING_MODES = 4
+OTHER_STRING_MODES = 16
 #: Sanitizers of the memory/UB build: float-cast-overflow is not part of GCC's "undefined".
 MEMORY_SANITIZERS = "address,undefined,float-cast-overflow"
 SANITIZER_ENV = {

@@ -19,10 +19,12 @@ from fmpy import extract, platform, sharedLibraryExtension
 from fmpy.validation import validate_fmu
 
 from fmu_support import Session
+from native_support import OTHER_STRING_MODES
 from viscostring.fmi.docs import BACKENDS, documentation_html, sections
 from viscostring.fmi.drive_table import DRIVE_FMU
-from viscostring.fmi.native.build import C_DIR, LAYER_HEADERS, LAYER_SOURCES
+from viscostring.fmi.native.build import C_DIR, LAYER_HEADERS, LAYER_SOURCES, TARGETS
 from viscostring.fmi.native.nothing_table import NOTHING_FMU
+from viscostring.fmi.string_table import STRING_FMU
 
 ROOT = Path(__file__).resolve().parents[2]
 FMUTOOL = Path(sys.executable).with_name("fmutool")
@@ -48,9 +50,20 @@ def _binary(unzipped: Path, name: str) -> Path:
     return Path(unzipped) / "binaries" / platform / f"{name}{sharedLibraryExtension}"
 
 
-@pytest.mark.parametrize("model", ["BeltDrive", "Nothing"])
-def test_fmpy_validate_and_fmutool_check_report_no_problem(native_fmus, model):
-    path = native_fmus[model]
+def _native(request, model: str) -> Path:
+    """The native FMU of a test parameter: a model name, or "ViscoelasticString-N"."""
+    if "-" in model:
+        return request.getfixturevalue("build_native_string")(int(model.split("-")[1]))
+    return request.getfixturevalue("native_fmus")[model]
+
+
+NATIVE_BUILDS = ["BeltDrive", "Nothing", "ViscoelasticString",
+                 f"ViscoelasticString-{OTHER_STRING_MODES}"]
+
+
+@pytest.mark.parametrize("model", NATIVE_BUILDS)
+def test_fmpy_validate_and_fmutool_check_report_no_problem(request, model):
+    path = _native(request, model)
     assert validate_fmu(str(path)) == [], f"fmpy validate found problems in {model}"
     proc = subprocess.run([sys.executable, "-c", "import sys; from fmpy.cli import main; "
                            "sys.exit(main())", "validate", str(path)], capture_output=True, text=True)
@@ -64,18 +77,28 @@ def test_fmpy_validate_and_fmutool_check_report_no_problem(native_fmus, model):
 
 @pytest.mark.skipif(FMUCHECK is None, reason="FMU Compliance Checker not installed (set "
                     "FMUCHECK to its fmuCheck executable; see README, Native FMUs)")
-@pytest.mark.parametrize("model, step", [("BeltDrive", 2e-4), ("Nothing", 1e-3)])
-def test_compliance_checker_simulates_without_ld_preload(native_fmus, tmp_path, model, step):
+@pytest.mark.parametrize("model, step, fmu_warnings", [
+    ("BeltDrive", 2e-4, ()), ("Nothing", 1e-3, ()),
+    # the default Fig. 4 material with 4 modes is not converged in N (README, known limitations):
+    # the FMU says so once, and nothing else
+    ("ViscoelasticString", 1e-4, ("top_energy_fraction = ",)),
+    (f"ViscoelasticString-{OTHER_STRING_MODES}", 1e-4, ())])
+def test_compliance_checker_simulates_without_ld_preload(request, tmp_path, model, step,
+                                                         fmu_warnings):
     env = {k: v for k, v in os.environ.items() if k != "LD_PRELOAD"}
     out = tmp_path / "out.csv"
-    proc = subprocess.run([FMUCHECK, "-h", str(step), "-s", "0.1", "-o", str(out),
-                           str(native_fmus[model])], capture_output=True, text=True, env=env,
+    proc = subprocess.run([FMUCHECK, "-h", str(step), "-s", "0.1", "-n", "0", "-o", str(out),
+                           str(_native(request, model))], capture_output=True, text=True, env=env,
                           timeout=120)
     log = proc.stdout + proc.stderr
     assert proc.returncode == 0, log
     assert "Simulation finished successfully at time 0.1" in log, log
     summary = log[log.index("FMU check summary"):]
-    assert "0 warning(s) and error(s)" in summary and "0 Warning(s)" in summary \
+    reported = [line for line in log.splitlines() if "[FMU]" in line]
+    assert len(reported) == len(fmu_warnings) and all(
+        "[FMU status:Warning]" in line and words in line
+        for line, words in zip(reported, fmu_warnings)), reported
+    assert f"{len(fmu_warnings)} warning(s) and error(s)" in summary and "0 Warning(s)" in summary \
         and "0 Error(s)" in summary, summary
     rows = np.genfromtxt(out, delimiter=",", names=True)
     values = rows.view((float, len(rows.dtype)))
@@ -83,14 +106,28 @@ def test_compliance_checker_simulates_without_ld_preload(native_fmus, tmp_path, 
         f"the checker's simulation should give finite results at every step ({rows.size} rows)"
 
 
-def test_model_descriptions_equal_variable_by_variable(drive_fmu, native_drive_fmu):
+#: (pythonfmu fixture, native fixture, table, build options) of each model with both builds.
+BOTH_BUILDS = {
+    "BeltDrive": ("drive_fmu", "native_drive_fmu", DRIVE_FMU, {}),
+    "ViscoelasticString": ("string_fmu", "native_string_fmu", STRING_FMU, {"n_modes": 4}),
+}
+
+
+def _both(request, model):
+    python, native, info, config = BOTH_BUILDS[model]
+    return request.getfixturevalue(python), request.getfixturevalue(native), info, config
+
+
+@pytest.mark.parametrize("model", sorted(BOTH_BUILDS))
+def test_model_descriptions_equal_variable_by_variable(request, model):
     """Names, value references, causality, variability, initial, type, unit, start, min/max,
     description, units, log categories, default experiment and ModelStructure are the same;
     only what must differ does: no needsExecutionTool, the host's memory callbacks, SourceFiles,
     and each build's own GUID, generation tool and date."""
-    py, nat = _root(drive_fmu), _root(native_drive_fmu)
+    python_fmu, native_fmu, info, config = _both(request, model)
+    py, nat = _root(python_fmu), _root(native_fmu)
     py_vars, nat_vars = list(py.iter("ScalarVariable")), list(nat.iter("ScalarVariable"))
-    assert len(py_vars) == len(nat_vars) == len(DRIVE_FMU.expand())
+    assert len(py_vars) == len(nat_vars) == len(info.expand(config))
     for a, b in zip(py_vars, nat_vars):
         assert a.attrib == b.attrib, f"{a.get('name')}: {a.attrib} != {b.attrib}"
         (ta,), (tb,) = list(a), list(b)
@@ -110,32 +147,50 @@ def test_model_descriptions_equal_variable_by_variable(drive_fmu, native_drive_f
     assert nat.find("CoSimulation/SourceFiles") is not None
 
 
-def test_documentation_page_is_the_generated_one(drive_fmu, native_drive_fmu):
-    """The same page (fmi.docs) for both builds, but for what each build returns on errors."""
-    native_page = zipfile.ZipFile(native_drive_fmu).read("documentation/index.html").decode()
-    python_page = zipfile.ZipFile(drive_fmu).read("documentation/index.html").decode()
-    assert native_page == documentation_html(DRIVE_FMU, backend="native")
-    assert python_page == documentation_html(DRIVE_FMU)
-    values = DRIVE_FMU.documentation_values({})
-    errors = {backend: dict(sections(DRIVE_FMU, backend))["Errors and statuses"].format(**values)
+#: The section of each model's page that says what the build returns on errors.
+ERRORS_SECTION = {"BeltDrive": "Errors and statuses",
+                  "ViscoelasticString": "Errors, statuses and logging"}
+
+
+@pytest.mark.parametrize("model", sorted(BOTH_BUILDS))
+def test_documentation_page_is_the_generated_one(request, model):
+    """The same page (fmi.docs) for both builds, but for the sections on what each build is and
+    returns (errors; for the string also warnings, FMU states and how to run it)."""
+    python_fmu, native_fmu, info, config = _both(request, model)
+    native_page = zipfile.ZipFile(native_fmu).read("documentation/index.html").decode()
+    python_page = zipfile.ZipFile(python_fmu).read("documentation/index.html").decode()
+    assert native_page == documentation_html(info, config, backend="native")
+    assert python_page == documentation_html(info, config)
+    values = info.documentation_values(info.resolve_config(config))
+    bodies = {backend: {title: body.format(**values) for title, body in sections(info, backend)}
               for backend in BACKENDS}
+    errors = {backend: bodies[backend][ERRORS_SECTION[model]] for backend in BACKENDS}
     assert "fmi2Discard" in errors["pythonfmu"] and "fmi2Discard" not in errors["native"]
     assert "fmi2Error" in errors["native"] and "fmi2SetFMUstate" in errors["native"]
-    swapped = (native_page.replace(html.escape(BACKENDS["native"]), html.escape(BACKENDS["pythonfmu"]))
-               .replace(errors["native"], errors["pythonfmu"]))
-    assert swapped == python_page, "the pages differ beyond the build line and the errors section"
+    swapped = native_page.replace(html.escape(BACKENDS["native"]), html.escape(BACKENDS["pythonfmu"]))
+    for title, _ in info.native_documentation:
+        swapped = swapped.replace(bodies["native"][title], bodies["pythonfmu"][title])
+    assert swapped == python_page, "the pages differ beyond the build line and the native sections"
+    if model == "ViscoelasticString":
+        running = bodies["native"]["Running the FMU"]
+        assert "LD_PRELOAD" in running and "no Python" in running and "numpy" in running
 
 
-def test_sources_are_complete_listed_and_current(native_drive_fmu):
-    root = _root(native_drive_fmu)
+@pytest.mark.parametrize("model", ["BeltDrive", "ViscoelasticString"])
+def test_sources_are_complete_listed_and_current(native_fmus, model):
+    root = _root(native_fmus[model])
     listed = [f.get("name") for f in root.iter("File")]
-    with zipfile.ZipFile(native_drive_fmu) as zf:
+    with zipfile.ZipFile(native_fmus[model]) as zf:
         sources = {n[len("sources/"):]: zf.read(n) for n in zf.namelist() if n.startswith("sources/")}
     assert sorted(listed) == sorted(n for n in sources if n.endswith(".c")), \
         "<SourceFiles> must list exactly the C files of sources/"
     for name in LAYER_SOURCES + LAYER_HEADERS:
         assert sources[name] == (C_DIR / name).read_bytes(), f"sources/{name} is not the layer's"
-    assert sources["model.c"] == (C_DIR / "models" / "BeltDrive" / "model.c").read_bytes()
+    assert sources["model.c"] == (C_DIR / "models" / model / "model.c").read_bytes()
+    for path in TARGETS[model].extra_sources():
+        assert sources[path.name] == path.read_bytes(), f"sources/{path.name} is not the package's"
+    if model == "ViscoelasticString":
+        assert "vs_kernel.c" in listed and "vs_kernel.h" in sources, "the step kernel is compiled in"
     for header in ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h",
                    "model_variables.h"):
         assert header in sources, f"sources/ lacks {header}"
@@ -157,23 +212,41 @@ def _run_drive(path, unzip_dir, steps=120) -> np.ndarray:
     return np.array(rows)
 
 
+def _run_string(path, unzip_dir, steps=120) -> np.ndarray:
+    s = Session(path, unzip_dir=unzip_dir, parameters={"material": 2, "df0[2]": 0.05})
+    rows = []
+    try:
+        for k in range(steps):
+            s.set(speed=20.0 * np.sin(0.1 * k), acceleration=300.0, tension=100.0 + 5.0 * (k % 4))
+            s.step(1e-4 if k % 3 else 3.7e-5)
+            rows.append(s.outputs())
+    finally:
+        s.close()
+    return np.array(rows)
+
+
 @pytest.mark.slow
-def test_rebuild_from_the_fmus_own_sources_gives_identical_results(native_drive_fmu, tmp_path):
+@pytest.mark.parametrize("model, runner", [("BeltDrive", _run_drive),
+                                           ("ViscoelasticString", _run_string)])
+def test_rebuild_from_the_fmus_own_sources_gives_identical_results(native_fmus, tmp_path, model,
+                                                                   runner):
     """What a user on another platform does: fmpy's build support (``fmpy compile``) with its
     default settings, from the FMU's sources/ alone."""
     from fmpy.build import build_platform_binary
-    original = Path(extract(str(native_drive_fmu), unzipdir=str(tmp_path / "original")))
-    rebuilt = Path(extract(str(native_drive_fmu), unzipdir=str(tmp_path / "rebuilt")))
+    fmu = native_fmus[model]
+    original = Path(extract(str(fmu), unzipdir=str(tmp_path / "original")))
+    rebuilt = Path(extract(str(fmu), unzipdir=str(tmp_path / "rebuilt")))
     shutil.rmtree(rebuilt / "binaries")
     (tmp_path / "build").mkdir()
     build_platform_binary(rebuilt, build_dir=tmp_path / "build")
-    assert _binary(rebuilt, "BeltDrive").is_file()
-    a = _run_drive(native_drive_fmu, str(original))
-    b = _run_drive(native_drive_fmu, str(rebuilt))
+    assert _binary(rebuilt, model).is_file()
+    a = runner(fmu, str(original))
+    b = runner(fmu, str(rebuilt))
+    assert np.all(np.isfinite(a)) and np.abs(np.diff(a, axis=0)).max() > 0, "the run moves"
     assert a.tobytes() == b.tobytes(), f"rebuilt binary differs by {np.abs(a - b).max():.3g}"
 
 
-@pytest.mark.parametrize("model", ["BeltDrive", "Nothing"])
+@pytest.mark.parametrize("model", ["BeltDrive", "Nothing", "ViscoelasticString"])
 def test_binary_needs_no_python_exports_only_fmi_and_allocates_only_through_the_host(
         native_fmus, tmp_path, model):
     unzipped = Path(extract(str(native_fmus[model]), unzipdir=str(tmp_path / model)))
@@ -193,7 +266,7 @@ def test_binary_needs_no_python_exports_only_fmi_and_allocates_only_through_the_
                                           f"from the host's callbacks"
 
 
-@pytest.mark.parametrize("model", ["BeltDrive", "Nothing"])
+@pytest.mark.parametrize("model", ["BeltDrive", "Nothing", "ViscoelasticString"])
 def test_binary_has_no_mutable_static_data(native_fmus, tmp_path, model):
     """Only the toolchain's own entries live in .data/.bss: no global or static mutable state,
     so instances in one process and in threads cannot interfere."""
@@ -210,23 +283,46 @@ def _build_cmd(*args, env=None):
                           text=True, env=env, timeout=300, cwd=ROOT)
 
 
-def test_string_model_is_not_built_natively_yet(tmp_path):
-    out = tmp_path / "String.fmu"
-    proc = _build_cmd("--backend", "native", "--model", "ViscoelasticString", "--output", str(out))
-    assert proc.returncode == 2, proc.stdout + proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and "not built natively yet" in lines[0] and "pythonfmu" in lines[0], lines
-    assert "Traceback" not in proc.stderr and not out.exists()
+def test_one_string_fmu_with_its_mode_count(tmp_path):
+    """``--backend native --modes N --output PATH`` builds one string FMU (f[1..N]) and nothing
+    else; an impossible mode count is a usage error before any work."""
+    out = tmp_path / "String6.fmu"
+    proc = _build_cmd("--backend", "native", "--modes", "6", "--output", str(out))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["String6.fmu"], "only the string FMU"
+    names = [sv.get("name") for sv in _root(out).iter("ScalarVariable")]
+    assert [n for n in names if n.startswith("f[")] == [f"f[{i}]" for i in range(1, 7)]
+    assert "native" in _root(out).get("generationTool")
+    bad = _build_cmd("--backend", "native", "--modes", "0", "--output", str(tmp_path / "x.fmu"))
+    assert bad.returncode == 2 and "--modes" in bad.stderr and not (tmp_path / "x.fmu").exists()
 
 
-def test_without_a_compiler_the_build_fails_with_one_clear_line(tmp_path):
-    out = tmp_path / "BeltDrive.fmu"
+@pytest.mark.slow
+def test_building_all_writes_both_fmus_and_the_belt_ssp_under_native(tmp_path):
+    from viscostring.cosim import read_ssp
+    proc = _build_cmd("--backend", "native", "--dir", str(tmp_path))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    folder = tmp_path / "native"
+    assert sorted(p.name for p in folder.iterdir()) == ["BeltDrive.fmu", "ViscoelasticString.fmu",
+                                                        "belt_drive.ssp"]
+    spec = read_ssp(folder / "belt_drive.ssp")
+    assert [c.name for c in spec.components] == ["tight", "slack", "drive"]
+    with zipfile.ZipFile(folder / "belt_drive.ssp") as zf:
+        for source, fmu in (("resources/ViscoelasticString.fmu", "ViscoelasticString.fmu"),
+                            ("resources/BeltDrive.fmu", "BeltDrive.fmu")):
+            assert zf.read(source) == (folder / fmu).read_bytes(), f"the SSP holds {fmu}"
+
+
+@pytest.mark.parametrize("args", [("--model", "BeltDrive", "--output", "BeltDrive.fmu"),
+                                  ("--modes", "8", "--output", "String.fmu"), ()])
+def test_without_a_compiler_the_build_fails_with_one_clear_line(tmp_path, args):
+    args = [str(tmp_path / a) if a.endswith(".fmu") else a for a in args]
     env = dict(os.environ, CC=str(tmp_path / "no-such-cc"))
-    proc = _build_cmd("--backend", "native", "--model", "BeltDrive", "--output", str(out), env=env)
+    proc = _build_cmd("--backend", "native", "--dir", str(tmp_path / "models"), *args, env=env)
     assert proc.returncode == 1, proc.stdout + proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "no C compiler found" in lines[0] and "no-such-cc" in lines[0], lines
-    assert "Traceback" not in proc.stderr and not out.exists()
+    assert "Traceback" not in proc.stderr and not list(tmp_path.rglob("*.fmu"))
 
 
 def test_pythonfmu_stays_the_default_backend():

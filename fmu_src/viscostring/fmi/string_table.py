@@ -181,6 +181,62 @@ first (pythonfmu caches the slave module by name); each instance still uses its 
 </ul>"""),
 )
 
+#: The native build (fmi/native): the same model on the compiled step kernel, with the statuses
+#: FMI 2.0 prescribes; these sections replace those of the same title.
+_NATIVE_DOCS = (
+    ("Outputs and two-way coupling", """
+<p>No output depends directly on an input at the same communication point (the Outputs in the
+ModelStructure list no dependencies), so feeding <code>dynamic_tension</code> back into the drive
+that provides <code>tension</code> creates no algebraic loop. <code>top_energy_fraction</code>
+measures how much energy sits in the highest modes: at large amplitudes with the local strain the
+waves steepen and the modal series stops converging. The FMU checks it after every step and logs
+a warning (<code>fmi2DoStep</code> then returns fmi2Warning) when it first exceeds its threshold,
+again only after it fell back below; the mode count should then be raised or the span-averaged
+strain used.</p>"""),
+    ("Errors, statuses and logging", """
+<p>Every call answers with the status FMI 2.0 prescribes, and every failure is logged with a
+message naming the variable, its value and the allowed range. A parameter or input value outside
+its range (the range column below: NaN and infinities everywhere, L, rho, A, E1, eta2, T0 or the
+tension &lt;= 0, E2 or max_step &lt; 0, a material or strain code not listed) makes the setter
+return <code>fmi2Error</code>. Parameters whose combination has no nondimensional form (k1, k2,
+k3, the internal step in tau or the start time overflowing or underflowing) make
+<code>fmi2ExitInitializationMode</code> return <code>fmi2Error</code>. A step size &lt;= 0, a step
+that does not start at the FMU's time, inputs that overflow in nondimensional form and a solver
+state that becomes non-finite make <code>fmi2DoStep</code> return <code>fmi2Error</code>. A call
+that FMI does not allow in the instance's current state returns <code>fmi2Error</code> naming the
+function and the state.</p>
+<p>After <code>fmi2Error</code> the instance is in FMI's error state: it accepts
+<code>fmi2Reset</code>, <code>fmi2SetFMUstate</code> (an FMU state saved before the failure),
+<code>fmi2FreeInstance</code>, the FMU-state functions, <code>fmi2SetDebugLogging</code> and
+reading variables (outputs read NaN); everything else returns <code>fmi2Error</code>.</p>
+<p>Warnings return fmi2Warning and are logged once per crossing: a supercritical speed (at or
+above sqrt(T/(rho A)); the step is simulated) until the speed is subcritical again, a max_step
+above the automatic step (when leaving initialization mode), a modal series that is not
+converged (see above). Error messages always reach the logger; warnings and Discard messages
+only when logging is on (loggingOn in fmi2Instantiate, or fmi2SetDebugLogging with the
+categories logStatusWarning, logStatusDiscard or logAll).</p>"""),
+    ("FMU state", """
+<p><code>canGetAndSetFMUstate</code> and <code>canSerializeFMUstate</code> are supported. A state
+holds all variable values, the time and the solver state (modal state, strain at the last step,
+hereditary memory, initial-layer step, held inputs, the warnings given), so restoring it twice
+replays identically, and a serialized state restores in another process (instantiate the FMU,
+then <code>fmi2DeSerializeFMUstate</code> + <code>fmi2SetFMUstate</code>; the state carries its
+own parameter values). States carry a magic, the model identifier, the GUID, a layout hash, their
+length and a checksum: a truncated, corrupted or foreign state (another build, e.g. another N)
+is refused with <code>fmi2Error</code>.</p>"""),
+    ("Running the FMU", """
+<p>A self-contained binary compiled from C (the FMI 2.0 layer, this model and the compiled step
+kernel of the viscostring package; all in <code>sources/</code>): no Python, no numpy and no
+<code>LD_PRELOAD</code> at run time, so any FMI 2.0 co-simulation host loads it. It gives the
+same numbers as the pythonfmu build of the same N. Several instances live in one process and run
+in parallel threads; they share nothing, and all memory comes from the host's allocateMemory and
+freeMemory callbacks. To rebuild the binary for another platform: <code>fmpy compile
+ViscoelasticString.fmu</code> (fmpy's CMake project; a C99 compiler; link libm, and compile
+without floating-point contraction, e.g. <code>-ffp-contract=off</code>, to keep the last bits).
+</p>"""),
+)
+
+
 def documentation_values(config: dict) -> dict:
     """Numbers substituted into the documentation sections (``{n_modes}``, ``{c2}``, ...)."""
     return {"n_modes": config["n_modes"], "c2": _FIG4.wave_speed, "tscale": _FIG4.time_scale,
@@ -198,6 +254,7 @@ STRING_FMU = ModelInfo(
     capabilities=TABLE_SLAVE_CAPABILITIES,
     documentation=_DOCS,
     documentation_values=documentation_values,
+    native_documentation=_NATIVE_DOCS,
     version=__version__,
 )
 

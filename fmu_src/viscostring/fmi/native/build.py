@@ -49,6 +49,9 @@ CMAKE_OPTIONS = {
 }
 if os.name != "nt":
     CMAKE_OPTIONS["CMAKE_C_STANDARD_LIBRARIES:STRING"] = "-lm"
+    # no fused multiply-adds: the string model and the step kernel keep numpy's bits (GCC in ISO
+    # mode contracts nothing anyway; Clang would contract within expressions)
+    CMAKE_OPTIONS["CMAKE_C_FLAGS:STRING"] = "-ffp-contract=off"
 GENERATION_TOOL = f"viscostring {__version__} (native FMI 2.0 C layer, fmi/native)"
 
 
@@ -86,6 +89,48 @@ def _drive_constants() -> dict:
     return {"VS_BELT_DEFAULT_MAX_STEP": DEFAULT_MAX_STEP, "VS_BELT_TIME_EPS": TIME_EPS}
 
 
+def _string_info() -> ModelInfo:
+    from ..string_table import STRING_FMU
+    return STRING_FMU
+
+
+#: Material and strain codes the native string model (c/models/ViscoelasticString) handles.
+STRING_MATERIAL_CODES = (0, 1, 2)
+STRING_STRAIN_CODES = (0, 1)
+
+
+def _string_constants() -> dict:
+    """The numbers the native string model shares with the Python side: the automatic step
+    and the convergence threshold (core.integrate), and the kernel law and strain of each
+    material and strain code (from the registries and the kernel binding's coverage rule)."""
+    from ...core import integrate, kernel
+    from ...core.materials import REGISTRY
+    from ...core.model import STRAIN_REGISTRY
+    from ...core.parameters import FIG4
+    codes = (tuple(k.code for k in REGISTRY), tuple(k.code for k in STRAIN_REGISTRY))
+    if codes != (STRING_MATERIAL_CODES, STRING_STRAIN_CODES):
+        raise BuildError(f"the native string model handles material codes {STRING_MATERIAL_CODES} "
+                         f"and strain codes {STRING_STRAIN_CODES}; the registries have {codes}")
+    out = {"VS_STRING_STEPS_PER_RADIAN": integrate.STEPS_PER_RADIAN,
+           "VS_STRING_STIFFENING_MARGIN": integrate.STIFFENING_MARGIN,
+           "VS_STRING_MAX_AUTO_STEP": integrate.MAX_AUTO_STEP,
+           "VS_STRING_ETD_STIFF_FACTOR": integrate.ETD_STIFF_FACTOR,
+           "VS_STRING_CONVERGENCE_THRESHOLD": integrate.CONVERGENCE_THRESHOLD}
+    for kind in REGISTRY:
+        law = kernel.COVERED_MATERIALS.get(type(kind.build(FIG4, "linear")))
+        if law is None:
+            raise BuildError(f"material {kind.code} ({kind.name}) is not covered by the step kernel")
+        out[f"VS_STRING_LAW_OF_MATERIAL_{kind.code}"] = law
+    for kind in STRAIN_REGISTRY:
+        out[f"VS_STRING_KERNEL_STRAIN_{kind.code}"] = kernel.STRAINS[kind.name]
+    return out
+
+
+def _kernel_sources() -> tuple[Path, ...]:
+    from ...core.kernel import SOURCE_DIR
+    return (SOURCE_DIR / "vs_kernel.c", SOURCE_DIR / "vs_kernel.h")
+
+
 def _nothing_info() -> ModelInfo:
     from .nothing_table import NOTHING_FMU
     return NOTHING_FMU
@@ -93,14 +138,9 @@ def _nothing_info() -> ModelInfo:
 
 TARGETS = {
     "BeltDrive": NativeTarget("BeltDrive", _drive_info, _drive_constants),
+    "ViscoelasticString": NativeTarget("ViscoelasticString", _string_info, _string_constants,
+                                       _kernel_sources),
     "Nothing": NativeTarget("Nothing", _nothing_info),
-    # "ViscoelasticString": the native string FMU (the compiled step kernel of
-    # core/kernel linked with this layer) is added here by its own task.
-}
-#: Models that have a pythonfmu build but no native one yet, with the reason.
-NOT_NATIVE_YET = {
-    "ViscoelasticString": "not built natively yet (the native string FMU needs the compiled "
-                          "step kernel); build it with --backend pythonfmu",
 }
 
 
@@ -221,11 +261,11 @@ def build_native_fmu(name: str, output: str | Path, options: Mapping[str, int] |
     Parameters
     ----------
     name : str
-        Model name ("BeltDrive", "Nothing").
+        Model name ("BeltDrive", "ViscoelasticString", "Nothing").
     output : path
         The .fmu file to write (parent folders are created).
     options : mapping, optional
-        Build options of the model's table (array sizes).
+        Build options of the model's table (array sizes: ``{"n_modes": N}`` for the string).
     check : bool
         Check the archive and the modelDescription against the table, and run fmpy's validation.
 
@@ -233,8 +273,6 @@ def build_native_fmu(name: str, output: str | Path, options: Mapping[str, int] |
     -------
     Path of the written FMU.
     """
-    if name in NOT_NATIVE_YET:
-        raise BuildError(f"{name} is {NOT_NATIVE_YET[name]}")
     if name not in TARGETS:
         raise BuildError(f"no native build of {name!r} (native models: {sorted(TARGETS)})")
     target = TARGETS[name]
@@ -285,33 +323,6 @@ def check_native_fmu(path: str | Path, info: ModelInfo,
                 problems.append("the modelDescription variables differ from the table")
     problems += [f"fmpy: {p}" for p in validate_fmu(str(path))]
     return problems
-
-
-def build_models(names: list[str] | None, output: Path | None, models_dir: Path,
-                 options: Callable[[str], Mapping[str, int]] = lambda name: {}) -> int:
-    """``build_fmu.py --backend native``: build each model (``names``; None: all native ones)
-    with ``options(name)``, print one line per result.
-
-    Returns the exit code: 0 built, 1 a build failed, 2 a model without a native build was
-    asked for.
-    """
-    if names is None:
-        names = sorted(n for n in TARGETS if n != "Nothing")
-        for name, why in NOT_NATIVE_YET.items():
-            print(f"build_fmu: {name}: {why}", file=sys.stderr)
-    status = 0
-    for name in names:
-        if name in NOT_NATIVE_YET:
-            print(f"build_fmu: {name}: {NOT_NATIVE_YET[name]}", file=sys.stderr)
-            status = max(status, 2)
-            continue
-        path = output if output is not None else models_dir / f"{name}.fmu"
-        try:
-            print(f"wrote {build_native_fmu(name, path, options(name))}")
-        except (BuildError, ValueError) as exc:
-            print(f"build_fmu: {name}: {exc}", file=sys.stderr)
-            status = max(status, 1)
-    return status
 
 
 def main(argv: list[str] | None = None) -> int:

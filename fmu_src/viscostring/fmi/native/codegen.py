@@ -78,7 +78,8 @@ def _check(info: ModelInfo) -> None:
 
 def header(info: ModelInfo, config: Mapping[str, int] | None = None, *,
            constants: Mapping[str, float] | None = None) -> str:
-    """model_variables.h: value-reference names, sizes and shared constants."""
+    """model_variables.h: value-reference names, sizes and shared constants (an int constant
+    is written as a C integer, anything else as a double that reads back exactly)."""
     _check(info)
     scalars = info.expand(config)
     guard = "MODEL_VARIABLES_H"
@@ -89,7 +90,8 @@ def header(info: ModelInfo, config: Mapping[str, int] | None = None, *,
              f"fraction of max(|t|, h) */",
              f"#define VS_TIME_RTOL {_c_double(TIME_RTOL)}", ""]
     for name, value in (constants or {}).items():
-        lines.append(f"#define {_identifier(name)} {_c_double(value)}")
+        text = str(value) if isinstance(value, int) and not isinstance(value, bool) else _c_double(value)
+        lines.append(f"#define {_identifier(name)} {text}")
     if constants:
         lines.append("")
     seen = set()

@@ -268,6 +268,7 @@ fmi2Status vs_state_apply(vs_instance *s, const unsigned char *blob, size_t size
     vs_phase phase;
     int configured;
     size_t n_state;
+    fmi2Status status;
     if (!vs_state_check(s, blob, size)) return fmi2Error;
     (void)text_is(&r, VS_TABLE.model_identifier);
     (void)text_is(&r, VS_TABLE.guid);
@@ -289,7 +290,8 @@ fmi2Status vs_state_apply(vs_instance *s, const unsigned char *blob, size_t size
         s->configured = 0;
         return fmi2OK;
     }
-    if (vs_configure(s) != fmi2OK) return fmi2Error;
+    status = vs_configure(s);   /* a warning of the model (e.g. on its parameters) stands */
+    if (status > fmi2Warning) return fmi2Error;
     if (n_state != s->state_buffer_size) {
         return vs_fail(s, fmi2Error, "the FMU state holds %lu model state values, the model "
                        "configured from its parameters has %lu", (unsigned long)n_state,
@@ -300,5 +302,5 @@ fmi2Status vs_state_apply(vs_instance *s, const unsigned char *blob, size_t size
         s->phase = VS_ERROR_STATE;
         return fmi2Error;
     }
-    return r.ok ? fmi2OK : vs_fail(s, fmi2Error, "the FMU state could not be read");
+    return r.ok ? status : vs_fail(s, fmi2Error, "the FMU state could not be read");
 }

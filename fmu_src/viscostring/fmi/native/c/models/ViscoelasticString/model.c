@@ -1,0 +1,411 @@
+/* The ViscoelasticString model: one span of the axially moving viscoelastic string on the
+ * compiled step kernel (core/kernel/vs_kernel.c), the C twin of viscostring.core.span.Span.
+ *
+ * What the pythonfmu FMU does through core/parameters.py, core/span.py and core/integrate.py,
+ * done here with the same formulas in the same order of operations and the same libm calls, so
+ * both builds give the same numbers (the kernel itself follows the numpy Stepper to the bit):
+ *   parameters   c2 = sqrt(T0/(rho A)), k1 = sqrt(E1 A/T0), k2 = E1/(E1+E2),
+ *                k3 = (E1+E2) L/(eta2 c2), tau = t/(L/c2); checked as parameters.py checks them
+ *   law, method  material code -> kernel law (the codes are the registry's); ETDRK4 for the
+ *                differential law, RK4 otherwise (integrate.default_method); the automatic step
+ *                integrate.default_max_step
+ *   held inputs  over [t_k, t_k + h]: T held, v(t) = v_k + a_k (t - t_k) (docs/model.md 8), as
+ *                Span.step: c = v/c2, c' = a L/c2^2, T^ = T/T0, from the stepper's time tau_k
+ *   outputs      f, w_mid = L sum_n f_n sin(n pi/2), dynamic_tension = T0 int s dx, and the
+ *                convergence indicator, from the kernel's vs_diagnose
+ * Diagnostics and warnings live in one section below. The model's memory (the kernel model, its
+ * workspace and state arrays) comes from the host through vs_calloc; nothing is static and
+ * mutable. Pure C99.
+ */
+#include <math.h>
+#include <string.h>
+
+#include "model_variables.h"
+#include "vs_kernel.h"
+#include "vs_model.h"
+
+#if defined(__clang__)
+#pragma STDC FP_CONTRACT OFF   /* GCC: ISO C mode or -ffp-contract=off (the build sets both) */
+#endif
+
+#define VS_PI 3.14159265358979323846
+#define N_MODES ((int)VS_SIZE_f)
+/* Upper bound on the internal steps of one doStep (as the BeltDrive's): keeps a doStep bounded
+ * in time and the step count exact. */
+#define MAX_SUBSTEPS 1e9
+/* Layout version of the model state vector (save_state); bump on any change. */
+#define STATE_VERSION 1u
+/* Scalars at the head of the model state vector (see save_state). */
+#define STATE_HEAD 9
+
+typedef struct {
+    /* physical parameters and scales (parameters.PhysicalParameters) */
+    double L, rho, A, T0, c2, time_scale, mass_per_length;
+    double max_step_tau;         /* internal step bound in tau */
+    double automatic_tau;        /* integrate.default_max_step in tau */
+    /* the kernel: model in host memory, workspace, state arrays, the inputs held now */
+    void *kernel_memory;
+    const vs_model *kernel;
+    vs_dims dims;
+    void *work;
+    vs_state state;
+    vs_inputs held;
+    double *midspan;             /* sin(n pi / 2), n = 1..N */
+    /* warnings given and not yet cleared (once per crossing) */
+    int warned_supercritical, warned_convergence;
+} span;
+
+static double tau_of(const span *p, double t) { return t / p->time_scale; }   /* tau(t) */
+
+static double t_of(const span *p, double tau) { return tau * p->time_scale; } /* t(tau) */
+
+/* -- parameter checks with the words of core/parameters.py ----------------------------------- */
+
+/* check_finite, check_positive, check_range(low_open) of parameters.py: VS_FMU_OK, or
+ * VS_FMU_ERROR with "invalid parameters: <name> must ..., got <value>" logged. */
+static vs_fmu_status bad_parameter(vs_ctx *ctx, const char *name, const char *rule, double x) {
+    vs_repr_buf shown;
+    vs_log(ctx, VS_FMU_ERROR, "invalid parameters: %s must %s, got %s", name, rule,
+           vs_repr(x, &shown));
+    return VS_FMU_ERROR;
+}
+
+static vs_fmu_status check_finite(vs_ctx *ctx, const char *name, double x) {
+    return isfinite(x) ? VS_FMU_OK : bad_parameter(ctx, name, "be a finite real number", x);
+}
+
+static vs_fmu_status check_nonnegative(vs_ctx *ctx, const char *name, double x) {
+    if (check_finite(ctx, name, x) != VS_FMU_OK) return VS_FMU_ERROR;
+    return x >= 0.0 ? VS_FMU_OK : bad_parameter(ctx, name, "be >= 0 (allowed range [0, inf))", x);
+}
+
+static vs_fmu_status check_positive(vs_ctx *ctx, const char *name, double x) {
+    if (check_finite(ctx, name, x) != VS_FMU_OK) return VS_FMU_ERROR;
+    return x > 0.0 ? VS_FMU_OK : bad_parameter(ctx, name, "be > 0 (allowed range (0, inf))", x);
+}
+
+static vs_fmu_status check_fraction(vs_ctx *ctx, const char *name, double x) {   /* (0, 1] */
+    if (check_finite(ctx, name, x) != VS_FMU_OK) return VS_FMU_ERROR;
+    return (x > 0.0 && x <= 1.0) ? VS_FMU_OK : bad_parameter(ctx, name, "lie in (0, 1]", x);
+}
+
+/* -- building the span (Span.__init__) ------------------------------------------------------- */
+
+/* The kernel law of a material code, and of a strain code (codegen constants from the
+ * registries, so the codes cannot drift from the Python side). */
+static int law_of(double material) {
+    return material == 0.0 ? VS_STRING_LAW_OF_MATERIAL_0
+           : material == 1.0 ? VS_STRING_LAW_OF_MATERIAL_1 : VS_STRING_LAW_OF_MATERIAL_2;
+}
+
+static int strain_of(double strain) {
+    return strain == 0.0 ? VS_STRING_KERNEL_STRAIN_0 : VS_STRING_KERNEL_STRAIN_1;
+}
+
+/* integrate.default_max_step for the default method of the law. */
+static double automatic_step(int law, double k3) {
+    const double omega = VS_STRING_STIFFENING_MARGIN * (double)N_MODES * VS_PI;
+    double d = fmin(VS_STRING_MAX_AUTO_STEP, 1.0 / (VS_STRING_STEPS_PER_RADIAN * omega));
+    if (law == VS_LAW_PRONY_DIFFERENTIAL) d = fmin(d, VS_STRING_ETD_STIFF_FACTOR / k3);
+    return d;
+}
+
+static void release(vs_ctx *ctx, void *data) {
+    span *p = (span *)data;
+    vs_free(ctx, p->kernel_memory);
+    vs_free(ctx, p->work);
+    vs_free(ctx, p->state.y);
+    vs_free(ctx, p->state.e_ref);
+    vs_free(ctx, p->state.history);
+    vs_free(ctx, p->midspan);
+    memset(p, 0, sizeof *p);
+}
+
+static vs_fmu_status kernel_failure(vs_ctx *ctx, const char *what, int status) {
+    vs_log(ctx, VS_FMU_ERROR, "%s failed: %s", what, vs_status_message(status));
+    return VS_FMU_ERROR;
+}
+
+/* The kernel model and state in host memory (vs_model_init, vs_state_init). */
+static vs_fmu_status build_kernel(vs_ctx *ctx, span *p, const vs_model_spec *spec,
+                                  const double *v, double tau0) {
+    size_t bytes = 0;
+    vs_model *model = NULL;
+    int status = vs_model_size(spec, &bytes);
+    if (status != VS_OK) return kernel_failure(ctx, "the step kernel's vs_model_size", status);
+    p->kernel_memory = vs_calloc(ctx, bytes, 1);
+    if (p->kernel_memory == NULL) goto out_of_memory;
+    status = vs_model_init(spec, p->kernel_memory, bytes, &model);
+    if (status != VS_OK) return kernel_failure(ctx, "the step kernel's vs_model_init", status);
+    p->kernel = model;
+    status = vs_model_dims(p->kernel, &p->dims);
+    if (status != VS_OK) return kernel_failure(ctx, "the step kernel's vs_model_dims", status);
+    p->work = vs_calloc(ctx, p->dims.work_bytes, 1);
+    p->state.y = (double *)vs_calloc(ctx, p->dims.state_size, sizeof(double));
+    p->state.e_ref = (double *)vs_calloc(ctx, (size_t)p->dims.n_points, sizeof(double));
+    p->state.history = p->dims.history_size == 0
+        ? NULL : (double *)vs_calloc(ctx, p->dims.history_size, sizeof(double));
+    p->midspan = (double *)vs_calloc(ctx, (size_t)N_MODES, sizeof(double));
+    if (p->work == NULL || p->state.y == NULL || p->state.e_ref == NULL || p->midspan == NULL
+        || (p->dims.history_size > 0 && p->state.history == NULL))
+        goto out_of_memory;
+    p->state.y_size = p->dims.state_size;
+    p->state.e_ref_size = (size_t)p->dims.n_points;
+    p->state.history_size = p->dims.history_size;
+    status = vs_state_init(p->kernel, v + VS_VR_f0, v + VS_VR_df0, tau0, &p->state);
+    if (status != VS_OK) return kernel_failure(ctx, "the step kernel's vs_state_init", status);
+    for (int n = 0; n < N_MODES; n++) p->midspan[n] = sin(0.5 * ((double)(n + 1) * VS_PI));
+    p->held.kind = VS_INPUT_HELD;   /* Held(): at rest, T = T0, from tau0 */
+    p->held.tension = 1.0;
+    p->held.tau_k = tau0;
+    return VS_FMU_OK;
+out_of_memory:
+    vs_log(ctx, VS_FMU_ERROR, "out of memory for the step kernel of %d modes", N_MODES);
+    return VS_FMU_ERROR;
+}
+
+static vs_fmu_status check_max_step(vs_ctx *ctx, const span *p, double max_step);
+
+static vs_fmu_status configure(vs_ctx *ctx, void *data, const double *v, double start_time) {
+    span *p = (span *)data;
+    const double E1 = v[VS_VR_E1], E2 = v[VS_VR_E2], max_step = v[VS_VR_max_step];
+    const int law = law_of(v[VS_VR_material]);
+    double k1, k2, k3, tau0, g[1], lam[1];
+    vs_model_spec spec;
+    p->L = v[VS_VR_L];
+    p->rho = v[VS_VR_rho];
+    p->A = v[VS_VR_A];
+    p->T0 = v[VS_VR_T0];
+    p->mass_per_length = p->rho * p->A;
+    p->c2 = sqrt(p->T0 / (p->rho * p->A));
+    p->time_scale = p->L / p->c2;
+    /* PhysicalParameters.to_nondimensional, checked by NondimensionalParameters */
+    k1 = sqrt(E1 * p->A / p->T0);
+    k2 = E1 / (E1 + E2);
+    k3 = (E1 + E2) * p->L / (v[VS_VR_eta2] * p->c2);
+    if (check_nonnegative(ctx, "k1", k1) != VS_FMU_OK || check_fraction(ctx, "k2", k2) != VS_FMU_OK
+        || check_positive(ctx, "k3", k3) != VS_FMU_OK)
+        return VS_FMU_ERROR;
+    p->automatic_tau = automatic_step(law, k3);
+    p->max_step_tau = p->automatic_tau;
+    if (max_step != 0.0) {                                  /* Stepper(max_step=tau(max_step)) */
+        p->max_step_tau = tau_of(p, max_step);
+        if (check_positive(ctx, "max_step", p->max_step_tau) != VS_FMU_OK) return VS_FMU_ERROR;
+    }
+    tau0 = tau_of(p, start_time);
+    if (check_finite(ctx, "tau0", tau0) != VS_FMU_OK) return VS_FMU_ERROR;
+    g[0] = k2;
+    lam[0] = k3;
+    memset(&spec, 0, sizeof spec);
+    spec.abi_version = VS_KERNEL_ABI_VERSION;
+    spec.n_modes = N_MODES;
+    spec.quadrature_intervals = 0;                           /* 2N + 1, as SineBasis */
+    spec.strain = strain_of(v[VS_VR_strain]);
+    spec.law = law;
+    spec.rule = VS_RULE_LINEAR;                              /* Span's default scheme */
+    spec.method = law == VS_LAW_PRONY_DIFFERENTIAL ? VS_METHOD_ETDRK4 : VS_METHOD_RK4;
+    spec.n_terms = law == VS_LAW_ELASTIC ? 0 : 1;
+    spec.k1 = k1;
+    spec.g = g;
+    spec.lam = lam;
+    spec.max_step = p->max_step_tau;
+    if (build_kernel(ctx, p, &spec, v, tau0) != VS_FMU_OK) {
+        release(ctx, p);                  /* the layer releases only a configured model */
+        return VS_FMU_ERROR;
+    }
+    return check_max_step(ctx, p, max_step);
+}
+
+/* -- diagnostics and warnings ----------------------------------------------------------------
+ * Everything the model reports beyond its state: the kernel's diagnostics (vs_diagnose) behind
+ * the outputs, and the three warnings of the string slave, each logged once per crossing (again
+ * only after its condition cleared): a supercritical speed, a max_step above the automatic step,
+ * and a modal series that is not converged (checked after every step). */
+
+static vs_fmu_status check_max_step(vs_ctx *ctx, const span *p, double max_step) {
+    vs_repr_buf shown;
+    if (!(p->max_step_tau > p->automatic_tau)) return VS_FMU_OK;
+    vs_log(ctx, VS_FMU_WARNING, "max_step = %s s is larger than the automatic step %.4g s for "
+           "this mode count and material; the results may be inaccurate or the state may "
+           "diverge", vs_repr(max_step, &shown), t_of(p, p->automatic_tau));
+    return VS_FMU_WARNING;
+}
+
+/* The diagnostics of mask (1u << VS_DIAG_*) at the current state into out[VS_DIAG_COUNT]. */
+static void diagnose(const span *p, unsigned mask, double *out) {
+    for (int i = 0; i < VS_DIAG_COUNT; i++) out[i] = NAN;
+    if (p->kernel != NULL)
+        vs_diagnose(p->kernel, &p->state, &p->held, mask, p->work, p->dims.work_bytes, out);
+}
+
+/* ViscoelasticString._check_supercritical: |v| over the step against sqrt(T/(rho A)). */
+static vs_fmu_status check_supercritical(vs_ctx *ctx, span *p, double v_start, double v_end,
+                                         double tension) {
+    const double critical = sqrt(tension / p->mass_per_length);
+    const double fastest = fmax(fabs(v_start), fabs(v_end));
+    vs_repr_buf a, b;
+    if (!(fastest >= critical)) {
+        p->warned_supercritical = 0;
+        return VS_FMU_OK;
+    }
+    if (p->warned_supercritical) return VS_FMU_OK;
+    p->warned_supercritical = 1;
+    vs_log(ctx, VS_FMU_WARNING, "speed = %s m/s (|v| up to %.6g m/s in this step) is "
+           "supercritical: at or above sqrt(tension/(rho A)) = %.6g m/s for tension = %s N; "
+           "simulated, but the linear string diverges (logged once until the speed is "
+           "subcritical again)", vs_repr(v_start, &a), fastest, critical, vs_repr(tension, &b));
+    return VS_FMU_WARNING;
+}
+
+/* The convergence indicator after a step ending at time t [s] (docs/model.md 6). */
+static vs_fmu_status check_convergence(vs_ctx *ctx, span *p, double t) {
+    double d[VS_DIAG_COUNT];
+    diagnose(p, 1u << VS_DIAG_TOP_FRACTION, d);
+    if (!(d[VS_DIAG_TOP_FRACTION] > VS_STRING_CONVERGENCE_THRESHOLD)) {
+        p->warned_convergence = 0;
+        return VS_FMU_OK;
+    }
+    if (p->warned_convergence) return VS_FMU_OK;
+    p->warned_convergence = 1;
+    vs_log(ctx, VS_FMU_WARNING, "top_energy_fraction = %.3g exceeds %g at t = %.6g s: the modal "
+           "series is not converged with %d modes (build with more modes or use strain = 1)",
+           d[VS_DIAG_TOP_FRACTION], VS_STRING_CONVERGENCE_THRESHOLD, t, N_MODES);
+    return VS_FMU_WARNING;
+}
+
+static void outputs(const void *data, double *values) {
+    const span *p = (const span *)data;
+    double d[VS_DIAG_COUNT], mid = 0.0;
+    diagnose(p, (1u << VS_DIAG_MEAN_STRESS) | (1u << VS_DIAG_TOP_FRACTION), d);
+    for (int n = 0; n < N_MODES; n++) {
+        values[VS_VR_f + n] = p->state.y[n];
+        mid += p->midspan[n] * p->state.y[n];
+    }
+    values[VS_VR_w_mid] = p->L * mid;
+    values[VS_VR_dynamic_tension] = p->T0 * d[VS_DIAG_MEAN_STRESS];
+    values[VS_VR_top_energy_fraction] = d[VS_DIAG_TOP_FRACTION];
+}
+
+/* -- stepping (Span.step) -------------------------------------------------------------------- */
+
+/* Internal steps the kernel takes to reach tau_end (its graded initial-layer steps aside). */
+static double substeps(const span *p, double tau_end) {
+    return ceil((tau_end - p->state.tau) / p->max_step_tau * (1.0 - 1e-9));
+}
+
+static vs_fmu_status advance(vs_ctx *ctx, span *p, double h, double tau_end) {
+    vs_report report;
+    vs_repr_buf a, b;
+    const double n = substeps(p, tau_end);
+    int status;
+    if (!(n <= MAX_SUBSTEPS)) {
+        vs_log(ctx, VS_FMU_ERROR, "the step of %s s needs %.3g internal steps of at most "
+               "max_step = %s s (allowed: at most %.0e per doStep)", vs_repr(h, &a), n,
+               vs_repr(t_of(p, p->max_step_tau), &b), MAX_SUBSTEPS);
+        return VS_FMU_ERROR;
+    }
+    status = vs_advance(p->kernel, &p->state, &p->held, tau_end, p->work, p->dims.work_bytes,
+                        &report);
+    if (status == VS_NONFINITE_STATE) {
+        vs_log(ctx, VS_FMU_ERROR, "the solver state became non-finite (state became non-finite "
+               "at tau=%.6g (last finite state kept at tau=%.6g)); restore an earlier FMU state, "
+               "or reduce max_step or the amplitudes", report.tau_fail, p->state.tau);
+        return VS_FMU_ERROR;
+    }
+    if (status != VS_OK) return kernel_failure(ctx, "the step kernel's vs_advance", status);
+    return VS_FMU_OK;
+}
+
+static vs_fmu_status step(vs_ctx *ctx, void *data, const double *v, double t, double h) {
+    span *p = (span *)data;
+    const double speed = v[VS_VR_speed], acceleration = v[VS_VR_acceleration];
+    const double tension = v[VS_VR_tension];
+    double c, dc, t_hat, tau_end;
+    vs_fmu_status status, warned;
+    vs_repr_buf a, b, d, e, f, g;
+    warned = check_supercritical(ctx, p, speed, speed + acceleration * h, tension);
+    c = speed / p->c2;
+    dc = acceleration * p->L / pow(p->c2, 2.0);
+    t_hat = tension / p->T0;
+    if (!(isfinite(c) && isfinite(dc) && 0.0 < t_hat && t_hat < HUGE_VAL)) {
+        vs_log(ctx, VS_FMU_ERROR, "speed = %s m/s, acceleration = %s m/s2, tension = %s N "
+               "overflow in nondimensional form (c = %s, dc/dtau = %s, T/T0 = %s)",
+               vs_repr(speed, &a), vs_repr(acceleration, &b), vs_repr(tension, &d),
+               vs_repr(c, &e), vs_repr(dc, &f), vs_repr(t_hat, &g));
+        return VS_FMU_ERROR;
+    }
+    tau_end = tau_of(p, t + h);
+    if (!(tau_end > p->state.tau)) tau_end = p->state.tau;    /* max(st.tau, tau(t + h)) */
+    p->held.c = c;                                            /* Held.set_state */
+    p->held.dc = dc;
+    p->held.tension = t_hat;
+    p->held.tau_k = p->state.tau;
+    status = advance(ctx, p, h, tau_end);
+    if (status != VS_FMU_OK) return status;
+    status = check_convergence(ctx, p, t + h);
+    return status > warned ? status : warned;
+}
+
+/* -- FMU state: [tau, layer_step, step_hint, held c, c', T^, tau_k, two warning flags, y,
+ *    e_ref, hereditary memory] --------------------------------------------------------------- */
+
+static size_t state_size(const void *data) {
+    const span *p = (const span *)data;
+    return STATE_HEAD + p->dims.state_size + (size_t)p->dims.n_points + p->dims.history_size;
+}
+
+static void save_state(const void *data, double *x) {
+    const span *p = (const span *)data;
+    const vs_state *s = &p->state;
+    x[0] = s->tau;
+    x[1] = s->layer_step;
+    x[2] = s->step_hint;
+    x[3] = p->held.c;
+    x[4] = p->held.dc;
+    x[5] = p->held.tension;
+    x[6] = p->held.tau_k;
+    x[7] = p->warned_supercritical;
+    x[8] = p->warned_convergence;
+    x += STATE_HEAD;
+    memcpy(x, s->y, p->dims.state_size * sizeof(double));
+    x += p->dims.state_size;
+    memcpy(x, s->e_ref, (size_t)p->dims.n_points * sizeof(double));
+    x += p->dims.n_points;
+    if (p->dims.history_size > 0) memcpy(x, s->history, p->dims.history_size * sizeof(double));
+}
+
+static vs_fmu_status load_state(vs_ctx *ctx, void *data, const double *x) {
+    span *p = (span *)data;
+    vs_state *s = &p->state;
+    const size_t n = state_size(p);
+    for (size_t i = 0; i < n; i++) {
+        if (!isfinite(x[i])) {
+            vs_log(ctx, VS_FMU_ERROR, "the FMU state holds a non-finite solver state");
+            return VS_FMU_ERROR;
+        }
+    }
+    if (x[1] < 0.0 || x[2] <= 0.0 || x[5] <= 0.0 || (x[7] != 0.0 && x[7] != 1.0)
+        || (x[8] != 0.0 && x[8] != 1.0)) {
+        vs_log(ctx, VS_FMU_ERROR, "the FMU state holds an inconsistent solver state");
+        return VS_FMU_ERROR;
+    }
+    s->tau = x[0];
+    s->layer_step = x[1];
+    s->step_hint = x[2];
+    p->held.c = x[3];
+    p->held.dc = x[4];
+    p->held.tension = x[5];
+    p->held.tau_k = x[6];
+    p->warned_supercritical = x[7] != 0.0;
+    p->warned_convergence = x[8] != 0.0;
+    x += STATE_HEAD;
+    memcpy(s->y, x, p->dims.state_size * sizeof(double));
+    x += p->dims.state_size;
+    memcpy(s->e_ref, x, (size_t)p->dims.n_points * sizeof(double));
+    x += p->dims.n_points;
+    if (p->dims.history_size > 0) memcpy(s->history, x, p->dims.history_size * sizeof(double));
+    return VS_FMU_OK;
+}
+
+const vs_fmu_model VS_MODEL = {STATE_VERSION, sizeof(span), configure, release, step, outputs,
+                               state_size, save_state, load_state};
