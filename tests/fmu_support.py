@@ -16,8 +16,11 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
 
+from viscostring.core.excitation import Constant
+from viscostring.core.parameters import fig4_physical
 from viscostring.core.span import Span
 from viscostring.fmi.string_table import STRING_FMU
+from viscostring.reference.solver import solve_reference_extrapolated
 
 DISCARD, ERROR, FATAL = 2, 3, 4
 OUTPUT_SCALARS = ("w_mid", "dynamic_tension", "top_energy_fraction")
@@ -148,3 +151,25 @@ def array_parameters(prefix, values) -> dict:
 def temporary_copy(path) -> str:
     """A private unzip directory of the FMU (for instances that must not share one)."""
     return extract(str(path), unzipdir=tempfile.mkdtemp(prefix="fmu_"))
+
+
+def check_fig4_against_reference(path, steps: int = 150, h: float = 1e-4) -> None:
+    """The paper's Fig. 4 case through a string FMU of 16 modes (k1 = 20, k2 = 0.5, k3 = 1000,
+    c = 0.2, f1(0) = 0.01: the defaults plus the speed), tau in [0, 1.5], for the integral and
+    the differential law: f_1..f_4 within twice the extrapolated finite-difference reference's
+    own (Richardson) error estimate, and f1 within 1e-4 of its amplitude."""
+    from fmpy import simulate_fmu
+    fig4 = fig4_physical()
+    tau = np.arange(1, steps + 1) * h / fig4.time_scale
+    ref = solve_reference_extrapolated(20.0, 0.5, 1000.0, [0.01], [0.0], tau,
+                                       excitation=Constant(c=0.2), n_intervals=64, n_out=4)
+    for material in (1, 2):
+        res = simulate_fmu(str(path), stop_time=steps * h, output_interval=h,
+                           start_values={"speed": 0.2 * fig4.wave_speed, "material": material})
+        assert res["time"].size == steps + 1, f"material={material}: the run ended early"
+        f = np.column_stack([res[f"f[{i}]"] for i in range(1, 5)])[1:]
+        err = np.abs(f - ref.f).max(axis=0)
+        bound = 2.0 * ref.error_estimate + 1e-9
+        assert np.all(err <= bound), (f"material={material}: |FMU - reference| = {err} exceeds "
+                                      f"twice the reference error estimate {ref.error_estimate}")
+        assert err[0] < 1e-4 * np.abs(ref.f[:, 0]).max(), f"material={material}: f1 error {err[0]:.2e}"

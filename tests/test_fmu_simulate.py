@@ -7,10 +7,8 @@ import numpy as np
 import pytest
 from fmpy import simulate_fmu
 
-from fmu_support import CoreDriver, Session, array_parameters
-from viscostring.core.excitation import Constant
+from fmu_support import CoreDriver, Session, array_parameters, check_fig4_against_reference
 from viscostring.core.parameters import fig4_physical
-from viscostring.reference.solver import solve_reference_extrapolated
 
 FIG4 = fig4_physical()
 C2 = FIG4.wave_speed
@@ -126,19 +124,7 @@ def test_larger_builds_match_core(build_string_fmu, n_modes):
 def test_fig4_case_against_finite_difference_reference(build_string_fmu):
     """k1 = 20, k2 = 0.5, k3 = 1000, c = 0.2, f1(0) = 0.01 (the defaults plus the speed), 16
     modes, tau in [0, 1.5]: within the reference's own (Richardson) error estimate."""
-    steps = 150
-    tau = np.arange(1, steps + 1) * H / FIG4.time_scale
-    ref = solve_reference_extrapolated(20.0, 0.5, 1000.0, [0.01], [0.0], tau,
-                                       excitation=Constant(c=0.2), n_intervals=64, n_out=4)
-    for material in (1, 2):
-        res = simulate_fmu(str(build_string_fmu(16)), stop_time=steps * H, output_interval=H,
-                           start_values={"speed": 0.2 * C2, "material": material})
-        f = result_matrix(res, 16)[1:, :4]
-        err = np.abs(f - ref.f).max(axis=0)
-        bound = 2.0 * ref.error_estimate + 1e-9
-        assert np.all(err <= bound), (f"material={material}: |FMU - reference| = {err} exceeds "
-                                      f"twice the reference error estimate {ref.error_estimate}")
-        assert err[0] < 1e-4 * np.abs(ref.f[:, 0]).max(), f"material={material}: f1 error {err[0]:.2e}"
+    check_fig4_against_reference(build_string_fmu(16))
 
 
 def test_outputs_read_one_at_a_time_equal_outputs_read_together(string_fmu):

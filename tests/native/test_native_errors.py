@@ -62,13 +62,18 @@ def restart(s: Session, reset: bool = True) -> None:
     s.time = 0.0
 
 
-def in_error_state_until_reset(s: Session) -> None:
-    """After fmi2Error: other calls are refused naming the error state; fmi2Reset recovers."""
-    raises(ERROR, s.fmu.doStep, currentCommunicationPoint=s.time, communicationStepSize=H)
+def in_error_state(s: Session, outputs=OUTPUTS, h=H) -> None:
+    """After fmi2Error: other calls are refused naming the error state, outputs read NaN."""
+    raises(ERROR, s.fmu.doStep, currentCommunicationPoint=s.time, communicationStepSize=h)
     assert last_error(s) == ("fmi2DoStep: not allowed in the error state (allowed in: step "
                              "complete)"), last_error(s)
     raises(ERROR, s.fmu.exitInitializationMode)
-    assert all(math.isnan(v) for v in s.get(*OUTPUTS)), "outputs read NaN in the error state"
+    assert all(math.isnan(v) for v in s.get(*outputs)), "outputs read NaN in the error state"
+
+
+def in_error_state_until_reset(s: Session) -> None:
+    """in_error_state, and fmi2Reset recovers."""
+    in_error_state(s)
     restart(s)
     s.fmu.exitInitializationMode()
     s.step(H)

@@ -1,0 +1,328 @@
+"""The native ViscoelasticString's numbers: equal to the pythonfmu FMU (on the compiled kernel)
+for every material and strain over runs with varying inputs and uneven communication steps; the
+paper's Fig. 4 case against the finite-difference reference; FMU-state rollback and
+cross-process continuation to the bit; instances in threads equal to solo runs; the warnings,
+once per crossing."""
+
+from __future__ import annotations
+
+import itertools
+import subprocess
+import sys
+import textwrap
+import threading
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import simulate_fmu
+
+from fmu_support import Session, check_fig4_against_reference, default_parameters
+from native_support import OTHER_STRING_MODES
+from viscostring.core.parameters import fig4_physical
+from viscostring.core.span import Span
+
+#: The issue's bound on |native - pythonfmu| relative to each output's largest magnitude over the
+#: run. Both builds run the same kernel code from the same parameters (the native model repeats
+#: the Python side's conversions operation by operation), so the measured difference is far
+#: below it (0 on this platform; the quadrature matrices come from libm's cos in one build and
+#: numpy's in the other, which may differ in the last bit elsewhere).
+REL_TOL = 1e-12
+H = 1e-4
+CRITICAL = fig4_physical().wave_speed      # sqrt(T/(rho A)) at the default tension 100 N
+#: Uneven communication steps [s], from far below to above the automatic internal step.
+STEPS = (1e-4, 3.7e-5, 2.5e-4, 1.3e-6, 6e-4, 1e-4, 7e-5)
+MATERIALS_STRAINS = list(itertools.product((0, 1, 2), (0, 1)))
+#: A span whose every input matters: moving, accelerating, with varying tension, and a state
+#: with energy in three modes (the Fig. 4 material otherwise).
+SEEDED = {"f0[1]": 0.01, "f0[3]": 0.002, "df0[2]": 0.05}
+WARNING = 1
+
+
+def inputs(k: int) -> dict:
+    """Speed, acceleration and tension at step k: all changing every step, subcritical."""
+    return {"speed": 10.0 + 25.0 * np.sin(0.3 * k), "acceleration": 1500.0 * np.cos(0.17 * k),
+            "tension": 100.0 + 30.0 * np.sin(0.11 * k)}
+
+
+def run(path, params, n_steps, k0=0, session=None) -> np.ndarray:
+    """Outputs at the start (own session) and after each step, inputs changing every step."""
+    s = session or Session(path, parameters=params)
+    rows = [s.outputs()] if session is None else []
+    try:
+        for k in range(k0, k0 + n_steps):
+            s.set(**inputs(k))
+            s.step(STEPS[k % len(STEPS)])
+            rows.append(s.outputs())
+    finally:
+        if session is None:
+            s.close()
+    return np.array(rows)
+
+
+def worst_relative(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest |a - b| relative to each column's largest |b| (NaN columns must agree as NaN)."""
+    assert np.array_equal(np.isnan(a), np.isnan(b)), "NaN in one build only"
+    a, b = np.nan_to_num(a), np.nan_to_num(b)
+    scale = np.maximum(np.abs(b).max(axis=0), np.finfo(float).tiny)
+    return float((np.abs(a - b) / scale).max())
+
+
+def test_the_pythonfmu_fmu_compared_against_runs_on_the_kernel(string_fmu):
+    """The reference of these tests is the pythonfmu FMU on the compiled kernel: it carries the
+    kernel library, and the package it carries picks the kernel for every law here."""
+    names = zipfile.ZipFile(string_fmu).namelist()
+    assert "resources/viscostring/core/kernel/_vs_kernel.so" in names
+    for material, strain in MATERIALS_STRAINS:
+        p = default_parameters()
+        p.update(material=material, strain=strain, f0=[0.01], df0=[0.0])
+        assert Span.from_parameters(p, 4).stepper.backend == "c", (material, strain)
+
+
+@pytest.mark.parametrize("material, strain", MATERIALS_STRAINS)
+def test_native_equals_pythonfmu(string_fmu, native_string_fmu, material, strain):
+    params = {"material": material, "strain": strain, **SEEDED}
+    python = run(string_fmu, params, 300)
+    native = run(native_string_fmu, params, 300)
+    worst = worst_relative(native, python)
+    assert worst <= REL_TOL, f"material={material} strain={strain}: differ by {worst:.3e}"
+    assert np.abs(np.diff(python[:, :4], axis=0)).max() > 1e-5, "the run does not move"
+
+
+@pytest.mark.slow
+def test_native_equals_pythonfmu_with_more_modes(build_string_fmu, build_native_string):
+    n = OTHER_STRING_MODES
+    params = {"material": 2, **SEEDED}
+    python = run(build_string_fmu(n), params, 120)
+    native = run(build_native_string(n), params, 120)
+    assert python.shape[1] == n + 3
+    assert worst_relative(native, python) <= REL_TOL, f"N = {n}: {worst_relative(native, python):.3e}"
+
+
+def test_simulate_fmu_results_equal_between_the_builds(string_fmu, native_string_fmu):
+    """fmpy's own master loop (input signal interpolated, fixed output interval)."""
+    t = np.linspace(0.0, 0.02, 21)
+    signal = np.zeros(t.size, dtype=[("time", float), ("speed", float), ("acceleration", float),
+                                     ("tension", float)])
+    signal["time"] = t
+    signal["speed"] = 0.3 * CRITICAL + 8.0 * np.sin(2 * np.pi * 60.0 * t)
+    signal["acceleration"] = 8.0 * 2 * np.pi * 60.0 * np.cos(2 * np.pi * 60.0 * t)
+    signal["tension"] = 100.0 + 12.0 * np.sin(2 * np.pi * 85.0 * t)
+    names = ["f[1]", "f[2]", "f[3]", "f[4]", "w_mid", "dynamic_tension", "top_energy_fraction"]
+    kwargs = dict(stop_time=0.02, output_interval=H, input=signal, output=names)
+    python = simulate_fmu(str(string_fmu), **kwargs)
+    native = simulate_fmu(str(native_string_fmu), **kwargs)
+    assert native.size == python.size == 201, "a run ended early"
+    a, b = (np.column_stack([r[n] for n in names]) for r in (native, python))
+    assert worst_relative(a, b) <= REL_TOL, f"differ by {worst_relative(a, b):.3e}"
+
+
+@pytest.mark.slow
+def test_fig4_case_against_finite_difference_reference(build_native_string):
+    """The pythonfmu FMU's check, unchanged (same case, N = 16, same tolerance)."""
+    check_fig4_against_reference(build_native_string(OTHER_STRING_MODES))
+
+
+def test_initial_unknowns_equal_between_the_builds(string_fmu, native_string_fmu):
+    """Outputs read in initialization mode, from the parameters set so far."""
+    got = {}
+    for name, path in (("python", string_fmu), ("native", native_string_fmu)):
+        s = Session(path, initialize=False)
+        try:
+            s.fmu.setupExperiment(startTime=0.013)
+            s.fmu.enterInitializationMode()
+            s.set(material=0, L=0.7, **SEEDED, speed=30.0)
+            got[name] = s.outputs()
+            s.fmu.exitInitializationMode()
+        finally:
+            s.close()
+    assert np.all(np.isfinite(got["native"][:-1])) and got["native"][0] == 0.01
+    assert worst_relative(got["native"][None], got["python"][None]) <= REL_TOL, got
+
+
+PARAMS = {"material": 1, "strain": 0, "T0": 120.0, **SEEDED}
+
+
+def test_rollback_replays_to_the_bit(native_string_fmu):
+    s = Session(native_string_fmu, parameters=PARAMS)
+    try:
+        run(None, None, 30, session=s)
+        t_saved = s.time
+        state = s.fmu.getFMUstate()
+        first = run(None, None, 40, k0=30, session=s)
+        for replay in range(2):
+            s.fmu.setFMUstate(state)
+            s.time = t_saved
+            again = run(None, None, 40, k0=30, session=s)
+            assert again.tobytes() == first.tobytes(), f"replay {replay + 1} differs"
+        s.fmu.freeFMUstate(state)
+    finally:
+        s.close()
+
+
+_CONTINUE = textwrap.dedent("""
+    import sys, numpy as np
+    sys.path[:0] = [sys.argv[4], sys.argv[5]]
+    from fmu_support import Session
+    from test_native_string import run
+    s = Session(sys.argv[1])                      # default parameters: the state carries its own
+    s.fmu.setFMUstate(s.fmu.deSerializeFMUstate(open(sys.argv[2], "rb").read()))
+    s.time = float(sys.argv[3])
+    np.save(sys.argv[6], run(None, None, 40, k0=30, session=s))
+    bad = [m for st, _, m in s.messages if st > 1]
+    assert not bad, bad
+    s.close()
+""")
+
+
+@pytest.mark.parametrize("material", [1, 2])
+def test_serialized_state_continues_to_the_bit_in_another_process(native_string_fmu, tmp_path,
+                                                                  material):
+    """The integral law carries its hereditary memory, the differential one its internal
+    variables and the initial-layer step; both continue exactly."""
+    s = Session(native_string_fmu, parameters={**PARAMS, "material": material})
+    try:
+        run(None, None, 30, session=s)
+        t_saved = s.time
+        blob = bytes(s.fmu.serializeFMUstate(s.fmu.getFMUstate()))
+        here = run(None, None, 40, k0=30, session=s)
+    finally:
+        s.close()
+    (tmp_path / "state.bin").write_bytes(blob)
+    out = tmp_path / "there.npy"
+    tests = Path(__file__).resolve().parent
+    proc = subprocess.run([sys.executable, "-c", _CONTINUE, str(native_string_fmu),
+                           str(tmp_path / "state.bin"), repr(t_saved), str(tests.parent),
+                           str(tests), str(out)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    there = np.load(out)
+    assert there.tobytes() == here.tobytes(), f"differs by {np.abs(there - here).max():.3g}"
+
+
+def test_two_instances_in_two_threads_equal_their_solo_runs(native_string_fmu):
+    cases = [PARAMS, {"material": 0, "strain": 1, "L": 0.5, "f0[1]": 0.004, "f0[2]": 0.002}]
+    solo = [run(native_string_fmu, params, 300) for params in cases]
+    together: list = [None, None]
+    start = threading.Barrier(2)
+
+    def worker(i):
+        s = Session(native_string_fmu, instance_name=f"thread{i}", parameters=cases[i])
+        start.wait()
+        together[i] = run(None, None, 300, session=s)
+        s.close()
+
+    threads = [threading.Thread(target=worker, args=(i,)) for i in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for i in range(2):
+        assert together[i].tobytes() == solo[i][1:].tobytes(), f"instance {i} in a thread differs"
+    assert np.abs(solo[0] - solo[1]).max() > 1e-3, "the two cases should differ"
+
+
+def test_reset_instance_repeats_a_fresh_run_to_the_bit(native_string_fmu):
+    fresh = run(native_string_fmu, PARAMS, 60)
+    s = Session(native_string_fmu, parameters={"material": 0, "L": 3.0})
+    try:
+        run(None, None, 10, session=s)
+        s.fmu.terminate()
+        s.fmu.reset()
+        s.fmu.setupExperiment(startTime=0.0)
+        s.fmu.enterInitializationMode()
+        s.set(**PARAMS)
+        s.fmu.exitInitializationMode()
+        s.time = 0.0
+        again = np.vstack([[s.outputs()], run(None, None, 60, session=s)])
+    finally:
+        s.close()
+    assert again.tobytes() == fresh.tobytes()
+
+
+# -- warnings: the pythonfmu FMU's words, logged once per crossing, status fmi2Warning ---------
+
+def step_status(s: Session, h: float = H) -> int:
+    """fmi2DoStep's status (fmpy raises above Warning)."""
+    status = s.fmu.fmi2DoStep(s.fmu.component, s.time, h, 1)
+    s.time += h
+    return status
+
+
+def warnings_about(s: Session, words: str) -> list[str]:
+    return [m for m in s.texts(WARNING) if words in m]
+
+
+def test_supercritical_speed_warns_once_per_crossing_in_the_pythonfmu_words(string_fmu,
+                                                                           native_string_fmu):
+    python = Session(string_fmu)
+    try:
+        python.set(speed=1.05 * CRITICAL)
+        python.step(H)
+        python_message = warnings_about(python, "supercritical")[0]
+    finally:
+        python.close()
+    s = Session(native_string_fmu)
+    try:
+        s.set(speed=1.05 * CRITICAL)
+        statuses = [step_status(s) for _ in range(3)]
+        assert statuses == [WARNING, 0, 0], "fmi2Warning with the message, then OK: simulated"
+        assert warnings_about(s, "supercritical") == [f"fmi2DoStep at t = 0.0 s: {python_message}"]
+        assert np.all(np.isfinite(s.outputs()))
+        s.set(speed=0.0)
+        assert step_status(s) == 0
+        s.set(speed=2.0, tension=1e-3)                  # 2 m/s against sqrt(1e-3 / rho A) = 0.31
+        assert step_status(s) == WARNING
+        assert len(warnings_about(s, "supercritical")) == 2, "re-entering warns again"
+        s.set(speed=0.0, acceleration=1e5)               # |v| reaches 10 m/s within the step
+        step_status(s, 1e-4)
+        assert len(warnings_about(s, "supercritical")) == 2, "still supercritical: no repeat"
+    finally:
+        s.close()
+
+
+def test_max_step_above_the_automatic_step_warns_in_the_pythonfmu_words(string_fmu,
+                                                                        native_string_fmu):
+    python = Session(string_fmu, parameters={"max_step": 1e-4})
+    python_message = warnings_about(python, "automatic step")[-1]
+    python.close()
+    s = Session(native_string_fmu, initialize=False)
+    try:
+        s.fmu.setupExperiment(startTime=0.0)
+        s.fmu.enterInitializationMode()
+        s.set(max_step=1e-4)
+        assert s.fmu.fmi2ExitInitializationMode(s.fmu.component) == WARNING
+        assert warnings_about(s, "automatic step") == \
+            [f"fmi2ExitInitializationMode: {python_message}"]
+        assert "max_step = 0.0001 s is larger than the automatic step 5.431e-05 s" in python_message
+        s.step(H)
+        assert not s.texts(2) and not s.texts(3)
+    finally:
+        s.close()
+
+
+def test_non_converged_modal_series_warns_once_per_crossing(native_string_fmu):
+    """The Fig. 4 material with 4 modes at rest steepens past the threshold at t = 0.02 s and
+    stays above it (docs/model.md 6): one warning, with the indicator's value and the time. A
+    state restored from before the crossing warns again when it crosses again, a state from
+    after it does not: the warning's latch is part of the FMU state."""
+    s = Session(native_string_fmu)
+    try:
+        early = s.fmu.getFMUstate()
+        statuses = [step_status(s) for _ in range(300)]
+        warned = warnings_about(s, "top_energy_fraction")
+        assert len(warned) == 1 and statuses.count(WARNING) == 1, warned
+        k = statuses.index(WARNING)
+        assert "not converged with 4 modes" in warned[0] and f"at t = {(k + 1) * H:.6g} s:" in warned[0]
+        assert s.get("top_energy_fraction")[0] > 3e-3
+        late = s.fmu.getFMUstate()
+        t_late = s.time
+        s.fmu.setFMUstate(early)
+        s.time = 0.0
+        assert [step_status(s) for _ in range(300)] == statuses, "the replay warns at the same step"
+        s.fmu.setFMUstate(late)
+        s.time = t_late
+        assert all(step_status(s) == 0 for _ in range(20))
+        assert len(warnings_about(s, "top_energy_fraction")) == 2
+    finally:
+        s.close()
