@@ -101,7 +101,7 @@ def sanitized_drivers(native_fmus, tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
-def thread_sanitized_drivers(native_drive_fmu, tmp_path_factory) -> Path:
-    """The same for the BeltDrive under ThreadSanitizer."""
-    return _build_drivers({"BeltDrive": native_drive_fmu}, tmp_path_factory.mktemp("tsan"),
-                          "thread")
+def thread_sanitized_drivers(native_drive_fmu, native_string_fmu, tmp_path_factory) -> Path:
+    """The same for the BeltDrive and the ViscoelasticString under ThreadSanitizer."""
+    return _build_drivers({"BeltDrive": native_drive_fmu, "ViscoelasticString": native_string_fmu},
+                          tmp_path_factory.mktemp("tsan"), "thread")

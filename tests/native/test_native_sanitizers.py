@@ -18,6 +18,9 @@ SEEDS = (1, 2, 3, 4, 5)
     ("BeltDrive", ["two_way=1", "rpm=4000"]),   # feedback inputs acting, near the resonance band
     ("BeltDrive", []),
     ("Nothing", []),
+    ("ViscoelasticString", []),                  # integral law: the hereditary memory
+    ("ViscoelasticString", ["material=2", "strain=1", "df0[2]=0.05"]),   # ETDRK4, averaged strain
+    ("ViscoelasticString", ["material=0", "max_step=1e-5"]),             # elastic, own step
 ])
 def test_scenario_runs_clean_under_asan_and_ubsan(sanitized_drivers, model, overrides):
     """Varying inputs, rollback replayed twice to the bit, a serialized state continued in
@@ -32,24 +35,29 @@ def test_scenario_runs_clean_under_asan_and_ubsan(sanitized_drivers, model, over
     assert passed >= 60, f"only {passed} checks ran"
 
 
-def test_two_instances_in_threads_run_clean_under_tsan(thread_sanitized_drivers):
-    lib = thread_sanitized_drivers / "lib_BeltDrive" / "BeltDrive.so"
-    proc = run_sanitized([str(thread_sanitized_drivers / "scenario_BeltDrive"), str(lib),
-                          "threads", "two_way=1"])
+@pytest.mark.parametrize("model, overrides", [("BeltDrive", ["two_way=1"]),
+                                             ("ViscoelasticString", ["material=1"])])
+def test_two_instances_in_threads_run_clean_under_tsan(thread_sanitized_drivers, model,
+                                                       overrides):
+    lib = thread_sanitized_drivers / f"lib_{model}" / f"{model}.so"
+    proc = run_sanitized([str(thread_sanitized_drivers / f"scenario_{model}"), str(lib),
+                          "threads", *overrides])
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "checks passed, 0 failed" in proc.stdout, proc.stdout
 
 
 @pytest.mark.slow
-def test_random_call_sequences_answer_as_fmi_prescribes(sanitized_drivers, native_nothing_fmu):
+@pytest.mark.parametrize("model", ["BeltDrive", "ViscoelasticString"])
+def test_random_call_sequences_answer_as_fmi_prescribes(sanitized_drivers, native_nothing_fmu,
+                                                        model):
     """Thousands of random call sequences against the oracle in c/fuzz.c: no crash, no sanitizer
     report, every illegal call answered fmi2Error with a message naming the function, every
     instance usable after fmi2Reset, every allocation freed."""
-    lib = sanitized_drivers / "lib_BeltDrive" / "BeltDrive.so"
+    lib = sanitized_drivers / f"lib_{model}" / f"{model}.so"
     foreign = sanitized_drivers / "lib_Nothing" / "Nothing.so"
     totals: dict[str, int] = {}
     for seed in SEEDS:
-        proc = run_sanitized([str(sanitized_drivers / "fuzz_BeltDrive"), str(lib), str(foreign),
+        proc = run_sanitized([str(sanitized_drivers / f"fuzz_{model}"), str(lib), str(foreign),
                               guid_of(native_nothing_fmu), str(SEQUENCES), str(seed)])
         assert proc.returncode == 0, f"seed {seed}:\n{proc.stdout}\n{proc.stderr[-4000:]}"
         counts = json.loads(proc.stdout.strip().splitlines()[-1])

@@ -100,6 +100,21 @@ def test_start_time_without_nondimensional_form_fails_exit_initialization(native
         s.close()
 
 
+@pytest.mark.parametrize("strain", [0, 1])
+def test_amplitudes_whose_strain_overflows_fail_exit_initialization(native_string_fmu, strain):
+    """Finite f0 whose initial strain is not (the pythonfmu FMU fails only at the first step)."""
+    s = initializing(native_string_fmu)
+    try:
+        s.set(strain=strain, **{"f0[2]": 1e300, "f0[3]": -1e200})
+        raises(ERROR, s.fmu.exitInitializationMode)
+        assert last_error(s) == ("fmi2ExitInitializationMode: invalid parameters: the initial "
+                                 "strain of the amplitudes f0 overflows (f0[2] = 1e+300; allowed: "
+                                 "amplitudes with a finite strain)"), last_error(s)
+        recovers_after_reset(s)
+    finally:
+        s.close()
+
+
 def test_corrected_parameters_before_exit_are_accepted(native_string_fmu):
     s = initializing(native_string_fmu)
     try:

@@ -66,6 +66,9 @@ static long calls = 0, illegal = 0, errors_answered = 0, physics_errors = 0, dis
 static long messages = 0, null_instance_calls = 0, mismatches = 0, instantiations_refused = 0;
 static long sequences_usable = 0;
 static int last_status = 0;   /* status of the last CALL */
+
+/* The call did what was asked: fmi2OK, or fmi2Warning (done, with a warning logged). */
+static int succeeded(int status) { return status == fmi2OK || status == fmi2Warning; }
 /* coverage: legal calls that reached the model */
 static long steps_ok = 0, exits_ok = 0, restores_ok = 0, deserialized_ok = 0;
 
@@ -292,7 +295,7 @@ static void op_modes(instance *I) {
         int legal = I->phase == INIT;
         CALL(I, "fmi2ExitInitializationMode", legal ? WANT_OK_OR_ERROR : WANT_ERROR,
              fmu.ExitInitializationMode(I->c));
-        exits_ok += last_status == fmi2OK;
+        exits_ok += succeeded(last_status);
         if (legal && I->phase == INIT) I->phase = SC;
         break;
     }
@@ -334,7 +337,7 @@ static void op_step(instance *I) {
         || (I->stop_defined && t + h > I->stop + VS_TIME_RTOL * fmax(fabs(I->stop), h)))
         want = WANT_ERROR;
     CALL(I, "fmi2DoStep", want, fmu.DoStep(I->c, t, h, pick(2)));
-    steps_ok += last_status == fmi2OK;
+    steps_ok += succeeded(last_status);
     if (want == WANT_OK_OR_ERROR && I->phase == SC) I->time = t + h;
 }
 
@@ -422,7 +425,7 @@ static void op_get_state(instance *I) {
     owned_state meta = current_meta(I);
     if (null_slot || (slot != NULL && owned_index(I, slot) < 0)) want = WANT_ERROR;
     CALL(I, "fmi2GetFMUstate", want, fmu.GetFMUstate(I->c, null_slot ? NULL : &slot));
-    if (last_status == fmi2OK) {
+    if (succeeded(last_status)) {
         if (before != NULL && slot != before) forget_state(I, before);
         remember_state(I, slot, meta);
     }
@@ -435,7 +438,7 @@ static void op_set_state(instance *I) {
     owned_state meta = current_meta(I);
     if (i >= 0) meta = I->states[i];
     CALL(I, "fmi2SetFMUstate", want, fmu.SetFMUstate(I->c, p));
-    restores_ok += last_status == fmi2OK;
+    restores_ok += succeeded(last_status);
     if (i >= 0) {
         I->phase = meta.phase;
         I->time = meta.time;
@@ -450,7 +453,7 @@ static void op_free_state(instance *I) {
     int want = null_slot || (slot != NULL && owned_index(I, slot) < 0) ? WANT_ERROR : WANT_OK;
     fmi2FMUstate before = slot;
     CALL(I, "fmi2FreeFMUstate", want, fmu.FreeFMUstate(I->c, null_slot ? NULL : &slot));
-    if (last_status == fmi2OK && before != NULL) {
+    if (succeeded(last_status) && before != NULL) {
         if (slot != NULL) mismatch(I, "fmi2FreeFMUstate", "*FMUstate not set to NULL", 0);
         forget_state(I, before);
     }
@@ -463,7 +466,7 @@ static void op_serialize(instance *I) {
     int null_size = pick(20) == 0;
     CALL(I, "fmi2SerializedFMUstateSize", (i < 0 || null_size) ? WANT_ERROR : WANT_OK,
          fmu.SerializedFMUstateSize(I->c, p, null_size ? NULL : &size));
-    if (last_status == fmi2OK) {
+    if (succeeded(last_status)) {
         size_t given = pick(6) == 0 ? size + (size_t)pick(3) - 1 : size;
         fmi2Byte *buffer = (fmi2Byte *)malloc(size + 2);
         int null_buffer = pick(20) == 0;
@@ -471,7 +474,7 @@ static void op_serialize(instance *I) {
         owned_state meta = I->states[i];
         CALL(I, "fmi2SerializeFMUstate", want,
              fmu.SerializeFMUstate(I->c, p, null_buffer ? NULL : buffer, given));
-        if (last_status == fmi2OK) keep_blob(buffer, size, meta);
+        if (succeeded(last_status)) keep_blob(buffer, size, meta);
         free(buffer);
     }
 }
@@ -508,8 +511,8 @@ static void op_deserialize(instance *I) {
            ? WANT_OK : WANT_ERROR;
     CALL(I, "fmi2DeSerializeFMUstate", want,
          fmu.DeSerializeFMUstate(I->c, null_bytes ? NULL : bytes, size, null_slot ? NULL : &slot));
-    deserialized_ok += last_status == fmi2OK;
-    if (last_status == fmi2OK) {
+    deserialized_ok += succeeded(last_status);
+    if (succeeded(last_status)) {
         if (before != NULL && slot != before) forget_state(I, before);
         remember_state(I, slot, meta);
     }
@@ -637,7 +640,7 @@ static void op_guided(instance *I) {
             I->stop_defined = 0;
         } else {
             CALL(I, "fmi2EnterInitializationMode", WANT_OK, fmu.EnterInitializationMode(I->c));
-            if (last_status == fmi2OK) I->phase = INIT;
+            if (succeeded(last_status)) I->phase = INIT;
         }
         break;
     case INIT:
@@ -646,8 +649,8 @@ static void op_guided(instance *I) {
         else {
             CALL(I, "fmi2ExitInitializationMode", WANT_OK_OR_ERROR,
                  fmu.ExitInitializationMode(I->c));
-            exits_ok += last_status == fmi2OK;
-            if (last_status == fmi2OK) I->phase = SC;
+            exits_ok += succeeded(last_status);
+            if (succeeded(last_status)) I->phase = SC;
         }
         break;
     case SC: {
@@ -657,8 +660,8 @@ static void op_guided(instance *I) {
         else {
             double h = STEPS[pick(4)];
             CALL(I, "fmi2DoStep", WANT_OK_OR_ERROR, fmu.DoStep(I->c, I->time, h, fmi2True));
-            steps_ok += last_status == fmi2OK;
-            if (last_status == fmi2OK) I->time += h;
+            steps_ok += succeeded(last_status);
+            if (succeeded(last_status)) I->time += h;
         }
         break;
     }

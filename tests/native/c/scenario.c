@@ -91,6 +91,10 @@ static void apply_overrides(fmi2Component c) {
     }
 }
 
+/* A call succeeded: fmi2OK, or fmi2Warning (a logged warning, e.g. a string whose modal
+ * series is not converged; the result stands). */
+static int succeeded(fmi2Status status) { return status == fmi2OK || status == fmi2Warning; }
+
 static fmi2Component start(const char *name, fmu_log *log) {
     fmi2CallbackFunctions cb = host_callbacks(log);
     fmi2Component c = fmu.Instantiate(name, fmi2CoSimulation, VS_TABLE.guid, NULL, &cb,
@@ -101,7 +105,7 @@ static fmi2Component start(const char *name, fmu_log *log) {
     CHECK(fmu.SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0) == fmi2OK, "setup");
     CHECK(fmu.EnterInitializationMode(c) == fmi2OK, "enter");
     apply_overrides(c);
-    CHECK(fmu.ExitInitializationMode(c) == fmi2OK, "exit: %s", log->last);
+    CHECK(succeeded(fmu.ExitInitializationMode(c)), "exit: %s", log->last);
     return c;
 }
 
@@ -111,9 +115,10 @@ static int run(fmi2Component c, int seed, int k0, int k1, double *t, double *out
     int n_out = output_refs(vr);
     for (int k = k0; k < k1; k++) {
         set_inputs(c, seed, k);
-        if (fmu.DoStep(c, *t, step_size(k), fmi2True) != fmi2OK) return 0;
+        if (!succeeded(fmu.DoStep(c, *t, step_size(k), fmi2True))) return 0;
         *t += step_size(k);
-        if (fmu.GetReal(c, vr, (size_t)n_out, out + (size_t)(k - k0) * (size_t)n_out) != fmi2OK)
+        if (!succeeded(fmu.GetReal(c, vr, (size_t)n_out,
+                                   out + (size_t)(k - k0) * (size_t)n_out)))
             return 0;
     }
     return 1;
@@ -138,7 +143,7 @@ static void *solo(void *arg) {
             && fmu.EnterInitializationMode(c) == fmi2OK;
     if (r->ok) {
         apply_overrides(c);
-        r->ok = fmu.ExitInitializationMode(c) == fmi2OK && run(c, r->seed, 0, STEPS, &t, r->out);
+        r->ok = succeeded(fmu.ExitInitializationMode(c)) && run(c, r->seed, 0, STEPS, &t, r->out);
     }
     if (c != NULL) fmu.FreeInstance(c);
     return NULL;

@@ -60,10 +60,22 @@ static uint64_t fnv1a(const unsigned char *p, size_t n) {
     return h;
 }
 
+/* 1 if the model holds the instance's current state. A model configured in initialization mode
+ * from parameters that were set again since holds a stale initial state, whose size may not
+ * even match the new parameters (the string's memory depends on its law): such a blob records
+ * the model as not configured, and the restored instance rebuilds it from the restored
+ * parameters when it needs it. */
+static int holds_current_state(const vs_instance *s) {
+    return s->configured
+           && !(s->parameters_changed
+                && !(s->phase & (VS_STEP_COMPLETE | VS_STEP_FAILED | VS_TERMINATED)));
+}
+
 /* Write the state of s into out (NULL: nothing written); returns the blob's length. */
 size_t vs_state_encode(const vs_instance *s, unsigned char *out) {
     writer w = {out, 0};
-    size_t n_state = s->configured ? s->state_buffer_size : 0;
+    const int configured = holds_current_state(s);
+    size_t n_state = configured ? s->state_buffer_size : 0;
     put_bytes(&w, MAGIC, sizeof MAGIC);
     put_uint(&w, FORMAT_VERSION, 4);
     put_uint(&w, VS_MODEL.state_version, 4);
@@ -72,7 +84,7 @@ size_t vs_state_encode(const vs_instance *s, unsigned char *out) {
     put_text(&w, VS_TABLE.model_identifier);
     put_text(&w, VS_TABLE.guid);
     put_uint(&w, (uint64_t)s->phase, 1);
-    put_uint(&w, s->configured ? 1u : 0u, 1);
+    put_uint(&w, configured ? 1u : 0u, 1);
     put_uint(&w, s->stop_time_defined ? 1u : 0u, 1);
     put_uint(&w, 0, 1);
     put_f64(&w, s->time);

@@ -126,6 +126,23 @@ static vs_fmu_status kernel_failure(vs_ctx *ctx, const char *what, int status) {
     return VS_FMU_ERROR;
 }
 
+/* 1 (logged) if the initial strain of finite amplitudes f0 overflows: a state that no step and
+ * no FMU state restore could use. */
+static int initial_strain_overflows(vs_ctx *ctx, const span *p, const double *v) {
+    int largest = 0;
+    vs_repr_buf shown;
+    for (int j = 0; j < p->dims.n_points; j++)
+        if (!isfinite(p->state.e_ref[j])) {
+            for (int n = 1; n < N_MODES; n++)
+                if (fabs(v[VS_VR_f0 + n]) > fabs(v[VS_VR_f0 + largest])) largest = n;
+            vs_log(ctx, VS_FMU_ERROR, "invalid parameters: the initial strain of the amplitudes "
+                   "f0 overflows (f0[%d] = %s; allowed: amplitudes with a finite strain)",
+                   largest + 1, vs_repr(v[VS_VR_f0 + largest], &shown));
+            return 1;
+        }
+    return 0;
+}
+
 /* The kernel model and state in host memory (vs_model_init, vs_state_init). */
 static vs_fmu_status build_kernel(vs_ctx *ctx, span *p, const vs_model_spec *spec,
                                   const double *v, double tau0) {
@@ -154,6 +171,7 @@ static vs_fmu_status build_kernel(vs_ctx *ctx, span *p, const vs_model_spec *spe
     p->state.history_size = p->dims.history_size;
     status = vs_state_init(p->kernel, v + VS_VR_f0, v + VS_VR_df0, tau0, &p->state);
     if (status != VS_OK) return kernel_failure(ctx, "the step kernel's vs_state_init", status);
+    if (initial_strain_overflows(ctx, p, v)) return VS_FMU_ERROR;
     for (int n = 0; n < N_MODES; n++) p->midspan[n] = sin(0.5 * ((double)(n + 1) * VS_PI));
     p->held.kind = VS_INPUT_HELD;   /* Held(): at rest, T = T0, from tau0 */
     p->held.tension = 1.0;
