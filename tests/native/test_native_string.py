@@ -240,6 +240,28 @@ def test_reset_instance_repeats_a_fresh_run_to_the_bit(native_string_fmu):
     assert again.tobytes() == fresh.tobytes()
 
 
+def test_a_state_taken_in_initialization_mode_after_a_parameter_change_restores(
+        native_string_fmu):
+    """The model built for the initial unknowns of the integral law has a hereditary memory; the
+    differential law set afterwards has none: the state taken then is rebuilt from its own
+    parameters on restore, and runs as a fresh instance with those parameters does."""
+    fresh = run(native_string_fmu, {"material": 2}, 20)
+    s = Session(native_string_fmu, initialize=False)
+    try:
+        s.fmu.setupExperiment(startTime=0.0)
+        s.fmu.enterInitializationMode()
+        assert s.outputs()[0] == 0.01                     # builds the integral-law model
+        s.set(material=2)
+        state = s.fmu.getFMUstate()
+        s.set(material=0, L=2.0)
+        s.fmu.setFMUstate(state)
+        s.fmu.exitInitializationMode()
+        again = np.vstack([[s.outputs()], run(None, None, 20, session=s)])
+    finally:
+        s.close()
+    assert again.tobytes() == fresh.tobytes()
+
+
 # -- warnings: the pythonfmu FMU's words, logged once per crossing, status fmi2Warning ---------
 
 def step_status(s: Session, h: float = H) -> int:
