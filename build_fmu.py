@@ -139,13 +139,14 @@ def main(argv=None) -> int:
             print(f"build_fmu: {name}: {exc}", file=sys.stderr)
             status = 1
             continue
-        print(f"wrote {path} ({TARGETS[name].describe(options[name])}, {args.backend})")
+        native = ", native" if args.backend == "native" else ""
+        print(f"wrote {path} ({TARGETS[name].describe(options[name])}{native})")
     if status == 0 and args.output is None and {"ViscoelasticString", "BeltDrive"} <= set(names):
         from viscostring.studies.belt import write_belt_ssp
         ssp = write_belt_ssp(folder / "belt_drive.ssp", folder / "ViscoelasticString.fmu",
                              folder / "BeltDrive.fmu")
-        print(f"wrote {ssp} (the belt-drive system: BeltDrive and two ViscoelasticString spans, "
-              f"{args.backend})")
+        print(f"wrote {ssp} (the belt-drive system on the {args.backend} FMUs: BeltDrive and "
+              f"two ViscoelasticString spans)")
     return status
 
 

@@ -1,6 +1,7 @@
 """The command-line tool as a user runs it: subcommands on small cases, exit codes, messages, files."""
 
 import csv
+import os
 import re
 import subprocess
 import sys
@@ -298,6 +299,29 @@ def test_build_subcommand_builds_a_valid_fmu(tmp_path):
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
     plain = run_cli("build", "--modes", "3", "--output", tmp_path / "plain.fmu")   # no --model
     assert plain.returncode == 0 and "(ViscoelasticString, 3 modes)" in plain.stdout, plain.stdout
+
+
+@pytest.mark.slow
+def test_build_subcommand_builds_a_native_fmu_and_says_so_without_a_compiler(tmp_path):
+    import zipfile
+    from xml.etree import ElementTree
+    out = tmp_path / "String3.fmu"
+    proc = run_cli("build", "--backend", "native", "--modes", "3", "--output", out)
+    assert proc.returncode == 0 and "(ViscoelasticString, 3 modes, native)" in proc.stdout, \
+        proc.stdout + proc.stderr
+    root = ElementTree.fromstring(zipfile.ZipFile(out).read("modelDescription.xml"))
+    assert "native" in root.get("generationTool")
+    assert [v.get("name") for v in root.iter("ScalarVariable") if v.get("name").startswith("f[")] \
+        == ["f[1]", "f[2]", "f[3]"]
+    env = dict(os.environ, CC=str(tmp_path / "no-such-cc"))
+    missing = subprocess.run([sys.executable, "-m", "viscostring.app.cli", "build", "--backend",
+                              "native", "--dir", str(tmp_path / "models")], capture_output=True,
+                             text=True, env=env, timeout=300)
+    lines = missing.stderr.strip().splitlines()
+    assert missing.returncode == 1 and len(lines) == 1, missing.stderr
+    assert lines[0].startswith("viscostring build: error: FMU build failed: ") \
+        and "no C compiler found" in lines[0], lines
+    assert not (tmp_path / "models").exists()
 
 
 @pytest.mark.slow

@@ -42,13 +42,14 @@ def _build_script() -> Path:
     return script
 
 
-def build_fmus(models=None, modes=None, output=None, folder=None) -> str:
+def build_fmus(models=None, modes=None, output=None, folder=None, backend=None) -> str:
     """Run build_fmu.py in a subprocess (pythonfmu caches slave modules by name in-process);
     returns what it printed."""
     cmd = [sys.executable, str(_build_script())]
     for m in models or ():
         cmd += ["--model", m]
-    for name, value in (("--modes", modes), ("--output", output), ("--dir", folder)):
+    for name, value in (("--modes", modes), ("--output", output), ("--dir", folder),
+                        ("--backend", backend)):
         if value is not None:
             cmd += [name, str(value)]
     proc = subprocess.run(cmd, capture_output=True, text=True)
@@ -59,7 +60,7 @@ def build_fmus(models=None, modes=None, output=None, folder=None) -> str:
 
 
 def cmd_build(args) -> None:
-    print(build_fmus(args.model, args.modes, args.output, args.dir))
+    print(build_fmus(args.model, args.modes, args.output, args.dir, args.backend))
 
 
 def _modes_type():
@@ -182,14 +183,21 @@ def build_parser() -> Parser:
     sub.required = True
 
     b = sub.add_parser("build", help="build the FMUs (and the belt-drive SSP) into models/",
-                       description="Build the FMUs with build_fmu.py (a source checkout is needed).")
+                       description="Build the FMUs with build_fmu.py (a source checkout is needed): "
+                                   "pythonfmu FMUs (need Python with numpy and scipy at run time) "
+                                   "or, with --backend native, FMUs compiled from C with the system "
+                                   "C compiler (need nothing at run time) into models/native/.")
     b.add_argument("--model", action="append", choices=["ViscoelasticString", "BeltDrive"],
                    help="FMU to build, repeatable (default: all, and the belt-drive SSP)")
     option(b, "--modes", type=_modes_type(), help="number of sine modes N of the string FMU",
            show=DEFAULT_MODES)
+    option(b, "--backend", choices=["pythonfmu", "native"], default="pythonfmu",
+           help="pythonfmu: Python slaves; native: C code compiled with the system C compiler "
+                "(written to the native/ subfolder of --dir)")
     option(b, "--output", type=Path, help="path of the .fmu (one model; without --model the "
                                           "ViscoelasticString FMU)", show="models/<ModelName>.fmu")
-    option(b, "--dir", type=Path, help="folder of the FMUs and the SSP when building all", show="models/")
+    option(b, "--dir", type=Path, help="folder of the FMUs and the SSP when building all "
+                                       "(native: its native/ subfolder)", show="models/")
     b.set_defaults(func=cmd_build)
 
     s = sub.add_parser("simulate", help="simulate one span (a case) and write CSV + PNG",
