@@ -17,8 +17,8 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
 
+#include "bench_clock.h"
 #include "fmi2Functions.h"
 
 #define MAX_VARS 256
@@ -27,16 +27,6 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status sta
                    fmi2String category, fmi2String message, ...) {
     (void)env, (void)category;
     fprintf(stderr, "[%s] status %d: %s\n", name, (int)status, message);
-}
-
-/* Wall clock, or with BENCH_CLOCK=cpu the CPU time of the process (all its threads): what the
- * work costs when other jobs share the machine. */
-static double now(void) {
-    static const char *mode = NULL;
-    struct timespec ts;
-    if (mode == NULL) mode = getenv("BENCH_CLOCK") != NULL ? getenv("BENCH_CLOCK") : "wall";
-    clock_gettime(strcmp(mode, "cpu") == 0 ? CLOCK_PROCESS_CPUTIME_ID : CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
 #define LOAD(var, name)                                         \
