@@ -82,6 +82,15 @@ class Session:
         names = [f"f[{i}]" for i in range(1, self.n_modes + 1)] + list(OUTPUT_SCALARS)
         return np.array(self.fmu.getReal([self.vr[n] for n in names]))
 
+    def reinitialize(self, parameters=None, start_time=0.0):
+        """fmi2Reset, then set up and initialize again with ``parameters`` (as a fresh session)."""
+        self.fmu.reset()
+        self.fmu.setupExperiment(startTime=start_time)
+        self.fmu.enterInitializationMode()
+        self.set(**(parameters or {}))
+        self.fmu.exitInitializationMode()
+        self.time = start_time
+
     def step(self, h, t=None):
         """doStep from the current time (or ``t``); advances ``self.time`` on success."""
         t = self.time if t is None else t

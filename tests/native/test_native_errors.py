@@ -1,5 +1,6 @@
-"""Bad input to the native BeltDrive: the exact status FMI prescribes and the exact message,
-through fmpy's FMU2Slave with a logger (it raises FMICallException on statuses above Warning).
+"""Bad input to the native BeltDrive (and, for the checks of the FMI layer they share, the native
+ViscoelasticString): the exact status FMI prescribes and the exact message, through fmpy's
+FMU2Slave with a logger (it raises FMICallException on statuses above Warning).
 
 Where the pythonfmu FMU reports the same problem, the native message is its message with the
 FMI function named in front: the wording is shared, only the status differs (pythonfmu can only
@@ -15,6 +16,7 @@ from fmpy.fmi1 import FMICallException
 
 from fmu_support import DISCARD, ERROR, Session
 from viscostring.fmi.drive_table import DRIVE_FMU
+from viscostring.fmi.string_table import STRING_FMU
 from viscostring.fmi.table import check_value
 
 H = 2e-4
@@ -62,61 +64,89 @@ def restart(s: Session, reset: bool = True) -> None:
     s.time = 0.0
 
 
-def in_error_state(s: Session, outputs=OUTPUTS, h=H) -> None:
-    """After fmi2Error: other calls are refused naming the error state, outputs read NaN."""
+def in_error_state_until_reset(s: Session, outputs=OUTPUTS, h=H) -> None:
+    """After fmi2Error: other calls are refused naming the error state, outputs read NaN;
+    fmi2Reset recovers (the instance steps again, with finite outputs)."""
     raises(ERROR, s.fmu.doStep, currentCommunicationPoint=s.time, communicationStepSize=h)
     assert last_error(s) == ("fmi2DoStep: not allowed in the error state (allowed in: step "
                              "complete)"), last_error(s)
     raises(ERROR, s.fmu.exitInitializationMode)
     assert all(math.isnan(v) for v in s.get(*outputs)), "outputs read NaN in the error state"
-
-
-def in_error_state_until_reset(s: Session) -> None:
-    """in_error_state, and fmi2Reset recovers."""
-    in_error_state(s)
     restart(s)
     s.fmu.exitInitializationMode()
-    s.step(H)
-    assert np.all(np.isfinite(s.get(*OUTPUTS))), "a reset instance works again"
+    s.step(h)
+    assert np.all(np.isfinite(s.get(*outputs))), "a reset instance works again"
 
 
-BAD_PARAMETERS = [
+#: Both native models: (pythonfmu fixture, native fixture, table, outputs, communication step).
+MODELS = {
+    "BeltDrive": ("drive_fmu", "native_drive_fmu", DRIVE_FMU, OUTPUTS, H),
+    "ViscoelasticString": ("string_fmu", "native_string_fmu", STRING_FMU,
+                           ("f[1]", "f[2]", "f[3]", "f[4]", "w_mid", "dynamic_tension",
+                            "top_energy_fraction"), 1e-4),
+}
+
+
+def builds(request, model):
+    """(pythonfmu FMU, native FMU, table, outputs, h) of a model of MODELS."""
+    python, native, info, outputs, h = MODELS[model]
+    return request.getfixturevalue(python), request.getfixturevalue(native), info, outputs, h
+
+
+BAD_PARAMETERS = [("BeltDrive", name, value) for name, value in (
     ("rpm", -100.0), ("rpm", 0.0), ("r1", 0.0), ("r2", -0.03), ("I2", 0.0), ("EA", -1.0),
     ("L_t", 0.0), ("L_s", math.nan), ("T_pre", -5.0), ("T_pre", math.inf), ("k_tens", 0.0),
     ("order", 0.0), ("rpm_idle", -800.0), ("c_alt", -1.0), ("beta", -1e-4), ("eps_idle", 1.0),
     ("eps_idle", -0.1), ("max_step", -1e-5), ("M2", math.nan), ("M2", -math.inf),
-    ("two_way", 2), ("two_way", -1),
-]
+    ("two_way", 2), ("two_way", -1))] + [("ViscoelasticString", name, value) for name, value in (
+    ("L", 0.0), ("L", -1.0), ("rho", 0.0), ("A", math.nan), ("E1", 0.0), ("E2", -1.0),
+    ("eta2", math.inf), ("eta2", 0.0), ("T0", -5.0), ("T0", math.inf), ("max_step", -1e-5),
+    ("material", 3), ("material", -1), ("strain", 2), ("f0[2]", math.nan), ("df0[4]", -math.inf))]
 
 
-@pytest.mark.parametrize("name, value", BAD_PARAMETERS)
-def test_parameter_out_of_range_fails_its_setter_with_the_pythonfmu_wording(
-        drive_fmu, native_drive_fmu, name, value):
-    python_message = pythonfmu_message(drive_fmu, ERROR, {name: value})   # logged at exit
-    assert python_message == f"invalid parameter: {check_value(VARIABLES[name], value)}"
-    s = initializing(native_drive_fmu)
+@pytest.mark.parametrize("model, name, value", BAD_PARAMETERS)
+def test_parameter_out_of_range_fails_its_setter_with_the_pythonfmu_wording(request, model, name,
+                                                                            value):
+    python_fmu, native_fmu, info, outputs, h = builds(request, model)
+    var = next(v for v in info.variables if v.name == name.split("[")[0])   # an array's row
+    python_message = pythonfmu_message(python_fmu, ERROR, {name: value})   # logged at exit
+    assert python_message == f"invalid parameter: {check_value(var, value, name)}"
+    s = initializing(native_fmu)
     try:
         raises(ERROR, s.set, **{name: value})
-        kind = "Integer" if VARIABLES[name].type == "Integer" else "Real"
+        kind = "Integer" if var.type == "Integer" else "Real"
         assert last_error(s) == f"fmi2Set{kind}: {python_message}", last_error(s)
-        in_error_state_until_reset(s)
+        in_error_state_until_reset(s, outputs, h)
     finally:
         s.close()
 
 
-@pytest.mark.parametrize("params, words", [
-    ({"rpm": 100.0}, "the crank speed fluctuation eps"),         # eps = 0.03 (800/100)^2 > 1
-    ({"T_pre": 1.0, "M2": 4.0}, "slack span tension"),           # slack at the start
-])
-def test_invalid_combination_fails_exit_initialization(drive_fmu, native_drive_fmu, params, words):
-    python_message = pythonfmu_message(drive_fmu, ERROR, params)
-    assert words in python_message
-    s = initializing(native_drive_fmu)
+#: Parameters each allowed whose combination is not, and words of the message, per model.
+BAD_COMBINATIONS = [
+    ("BeltDrive", {"rpm": 100.0}, "the crank speed fluctuation eps"),   # eps = 0.03 (800/100)^2 > 1
+    ("BeltDrive", {"T_pre": 1.0, "M2": 4.0}, "slack span tension"),     # slack at the start
+    # the string's: no nondimensional form (core/parameters.py's words)
+    ("ViscoelasticString", {"E1": 1e300, "A": 1e300}, "k1 must be a finite real number, got inf"),
+    ("ViscoelasticString", {"E1": 5e-324, "E2": 1e300}, "k2 must lie in (0, 1], got 0.0"),
+    ("ViscoelasticString", {"eta2": 1e-320}, "k3 must be a finite real number, got inf"),
+    ("ViscoelasticString", {"eta2": 1e300, "E1": 1e-300, "E2": 0.0},
+     "k3 must be > 0 (allowed range (0, inf)), got 0.0"),
+    ("ViscoelasticString", {"L": 1e-10, "max_step": 1e300},             # max_step in tau
+     "max_step must be a finite real number, got inf"),
+]
+
+
+@pytest.mark.parametrize("model, params, words", BAD_COMBINATIONS)
+def test_invalid_combination_fails_exit_initialization(request, model, params, words):
+    python_fmu, native_fmu, _, outputs, h = builds(request, model)
+    python_message = pythonfmu_message(python_fmu, ERROR, params)
+    assert words in python_message and python_message.startswith("invalid parameters: ")
+    s = initializing(native_fmu)
     try:
         s.set(**params)                                   # each value alone is allowed
         raises(ERROR, s.fmu.exitInitializationMode)
         assert last_error(s) == f"fmi2ExitInitializationMode: {python_message}", last_error(s)
-        in_error_state_until_reset(s)
+        in_error_state_until_reset(s, outputs, h)
     finally:
         s.close()
 
@@ -153,37 +183,42 @@ def test_non_finite_input_fails_the_setter(drive_fmu, native_drive_fmu, name, va
         s.close()
 
 
+@pytest.mark.parametrize("model", sorted(MODELS))
 @pytest.mark.parametrize("h", [0.0, -1e-4, math.nan, math.inf])
-def test_bad_step_size_is_an_error_with_the_pythonfmu_wording(drive_fmu, native_drive_fmu, h):
-    python_message = pythonfmu_message(drive_fmu, DISCARD,
+def test_bad_step_size_is_an_error_with_the_pythonfmu_wording(request, model, h):
+    python_fmu, native_fmu, _, outputs, h_ok = builds(request, model)
+    python_message = pythonfmu_message(python_fmu, DISCARD,
                                        action=lambda python: raises(DISCARD, python.step, h))
-    s = Session(native_drive_fmu)
+    s = Session(native_fmu)
     try:
         raises(ERROR, s.step, h)
         assert last_error(s) == "fmi2D" + python_message[1:], last_error(s)
         assert f"communicationStepSize = {h!r} s" in last_error(s)
-        in_error_state_until_reset(s)
+        in_error_state_until_reset(s, outputs, h_ok)
     finally:
         s.close()
 
 
-def test_step_not_starting_at_the_current_time_is_an_error(drive_fmu, native_drive_fmu):
-    def wrong_time(python):
-        python.step(H)
-        raises(DISCARD, python.step, H, t=5 * H)
+@pytest.mark.parametrize("model", sorted(MODELS))
+def test_step_not_starting_at_the_current_time_is_an_error(request, model):
+    python_fmu, native_fmu, _, outputs, h = builds(request, model)
 
-    python_message = pythonfmu_message(drive_fmu, DISCARD, action=wrong_time)
-    s = Session(native_drive_fmu)
+    def wrong_time(python):
+        python.step(h)
+        raises(DISCARD, python.step, h, t=5 * h)
+
+    python_message = pythonfmu_message(python_fmu, DISCARD, action=wrong_time)
+    s = Session(native_fmu)
     try:
-        s.step(H)
+        s.step(h)
         good = s.fmu.getFMUstate()
-        raises(ERROR, s.step, H, t=5 * H)
+        raises(ERROR, s.step, h, t=5 * h)
         assert last_error(s) == "fmi2D" + python_message[1:], last_error(s)
-        assert f"currentCommunicationPoint = {5 * H!r} s" in last_error(s)
+        assert f"currentCommunicationPoint = {5 * h!r} s" in last_error(s)
         s.fmu.setFMUstate(good)                         # the error state accepts a restore
-        s.time = H
-        s.step(H)
-        assert np.all(np.isfinite(s.get(*OUTPUTS)))
+        s.time = h
+        s.step(h)
+        assert np.all(np.isfinite(s.get(*outputs)))
     finally:
         s.close()
 
@@ -378,9 +413,10 @@ def test_errors_are_logged_even_with_logging_off_and_discards_only_with_it(nativ
 
 
 def _probe_values(var) -> list:
+    start = var.start(2) if callable(var.start) else var.start   # an array: its element [2]
     values = [0.0, -1.0, 1.0, 1e300, -1e300, math.nan, math.inf, -math.inf]
-    if var.start is not None:
-        values.append(float(var.start))
+    if start is not None:
+        values.append(float(start))
     for bound in (var.minimum, var.maximum):
         if bound is not None:
             values += [float(bound), math.nextafter(bound, math.inf), math.nextafter(bound, -math.inf)]
@@ -389,24 +425,27 @@ def _probe_values(var) -> list:
     return values
 
 
-def test_native_range_checks_agree_with_the_table_everywhere(native_drive_fmu):
-    """For every parameter and input, at its bounds, next to them and at extreme values: the
-    native setter accepts exactly what table.check_value accepts."""
-    s = Session(native_drive_fmu, initialize=False)
+@pytest.mark.parametrize("model", sorted(MODELS))
+def test_native_range_checks_agree_with_the_table_everywhere(request, model):
+    """For every parameter and input (of an array: its element [2]), at its bounds, next to them
+    and at extreme values: the native setter accepts exactly what table.check_value accepts."""
+    _, native_fmu, info, _, _ = MODELS[model]
+    s = Session(request.getfixturevalue(native_fmu), initialize=False)
     disagreements = []
     try:
-        for var in DRIVE_FMU.variables:
+        for var in info.variables:
             if var.causality not in ("parameter", "input"):
                 continue
+            name = f"{var.name}[2]" if var.is_array else var.name
             for value in _probe_values(var):
                 restart(s)
                 try:
-                    s.set(**{var.name: value})
+                    s.set(**{name: value})
                     accepted = True
                 except FMICallException:
                     accepted = False
                 if accepted != (check_value(var, value) is None):
-                    disagreements.append((var.name, value, accepted))
+                    disagreements.append((name, value, accepted))
     finally:
         s.close()
     assert not disagreements, f"native and table disagree: {disagreements}"

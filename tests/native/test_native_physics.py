@@ -4,17 +4,14 @@ rollback and cross-process continuation to the bit; instances in threads equal t
 
 from __future__ import annotations
 
-import subprocess
-import sys
-import textwrap
-import threading
-from pathlib import Path
 
 import numpy as np
 import pytest
 from fmpy import simulate_fmu
 
 from fmu_support import Session
+from native_support import (continues_to_the_bit_in_another_process, equal_solo_runs_in_two_threads,
+                            replays_to_the_bit)
 
 #: The issue's bound on |native - pythonfmu| relative to each output's magnitude over the run.
 #: The C model performs the Python drive's floating-point operations in the same order with the
@@ -102,76 +99,17 @@ def test_simulate_fmu_results_equal_between_the_builds(drive_fmu, native_drive_f
 
 
 def test_rollback_replays_to_the_bit(native_drive_fmu):
-    s = Session(native_drive_fmu, parameters=CASES["two-way near resonance"])
-    try:
-        run(None, None, 30, session=s)
-        t_saved = s.time
-        state = s.fmu.getFMUstate()
-        first = run(None, None, 40, k0=30, session=s)
-        for replay in range(2):
-            s.fmu.setFMUstate(state)
-            s.time = t_saved
-            again = run(None, None, 40, k0=30, session=s)
-            assert again.tobytes() == first.tobytes(), f"replay {replay + 1} differs"
-        s.fmu.freeFMUstate(state)
-    finally:
-        s.close()
-
-
-_CONTINUE = textwrap.dedent("""
-    import sys, numpy as np
-    sys.path[:0] = [sys.argv[4], sys.argv[5]]
-    from fmu_support import Session
-    from test_native_physics import run
-    s = Session(sys.argv[1])                      # default parameters: the state carries its own
-    s.fmu.setFMUstate(s.fmu.deSerializeFMUstate(open(sys.argv[2], "rb").read()))
-    s.time = float(sys.argv[3])
-    np.save(sys.argv[6], run(None, None, 40, k0=30, session=s))
-    bad = [m for st, _, m in s.messages if st > 1]
-    assert not bad, bad
-    s.close()
-""")
+    replays_to_the_bit(native_drive_fmu, CASES["two-way near resonance"], run)
 
 
 def test_serialized_state_continues_to_the_bit_in_another_process(native_drive_fmu, tmp_path):
-    s = Session(native_drive_fmu, parameters=CASES["two-way damped, own step"])
-    try:
-        run(None, None, 30, session=s)
-        t_saved = s.time
-        blob = bytes(s.fmu.serializeFMUstate(s.fmu.getFMUstate()))
-        here = run(None, None, 40, k0=30, session=s)
-    finally:
-        s.close()
-    (tmp_path / "state.bin").write_bytes(blob)
-    out = tmp_path / "there.npy"
-    tests = Path(__file__).resolve().parent
-    proc = subprocess.run([sys.executable, "-c", _CONTINUE, str(native_drive_fmu),
-                           str(tmp_path / "state.bin"), repr(t_saved), str(tests.parent),
-                           str(tests), str(out)], capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    there = np.load(out)
-    assert there.tobytes() == here.tobytes(), f"differs by {np.abs(there - here).max():.3g}"
+    continues_to_the_bit_in_another_process(native_drive_fmu, CASES["two-way damped, own step"],
+                                            run, tmp_path)
 
 
 def test_two_instances_in_two_threads_equal_their_solo_runs(native_drive_fmu):
     cases = [CASES["two-way near resonance"], CASES["two-way damped, own step"]]
-    solo = [run(native_drive_fmu, params, 300) for params in cases]
-    together: list = [None, None]
-    start = threading.Barrier(2)
-
-    def worker(i):
-        s = Session(native_drive_fmu, instance_name=f"thread{i}", parameters=cases[i])
-        start.wait()
-        together[i] = run(None, None, 300, session=s)
-        s.close()
-
-    threads = [threading.Thread(target=worker, args=(i,)) for i in range(2)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    for i in range(2):
-        assert together[i].tobytes() == solo[i][1:].tobytes(), f"instance {i} in a thread differs"
+    solo = equal_solo_runs_in_two_threads(native_drive_fmu, cases, run)
     assert np.abs(solo[0] - solo[1]).max() > 1.0, "the two cases should differ"
 
 
@@ -180,12 +118,7 @@ def test_reset_instance_repeats_a_fresh_run_to_the_bit(native_drive_fmu):
     s = Session(native_drive_fmu, parameters={"rpm": 1700.0})
     try:
         s.fmu.terminate()
-        s.fmu.reset()
-        s.fmu.setupExperiment(startTime=0.0)
-        s.fmu.enterInitializationMode()
-        s.set(**CASES["two-way near resonance"])
-        s.fmu.exitInitializationMode()
-        s.time = 0.0
+        s.reinitialize(CASES["two-way near resonance"])
         again = np.vstack([[s.get(*OUTPUTS)], run(None, None, 60, session=s)])
     finally:
         s.close()

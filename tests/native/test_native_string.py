@@ -7,19 +7,15 @@ once per crossing."""
 from __future__ import annotations
 
 import itertools
-import subprocess
-import sys
-import textwrap
-import threading
 import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest
 from fmpy import simulate_fmu
 
 from fmu_support import Session, check_fig4_against_reference, default_parameters
-from native_support import OTHER_STRING_MODES
+from native_support import (OTHER_STRING_MODES, continues_to_the_bit_in_another_process,
+                            equal_solo_runs_in_two_threads, replays_to_the_bit)
 from viscostring.core.parameters import fig4_physical
 from viscostring.core.span import Span
 
@@ -145,35 +141,7 @@ PARAMS = {"material": 1, "strain": 0, "T0": 120.0, **SEEDED}
 
 
 def test_rollback_replays_to_the_bit(native_string_fmu):
-    s = Session(native_string_fmu, parameters=PARAMS)
-    try:
-        run(None, None, 30, session=s)
-        t_saved = s.time
-        state = s.fmu.getFMUstate()
-        first = run(None, None, 40, k0=30, session=s)
-        for replay in range(2):
-            s.fmu.setFMUstate(state)
-            s.time = t_saved
-            again = run(None, None, 40, k0=30, session=s)
-            assert again.tobytes() == first.tobytes(), f"replay {replay + 1} differs"
-        s.fmu.freeFMUstate(state)
-    finally:
-        s.close()
-
-
-_CONTINUE = textwrap.dedent("""
-    import sys, numpy as np
-    sys.path[:0] = [sys.argv[4], sys.argv[5]]
-    from fmu_support import Session
-    from test_native_string import run
-    s = Session(sys.argv[1])                      # default parameters: the state carries its own
-    s.fmu.setFMUstate(s.fmu.deSerializeFMUstate(open(sys.argv[2], "rb").read()))
-    s.time = float(sys.argv[3])
-    np.save(sys.argv[6], run(None, None, 40, k0=30, session=s))
-    bad = [m for st, _, m in s.messages if st > 1]
-    assert not bad, bad
-    s.close()
-""")
+    replays_to_the_bit(native_string_fmu, PARAMS, run)
 
 
 @pytest.mark.parametrize("material", [1, 2])
@@ -181,44 +149,13 @@ def test_serialized_state_continues_to_the_bit_in_another_process(native_string_
                                                                   material):
     """The integral law carries its hereditary memory, the differential one its internal
     variables and the initial-layer step; both continue exactly."""
-    s = Session(native_string_fmu, parameters={**PARAMS, "material": material})
-    try:
-        run(None, None, 30, session=s)
-        t_saved = s.time
-        blob = bytes(s.fmu.serializeFMUstate(s.fmu.getFMUstate()))
-        here = run(None, None, 40, k0=30, session=s)
-    finally:
-        s.close()
-    (tmp_path / "state.bin").write_bytes(blob)
-    out = tmp_path / "there.npy"
-    tests = Path(__file__).resolve().parent
-    proc = subprocess.run([sys.executable, "-c", _CONTINUE, str(native_string_fmu),
-                           str(tmp_path / "state.bin"), repr(t_saved), str(tests.parent),
-                           str(tests), str(out)], capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    there = np.load(out)
-    assert there.tobytes() == here.tobytes(), f"differs by {np.abs(there - here).max():.3g}"
+    continues_to_the_bit_in_another_process(native_string_fmu, {**PARAMS, "material": material},
+                                            run, tmp_path)
 
 
 def test_two_instances_in_two_threads_equal_their_solo_runs(native_string_fmu):
     cases = [PARAMS, {"material": 0, "strain": 1, "L": 0.5, "f0[1]": 0.004, "f0[2]": 0.002}]
-    solo = [run(native_string_fmu, params, 300) for params in cases]
-    together: list = [None, None]
-    start = threading.Barrier(2)
-
-    def worker(i):
-        s = Session(native_string_fmu, instance_name=f"thread{i}", parameters=cases[i])
-        start.wait()
-        together[i] = run(None, None, 300, session=s)
-        s.close()
-
-    threads = [threading.Thread(target=worker, args=(i,)) for i in range(2)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    for i in range(2):
-        assert together[i].tobytes() == solo[i][1:].tobytes(), f"instance {i} in a thread differs"
+    solo = equal_solo_runs_in_two_threads(native_string_fmu, cases, run)
     assert np.abs(solo[0] - solo[1]).max() > 1e-3, "the two cases should differ"
 
 
@@ -228,12 +165,7 @@ def test_reset_instance_repeats_a_fresh_run_to_the_bit(native_string_fmu):
     try:
         run(None, None, 10, session=s)
         s.fmu.terminate()
-        s.fmu.reset()
-        s.fmu.setupExperiment(startTime=0.0)
-        s.fmu.enterInitializationMode()
-        s.set(**PARAMS)
-        s.fmu.exitInitializationMode()
-        s.time = 0.0
+        s.reinitialize(PARAMS)
         again = np.vstack([[s.outputs()], run(None, None, 60, session=s)])
     finally:
         s.close()

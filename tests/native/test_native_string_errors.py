@@ -1,5 +1,8 @@
 """Bad input to the native ViscoelasticString: the exact status FMI prescribes and the exact
-message, through fmpy's FMU2Slave with a logger (it raises FMICallException above Warning).
+message, through fmpy's FMU2Slave with a logger (it raises FMICallException above Warning). The
+checks made alike for both native models run in test_native_errors: every setter's range (and
+the parameters out of range, with the pythonfmu words), the parameter combinations without a
+nondimensional form, the step size and the step time.
 
 Where the pythonfmu FMU reports the same problem, the native message is its message with the
 FMI function named in front: the wording is shared, the status is what FMI prescribes (the
@@ -8,7 +11,6 @@ pythonfmu FMU can only Discard a step and cannot fail a setter)."""
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -16,8 +18,8 @@ from fmpy.fmi1 import FMICallException
 
 from fmu_support import DISCARD, ERROR, Session
 from native_support import OTHER_STRING_MODES
-from test_native_errors import (_probe_values, in_error_state, initializing, last_error,
-                                pythonfmu_message, raises, restart)
+from test_native_errors import (in_error_state_until_reset, initializing, last_error,
+                                pythonfmu_message, raises)
 from viscostring.fmi.string_table import STRING_FMU
 from viscostring.fmi.table import check_value
 
@@ -26,65 +28,9 @@ OUTPUTS = ("f[1]", "f[2]", "f[3]", "f[4]", "w_mid", "dynamic_tension", "top_ener
 VARIABLES = {v.name: v for v in STRING_FMU.variables}
 
 
-def base(name: str) -> str:
-    return name.split("[")[0]
-
-
 def recovers_after_reset(s: Session) -> None:
     """In FMI's error state until fmi2Reset; then the instance runs again."""
-    in_error_state(s, OUTPUTS, H)
-    restart(s)
-    s.fmu.exitInitializationMode()
-    s.step(H)
-    assert np.all(np.isfinite(s.get(*OUTPUTS))), "a reset instance works again"
-
-
-BAD_PARAMETERS = [
-    ("L", 0.0), ("L", -1.0), ("rho", 0.0), ("A", math.nan), ("E1", 0.0), ("E2", -1.0),
-    ("eta2", math.inf), ("eta2", 0.0), ("T0", -5.0), ("T0", math.inf), ("max_step", -1e-5),
-    ("material", 3), ("material", -1), ("strain", 2), ("f0[2]", math.nan), ("df0[4]", -math.inf),
-]
-
-
-@pytest.mark.parametrize("name, value", BAD_PARAMETERS)
-def test_parameter_out_of_range_fails_its_setter_with_the_pythonfmu_wording(
-        string_fmu, native_string_fmu, name, value):
-    python_message = pythonfmu_message(string_fmu, ERROR, {name: value})   # logged at exit
-    assert python_message == f"invalid parameter: {check_value(VARIABLES[base(name)], value, name)}"
-    s = initializing(native_string_fmu)
-    try:
-        raises(ERROR, s.set, **{name: value})
-        kind = "Integer" if VARIABLES[base(name)].type == "Integer" else "Real"
-        assert last_error(s) == f"fmi2Set{kind}: {python_message}", last_error(s)
-        recovers_after_reset(s)
-    finally:
-        s.close()
-
-
-#: Parameters each allowed, whose combination has no nondimensional form, and what
-#: core/parameters.py says about it.
-BAD_COMBINATIONS = [
-    ({"E1": 1e300, "A": 1e300}, "k1 must be a finite real number, got inf"),             # E1 A
-    ({"E1": 5e-324, "E2": 1e300}, "k2 must lie in (0, 1], got 0.0"),                     # E1/(E1+E2)
-    ({"eta2": 1e-320}, "k3 must be a finite real number, got inf"),                       # 1/eta2
-    ({"eta2": 1e300, "E1": 1e-300, "E2": 0.0}, "k3 must be > 0 (allowed range (0, inf)), got 0.0"),
-    ({"L": 1e-10, "max_step": 1e300}, "max_step must be a finite real number, got inf"),  # in tau
-]
-
-
-@pytest.mark.parametrize("params, words", BAD_COMBINATIONS)
-def test_parameter_combination_without_nondimensional_form_fails_exit_initialization(
-        string_fmu, native_string_fmu, params, words):
-    python_message = pythonfmu_message(string_fmu, ERROR, params)
-    assert python_message == f"invalid parameters: {words}"
-    s = initializing(native_string_fmu)
-    try:
-        s.set(**params)                                   # each value alone is allowed
-        raises(ERROR, s.fmu.exitInitializationMode)
-        assert last_error(s) == f"fmi2ExitInitializationMode: {python_message}", last_error(s)
-        recovers_after_reset(s)
-    finally:
-        s.close()
+    in_error_state_until_reset(s, OUTPUTS, H)
 
 
 def test_start_time_without_nondimensional_form_fails_exit_initialization(native_string_fmu):
@@ -218,41 +164,6 @@ def test_non_finite_state_is_an_error_until_a_state_is_restored(string_fmu, nati
         s.close()
 
 
-@pytest.mark.parametrize("h", [0.0, -1e-4, math.nan, math.inf])
-def test_bad_step_size_is_an_error_with_the_pythonfmu_wording(string_fmu, native_string_fmu, h):
-    python_message = pythonfmu_message(string_fmu, DISCARD,
-                                       action=lambda python: raises(DISCARD, python.step, h))
-    s = Session(native_string_fmu)
-    try:
-        raises(ERROR, s.step, h)
-        assert last_error(s) == "fmi2D" + python_message[1:], last_error(s)
-        recovers_after_reset(s)
-    finally:
-        s.close()
-
-
-def test_step_not_starting_at_the_current_time_is_an_error(string_fmu, native_string_fmu):
-    def wrong_time(python):
-        python.step(H)
-        raises(DISCARD, python.step, H, t=5 * H)
-
-    python_message = pythonfmu_message(string_fmu, DISCARD, action=wrong_time)
-    s = Session(native_string_fmu)
-    try:
-        s.step(H)
-        good = s.fmu.getFMUstate()
-        raises(ERROR, s.step, H, t=5 * H)
-        assert last_error(s) == "fmi2D" + python_message[1:], last_error(s)
-        assert f"currentCommunicationPoint = {5 * H!r} s does not match" in last_error(s)
-        s.fmu.setFMUstate(good)
-        s.time = H
-        s.step(H)
-        s.step(H, t=s.time * (1 + 1e-12))               # a master's rounding of t_k + h
-        assert np.all(np.isfinite(s.get(*OUTPUTS)))
-    finally:
-        s.close()
-
-
 def test_a_step_needing_too_many_internal_steps_is_an_error(native_string_fmu):
     s = Session(native_string_fmu)
     try:
@@ -290,26 +201,3 @@ def test_states_of_another_model_or_build_are_refused(native_string_fmu, native_
         s.close()
 
 
-def test_native_range_checks_agree_with_the_table_everywhere(native_string_fmu):
-    """For every parameter and input, at its bounds, next to them and at extreme values: the
-    native setter accepts exactly what table.check_value accepts."""
-    s = Session(native_string_fmu, initialize=False)
-    disagreements = []
-    try:
-        for var in STRING_FMU.variables:
-            if var.causality not in ("parameter", "input"):
-                continue
-            name = f"{var.name}[2]" if var.is_array else var.name
-            probe = replace(var, start=var.start(2)) if callable(var.start) else var
-            for value in _probe_values(probe):
-                restart(s)
-                try:
-                    s.set(**{name: value})
-                    accepted = True
-                except FMICallException:
-                    accepted = False
-                if accepted != (check_value(var, value) is None):
-                    disagreements.append((name, value, accepted))
-    finally:
-        s.close()
-    assert not disagreements, f"native and table disagree: {disagreements}"
