@@ -116,8 +116,7 @@ def clock_environment(env: dict | None, clock: str) -> dict:
 
 def measure(driver: Path, unzipped: Path, h: float, steps: int, env=None, clock="wall") -> dict:
     binary, guid, refs = driver_arguments(unzipped)
-    restore = [] if env is not None else ["restore"]   # (pythonfmu cannot restore in C)
-    out = _run([str(driver), str(binary), guid, repr(h), str(steps), "1", *restore, *refs],
+    out = _run([str(driver), str(binary), guid, repr(h), str(steps), "1", "restore", *refs],
                crash_at_exit_ok=env is not None, env=clock_environment(env, clock), timeout=600)
     return json.loads(out.stdout.strip().splitlines()[-1])
 

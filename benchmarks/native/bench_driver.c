@@ -4,7 +4,7 @@
  * doStep alone and for a master step (set every Real input, doStep, get every Real output).
  * With the argument "restore" every round starts from the state right after initialization
  * (fmi2SetFMUstate), so each round times the same trajectory; without it the rounds continue in
- * time (pythonfmu 0.7 crashes restoring a state in a C host).
+ * time.
  *
  *   bench_driver LIBRARY GUID H STEPS ROUNDS [restore] [in:VR=VALUE ...] [out:VR ...]
  *
