@@ -165,21 +165,23 @@ def _notice_kernel_missing() -> None:
                      kernel.unavailable_reason())
 
 
-def resolve_backend(backend: str, model: StringModel, method: str) -> str:
+def resolve_backend(backend: str, model: StringModel, method: str, library=None) -> str:
     """The backend that runs ``model`` with ``method``: "numpy" or "c".
 
     "numpy" is always numpy. "c" is the compiled kernel, or an error: KernelUnavailableError
     when the kernel is not built or cannot load (with the reason), ValueError when it does not
     cover the model (see ``viscostring.core.kernel.coverage_gap``). "auto" takes the kernel when
     it is available and covers the model and method, numpy otherwise; a missing kernel is
-    reported once per process by a one-line log notice."""
+    reported once per process by a one-line log notice. ``library``: a library from
+    ``kernel.load_library`` that replaces the package's own (it is available by construction)."""
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     if backend == "numpy":
         return "numpy"
     gap = kernel.coverage_gap(model, method)
+    available = library is not None or kernel.available()
     if backend == "c":
-        if not kernel.available():
+        if not available:
             raise KernelUnavailableError(f"backend='c' needs the compiled kernel, which is not available: "
                                          f"{kernel.unavailable_reason()}")
         if gap is not None:
@@ -187,7 +189,7 @@ def resolve_backend(backend: str, model: StringModel, method: str) -> str:
         return "c"
     if gap is not None:
         return "numpy"
-    if not kernel.available():
+    if not available:
         _notice_kernel_missing()
         return "numpy"
     return "c"
@@ -293,10 +295,14 @@ class Stepper:
         the kernel when it is available and covers the model and method (see
         ``resolve_backend``), numpy otherwise. Both use the same state arrays (``y``, ``e_ref``,
         ``history``) and the same step sequence; they agree to round-off.
+    library : ctypes library, optional
+        The kernel library to use instead of the package's own (``kernel.load_library(path)``;
+        the pythonfmu FMU passes the one it carries).
     """
 
     def __init__(self, model: StringModel, f0, df0=None, tau0: float = 0.0, max_step: float | None = None,
-                 method: str | None = None, rtol: float = 1e-8, atol: float = 1e-11, backend: str = "auto"):
+                 method: str | None = None, rtol: float = 1e-8, atol: float = 1e-11, backend: str = "auto",
+                 library=None):
         if not isinstance(model, StringModel):
             raise ValueError(f"model must be a StringModel, got {model!r}")
         if method is None:
@@ -323,8 +329,9 @@ class Stepper:
         self._etd_cache = {}
         self._h = self.max_step   # adaptive step proposal
         self._layer = self._initial_layer_step()
-        self.backend = resolve_backend(backend, model, method)
-        self._kernel = kernel.KernelStepper(model, method, self.max_step) if self.backend == "c" else None
+        self.backend = resolve_backend(backend, model, method, library)
+        self._kernel = (kernel.KernelStepper(model, method, self.max_step, lib=library)
+                        if self.backend == "c" else None)
 
     # -- state access --------------------------------------------------------------------------
     @property
@@ -341,19 +348,25 @@ class Stepper:
     def mean_stress(self) -> float:
         """Span-averaged perturbed stress s_bar (nondimensional sigma A / T0)."""
         if self._kernel is not None:
-            return float(self._kernel.diagnose(self, (kernel.DIAG_MEAN_STRESS,))[kernel.DIAG_MEAN_STRESS])
+            return self._kernel.diagnostic(self, kernel.DIAG_MEAN_STRESS)
         return self.model.mean_stress(self.y, self.history)
 
     def top_energy_fraction(self) -> float:
         """Energy fraction in the top modes (convergence indicator; nan for N < 4)."""
         if self._kernel is not None:
-            return float(self._kernel.diagnose(self, (kernel.DIAG_TOP_FRACTION,))[kernel.DIAG_TOP_FRACTION])
+            return self._kernel.diagnostic(self, kernel.DIAG_TOP_FRACTION)
         return self.model.top_energy_fraction(self.y)
+
+    def stress_and_fraction(self) -> tuple[float, float]:
+        """(mean_stress(), top_energy_fraction()) together (one look-up after a kernel step)."""
+        if self._kernel is not None:
+            return self._kernel.recorded(self)
+        return self.model.mean_stress(self.y, self.history), self.model.top_energy_fraction(self.y)
 
     def energy(self) -> float:
         """W (H for the elastic law) at the current time."""
         if self._kernel is not None:
-            return float(self._kernel.diagnose(self, (kernel.DIAG_ENERGY,))[kernel.DIAG_ENERGY])
+            return self._kernel.diagnostic(self, kernel.DIAG_ENERGY)
         return self.model.energy(self.tau, self.y, self.history)
 
     def get_state(self) -> StepperState:

@@ -1,15 +1,16 @@
 """ctypes binding of the compiled step kernel (vs_kernel.c): loading, coverage rule, and the runner behind ``Stepper(backend="c")``.
 
 The kernel is a plain C99 shared library (no Python headers, no Python ABI tag), built by the
-package install when a C compiler is present (setup.py) and loaded here with ctypes. Without it
-the package runs on numpy; ``available()`` and ``unavailable_reason()`` say which is the case.
-The environment variable ``VISCOSTRING_KERNEL_LIBRARY`` names another library file to load
-(an empty value or a missing file makes the kernel unavailable).
+package install when a C compiler is present (setup.py, with the Extension of ``extension``) and
+loaded here with ctypes. Without it the package runs on numpy; ``available()`` and
+``unavailable_reason()`` say which is the case. The environment variable
+``VISCOSTRING_KERNEL_LIBRARY`` names another library file to load (an empty value or a missing
+file makes the kernel unavailable). ``load_library(path)`` loads and checks any other copy (the
+pythonfmu FMU loads the one in its resources), which ``Stepper(..., library=...)`` then uses.
 """
 
-from __future__ import annotations
-
 import ctypes
+import math
 import os
 import sys
 from pathlib import Path
@@ -19,11 +20,10 @@ import numpy as np
 from ..excitation import Constant, Harmonic, Held
 from ..materials import Elastic, Prony, PronyDifferential, ThreeParameter, ThreeParameterDifferential
 from ..model import StringModel
+from .extension import LIBRARY_STEM, platform_folder  # noqa: F401  (re-exported)
 
 #: Environment variable naming the kernel library to load instead of the one beside this module.
 LIBRARY_ENV = "VISCOSTRING_KERNEL_LIBRARY"
-#: File name stem of the built library (setup.py builds ``_vs_kernel.so`` / ``_vs_kernel.dll``).
-LIBRARY_STEM = "_vs_kernel"
 #: The C sources (vs_kernel.h, vs_kernel.c) beside this module, for builds that link them.
 SOURCE_DIR = Path(__file__).resolve().parent
 
@@ -136,14 +136,8 @@ def _declare(lib) -> None:
         fn.argtypes = argtypes
 
 
-def _load():
-    """(library, None) or (None, reason)."""
-    path = _library_path()
-    if path is None:
-        if os.environ.get(LIBRARY_ENV) == "":
-            return None, f"switched off ({LIBRARY_ENV} is empty)"
-        return None, (f"the library {LIBRARY_STEM} was not built next to {SOURCE_DIR} (no C compiler "
-                      f"when the package was installed?)")
+def _open(path: Path):
+    """(library, None) or (None, reason) for the library file at ``path``."""
     try:
         lib = ctypes.CDLL(str(path))
         _declare(lib)
@@ -155,6 +149,36 @@ def _load():
         if lib.vs_struct_size(code) != ctypes.sizeof(struct):
             return None, f"{path}: struct {struct.__name__} layout differs from the binding's"
     return lib, None
+
+
+def _load():
+    """(library, None) or (None, reason): the package's own library (or the override)."""
+    path = _library_path()
+    if path is None:
+        if os.environ.get(LIBRARY_ENV) == "":
+            return None, f"switched off ({LIBRARY_ENV} is empty)"
+        return None, (f"the library {LIBRARY_STEM} was not built next to {SOURCE_DIR} (no C compiler "
+                      f"when the package was installed?)")
+    return _open(path)
+
+
+#: Libraries loaded by load_library, by resolved path: (library, None) or (None, reason).
+_OPENED: dict[str, tuple] = {}
+
+
+def load_library(path: str | os.PathLike):
+    """Load and check the kernel library at ``path`` (once per process and path).
+
+    Returns the ctypes library for ``Stepper(..., library=...)``; raises KernelUnavailableError
+    saying why it cannot be used (missing, not loadable here, another ABI version or layout)."""
+    path = Path(path).resolve()
+    key = str(path)
+    if key not in _OPENED:
+        _OPENED[key] = _open(path) if path.is_file() else (None, f"{path} does not exist")
+    lib, reason = _OPENED[key]
+    if lib is None:
+        raise KernelUnavailableError(reason)
+    return lib
 
 
 _LIB, _REASON = _load()
@@ -258,6 +282,11 @@ class KernelStepper:
     """The compiled backend of one Stepper: the model in kernel memory, a workspace, and a
     vs_state whose arrays are the Stepper's own ``y``, ``e_ref`` and ``history``.
 
+    Every ``advance`` also records the diagnostics the co-simulation outputs need (the span-mean
+    stress and the top-mode energy fraction) in the same call, so reading them after a step
+    costs no second call; ``diagnose`` returns those while the state is the one they were
+    recorded at, and asks the kernel otherwise.
+
     Parameters
     ----------
     model : StringModel
@@ -268,13 +297,19 @@ class KernelStepper:
     basis : bool
         Use numpy's quadrature matrices (default; the two backends then share every bit of the
         model data) or the kernel's own.
+    lib : ctypes library, optional
+        A library from ``load_library`` (default: the package's own, ``library()``).
     """
 
-    def __init__(self, model: StringModel, method: str, max_step: float, basis: bool = True):
-        lib = library()
+    #: Diagnostics recorded by every advance (vs_run's record), as DIAG_* codes.
+    RECORDED = (DIAG_TOP_FRACTION, DIAG_MEAN_STRESS)
+
+    def __init__(self, model: StringModel, method: str, max_step: float, basis: bool = True, lib=None):
+        lib = library() if lib is None else lib
         gap = coverage_gap(model, method)
         if gap is not None:
             raise ValueError(f"the compiled kernel does not cover this model: {gap}")
+        self._lib = lib
         keep: list = []
         spec = model_spec(model, method, max_step, keep, basis)
         size = ctypes.c_size_t()
@@ -295,11 +330,27 @@ class KernelStepper:
         self._report_address = ctypes.addressof(self._report)
         self._model_ref, self._excitation, self._method = model, model.excitation, method
         self._fill_inputs = _inputs_filler(model.excitation, self._inputs)
-        self._advance = lib.vs_advance
         self._run = lib.vs_run
         self._diagnose = lib.vs_diagnose
-        self._lib = lib
         self._bound = (None, None, None)
+        self._synced = None             # (tau, layer_step, step_hint) as in the vs_state
+        # the one-output record of every advance: its target time and the diagnostics at it
+        # (ctypes arrays: their items read and write as Python floats)
+        self._target = (ctypes.c_double * 1)()
+        self._recorded = (ctypes.c_double * DIAG_COUNT)(*([math.nan] * DIAG_COUNT))
+        self._step_record = _Record()
+        for code in self.RECORDED:
+            self._step_record.diag[code] = ctypes.addressof(self._recorded) + 8 * code
+        self._recorded_for = None       # (tau, y, e_ref, history) the recorded values belong to
+        self._diag_out = np.full(DIAG_COUNT, np.nan)
+        # the per-step call: vs_run without argument conversion (every argument a prebuilt ctypes
+        # object of the declared C type; the addresses never change)
+        self._advance_call = lib["vs_run"]          # a fresh function object: no argtypes
+        self._advance_call.restype = ctypes.c_int
+        self._advance_args = (ctypes.c_void_p(self._model), ctypes.byref(self._state),
+                              ctypes.byref(self._inputs), self._target, ctypes.c_size_t(1),
+                              ctypes.byref(self._step_record), ctypes.c_void_p(self._work_address),
+                              ctypes.c_size_t(self._work_bytes), ctypes.byref(self._report))
 
     @staticmethod
     def _check(status: int, where: str) -> None:
@@ -324,6 +375,7 @@ class KernelStepper:
         else:
             s.history, s.history_size = st.history.ctypes.data, st.history.size
         self._bound = (st.y, st.e_ref, st.history)
+        self._synced = None
 
     def _sync_in(self, st) -> None:
         if self._model_ref.excitation is not self._excitation:     # the model got a new excitation
@@ -335,20 +387,32 @@ class KernelStepper:
         bound = self._bound
         if st.y is not bound[0] or st.e_ref is not bound[1] or st.history is not bound[2]:
             self._bind(st)
-        s = self._state
-        s.tau, s.layer_step, s.step_hint = st.tau, st._layer, st._h
-        self._fill_inputs()
+        if (st.tau, st._layer, st._h) != self._synced:     # changed since the last call wrote them
+            s = self._state
+            s.tau, s.layer_step, s.step_hint = st.tau, st._layer, st._h
+        held = self._excitation
+        if type(held) is Held:          # the co-simulation inputs, every step: copied here directly
+            i = self._inputs
+            i.c, i.dc, i.tension, i.tau_k = held.c, held.dc, held.tension, held.tau_k
+        else:
+            self._fill_inputs()
 
     # -- calls -------------------------------------------------------------------------------------
     def advance(self, st, tau_target: float) -> tuple[int, float]:
-        """vs_advance on the stepper's state to ``tau_target``: (status, tau of the failing step).
-        Updates the stepper's tau, layer step and step count."""
+        """Advance the stepper's state to ``tau_target`` (vs_run with that one output time,
+        recording RECORDED): (status, tau of the failing step). Updates the stepper's tau,
+        layer step and step count."""
         self._sync_in(st)
-        status = self._advance(self._model, self._state_address, self._inputs_address, tau_target,
-                               self._work_address, self._work_bytes, self._report_address)
+        self._target[0] = tau_target
+        self._recorded_for = None
+        status = self._advance_call(*self._advance_args)
         s = self._state
-        st.tau, st._layer = s.tau, s.layer_step
+        st.tau, st._layer = tau, layer = s.tau, s.layer_step
+        self._synced = (tau, layer, st._h)
         st.n_steps += self._report.n_steps
+        if status == OK:
+            self._recorded_for = (tau, st.y, st.e_ref, st.history)
+            return OK, math.nan
         return status, self._report.tau_fail
 
     def run(self, st, tau_out: np.ndarray, f: np.ndarray, df: np.ndarray,
@@ -357,6 +421,7 @@ class KernelStepper:
         ``df`` (shape (K, N)) and the diagnostics {DIAG_*: array (K,)}: (status, outputs done,
         tau of the failing step)."""
         self._sync_in(st)
+        self._recorded_for = None
         rec = _Record(f=f.ctypes.data, df=df.ctypes.data)
         for code, arr in diagnostics.items():
             rec.diag[code] = arr.ctypes.data
@@ -365,19 +430,44 @@ class KernelStepper:
                            self._report_address)
         s = self._state
         st.tau, st._layer = s.tau, s.layer_step
+        self._synced = (st.tau, st._layer, st._h)
         st.n_steps += self._report.n_steps
         return status, self._report.n_done, self._report.tau_fail
+
+    def diagnostic(self, st, code: int) -> float:
+        """One diagnostic (a DIAG_* code) at the stepper's current state: the value recorded by
+        the last advance while the state is unchanged, otherwise vs_diagnose."""
+        if code in self.RECORDED and self._recorded_current(st):
+            return self._recorded[code]
+        return float(self.diagnose(st, (code,))[code])
+
+    def recorded(self, st) -> tuple[float, float]:
+        """(mean stress, top-mode energy fraction) at the stepper's current state."""
+        mark = self._recorded_for       # _recorded_current, inline: read after every step
+        if (mark is not None and mark[0] == st.tau and mark[1] is st.y and mark[2] is st.e_ref
+                and mark[3] is st.history):
+            rec = self._recorded
+            return rec[DIAG_MEAN_STRESS], rec[DIAG_TOP_FRACTION]
+        out = self.diagnose(st, self.RECORDED)
+        return float(out[DIAG_MEAN_STRESS]), float(out[DIAG_TOP_FRACTION])
+
+    def _recorded_current(self, st) -> bool:
+        """True when the last advance recorded at the stepper's present state."""
+        mark = self._recorded_for
+        return (mark is not None and mark[0] == st.tau and mark[1] is st.y and mark[2] is st.e_ref
+                and mark[3] is st.history)
 
     def diagnose(self, st, which: tuple[int, ...]) -> np.ndarray:
         """Diagnostics (DIAG_* codes) at the stepper's current state, shape (DIAG_COUNT,)."""
         self._sync_in(st)
-        out = np.full(DIAG_COUNT, np.nan)
+        out = self._diag_out
+        out.fill(np.nan)
         mask = 0
         for code in which:
             mask |= 1 << code
         self._check(self._diagnose(self._model, self._state_address, self._inputs_address, mask,
                                    self._work_address, self._work_bytes, out.ctypes.data), "vs_diagnose")
-        return out
+        return out.copy()
 
     def initial_state(self, f0: np.ndarray, df0: np.ndarray, tau0: float):
         """The kernel's own initial state (vs_state_init): (y, e_ref, history or None, layer_step)."""
