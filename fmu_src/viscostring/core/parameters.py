@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import dataclass
+from functools import cached_property
 
 #: Largest mode count accepted; the solver is exercised up to 64 modes, this leaves headroom.
 MAX_MODES = 256
@@ -136,17 +137,19 @@ class PhysicalParameters:
             object.__setattr__(self, name, check_positive(name, getattr(self, name)))
         object.__setattr__(self, "E2", check_nonnegative("E2", self.E2))
 
-    @property
+    # the scales are computed once per parameter set (the instance is immutable): the input
+    # conversions below run at every co-simulation step
+    @cached_property
     def mass_per_length(self) -> float:
         """rho A [kg/m]."""
         return self.rho * self.A
 
-    @property
+    @cached_property
     def wave_speed(self) -> float:
         """c2 = sqrt(T0 / (rho A)) [m/s]."""
         return math.sqrt(self.T0 / (self.rho * self.A))
 
-    @property
+    @cached_property
     def time_scale(self) -> float:
         """L / c2 [s]: one unit of nondimensional time tau."""
         return self.L / self.wave_speed

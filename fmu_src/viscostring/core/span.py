@@ -19,6 +19,7 @@ bytes (:meth:`get_state` / :meth:`set_state`), also into another process.
 from __future__ import annotations
 
 import math
+import operator
 import struct
 from dataclasses import fields
 from typing import Callable, Mapping
@@ -89,12 +90,19 @@ class Span:
         law = make_material(self.material.code, physical.to_nondimensional(), scheme)
         model = StringModel(n_modes, law, strain=self.strain.name, excitation=excitation)
         self.model = model
-        self._automatic = default_max_step(model)
         self.stepper = Stepper(model, f0, df0, tau0=physical.tau(start_time),
                                max_step=None if max_step == 0.0 else physical.tau(max_step),
                                **stepper_options)
+        self._automatic = default_max_step(model, self.stepper.method)
         self.time = start_time
-        self._midspan = model.basis.displacement(np.eye(model.n_modes), (0.5,))[0]
+        self._midspan = model.basis.displacement(np.eye(model.n_modes), (0.5,))[0].tolist()
+        # the scales of the per-step input conversion, once (the same operations as
+        # PhysicalParameters.speed_to_c, acceleration_to_dc, tension_ratio and tau)
+        self._c2, self._L, self._T0 = physical.wave_speed, physical.L, physical.T0
+        self._mass_per_length = physical.mass_per_length
+        self._c2_squared, self._time_scale = physical.wave_speed ** 2, physical.time_scale
+        # numpy's overflow surfaces as NonFiniteStateError; the kernel reports it itself
+        self._on_numpy = self.stepper.backend == "numpy"
 
     @classmethod
     def from_parameters(cls, values: Mapping, n_modes: int, start_time: float = 0.0,
@@ -137,8 +145,11 @@ class Span:
     def critical_speed(self, tension: float | None = None) -> float:
         """sqrt(T / (rho A)) [m/s] at ``tension`` [N] (default T0): the linear string diverges at
         or above it."""
-        tension = self.physical.T0 if tension is None else check_positive("tension", tension)
-        return math.sqrt(tension / self.physical.mass_per_length)
+        if tension is None:
+            tension = self._T0
+        elif not (type(tension) is float and 0.0 < tension < math.inf):   # fast path: per-step calls
+            tension = check_positive("tension", tension)
+        return math.sqrt(tension / self._mass_per_length)
 
     # -- stepping --------------------------------------------------------------------------------
     def step(self, t: float, h: float, speed: float, acceleration: float, tension: float) -> None:
@@ -157,23 +168,30 @@ class Span:
         """
         if self._held is None:
             raise RuntimeError("this span follows a programme: use advance_to(t), not step()")
-        t = check_finite("t", t)
-        h = check_positive("h", h)
-        speed = check_finite("speed", speed)
-        acceleration = check_finite("acceleration", acceleration)
-        tension = check_positive("tension", tension)
-        phys, st = self.physical, self.stepper
-        c = phys.speed_to_c(speed)
-        dc = phys.acceleration_to_dc(acceleration)
-        t_hat = phys.tension_ratio(tension)
+        if not (type(t) is type(h) is type(speed) is type(acceleration) is type(tension) is float
+                and math.isfinite(t) and math.isfinite(speed) and math.isfinite(acceleration)
+                and 0.0 < h < math.inf and 0.0 < tension < math.inf):
+            t, h, speed, acceleration, tension = (          # the checks that name the argument
+                check_finite("t", t), check_positive("h", h), check_finite("speed", speed),
+                check_finite("acceleration", acceleration), check_positive("tension", tension))
+        st = self.stepper
+        c = speed / self._c2
+        dc = acceleration * self._L / self._c2_squared
+        t_hat = tension / self._T0
         if not (math.isfinite(c) and math.isfinite(dc) and 0.0 < t_hat < math.inf):
             raise ValueError(f"speed = {speed!r} m/s, acceleration = {acceleration!r} m/s2, "
                              f"tension = {tension!r} N overflow in nondimensional form "
                              f"(c = {c!r}, dc/dtau = {dc!r}, T/T0 = {t_hat!r})")
-        tau_end = max(st.tau, phys.tau(t + h))
-        self._held.set_state((c, dc, t_hat, st.tau))
-        with np.errstate(all="ignore"):     # overflow surfaces as NonFiniteStateError
-            st.advance_to(tau_end)
+        tau = st.tau
+        tau_end = (t + h) / self._time_scale
+        held = self._held
+        held.c, held.dc, held.tension, held.tau_k = c, dc, t_hat, tau
+        if tau_end > tau:
+            if self._on_numpy:
+                with np.errstate(all="ignore"):
+                    st.advance_to(tau_end)
+            else:
+                st.advance_to(tau_end)
         self.time = t + h
 
     def advance_to(self, t: float) -> None:
@@ -199,17 +217,30 @@ class Span:
     @property
     def w_mid(self) -> float:
         """Transverse displacement at midspan [m]."""
-        return self.physical.L * float(self._midspan @ self.stepper.f)
+        return self._midspan_displacement(self.stepper.y[:self.model.n_modes].tolist())
+
+    def _midspan_displacement(self, f: list) -> float:
+        """w(L/2) [m] of the amplitudes ``f``: L sum_n f_n sin(n pi / 2), the sum exactly rounded."""
+        return self._L * math.fsum(map(operator.mul, self._midspan, f))
 
     @property
     def dynamic_tension(self) -> float:
         """Span-averaged perturbed tension A sigma [N]."""
-        return self.physical.T0 * self.stepper.mean_stress()
+        return self._T0 * self.stepper.mean_stress()
 
     @property
     def top_energy_fraction(self) -> float:
         """Convergence indicator: energy share of the top modes (NaN for N < 4 or no energy)."""
         return self.stepper.top_energy_fraction()
+
+    def outputs(self) -> tuple[list, float, float, float]:
+        """The co-simulation outputs together: (f as a list of N floats, w_mid [m],
+        dynamic_tension [N], top_energy_fraction), equal to the properties one by one. Cheap on
+        the kernel backend (its step recorded the diagnostics); on numpy each is computed."""
+        st = self.stepper
+        f = st.y[:len(self._midspan)].tolist()
+        stress, fraction = st.stress_and_fraction()
+        return f, self._midspan_displacement(f), self._T0 * stress, fraction
 
     @property
     def converged(self) -> bool:
