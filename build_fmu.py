@@ -3,6 +3,7 @@
     python build_fmu.py                     # models/ViscoelasticString.fmu with 4 modes
     python build_fmu.py --modes 16 --output /tmp/String16.fmu
     python build_fmu.py --model BeltDrive --output /tmp/BeltDrive.fmu
+    python build_fmu.py --kernel no         # the string FMU without its compiled kernel (numpy only)
     python build_fmu.py --backend native    # native C FMUs (no Python at run time) in models/native/
 
 Building all models (the default) also writes models/belt_drive.ssp, the belt-drive system
@@ -10,6 +11,8 @@ Building all models (the default) also writes models/belt_drive.ssp, the belt-dr
 
 Each FMU is a pythonfmu slave script in fmu_src/ plus its variable table; the generic machinery
 (vendoring the package, configuration, documentation, checks) is viscostring.fmi.build. The
+string FMU carries the compiled step kernel, built here from the package's C sources with the
+install's own setuptools extension (``--kernel``); the output line says whether it does. The
 native backend (``--backend native``: the C FMI layer and a model.c per model, compiled with
 fmpy's CMake project) is viscostring.fmi.native.build; so far it builds the BeltDrive.
 Exit code 0 on success, 1 if a build or its checks failed, 2 on bad arguments.
@@ -38,6 +41,7 @@ class Target:
     script: Path
     info: Callable[[], object]                    # lazy: imports the table only when needed
     options: Callable[[argparse.Namespace], dict]
+    steps_string: bool = False                    # carries the compiled kernel
 
     def describe(self, options: dict) -> str:
         """What a build is, in words (``ViscoelasticString, 4 modes``)."""
@@ -57,18 +61,31 @@ def _drive_info():
 
 TARGETS = {
     "ViscoelasticString": Target("ViscoelasticString", SRC / "viscostring_string_slave.py",
-                                 _string_info, lambda args: {"n_modes": args.modes}),
+                                 _string_info, lambda args: {"n_modes": args.modes}, steps_string=True),
     "BeltDrive": Target("BeltDrive", SRC / "viscostring_beltdrive_slave.py", _drive_info,
                         lambda args: {}),
 }
 
 
-def build(name: str, output: Path | None = None, folder: Path = MODELS, **options) -> Path:
-    """Build the FMU ``name`` (a key of TARGETS) with build options; returns its path."""
+def build(name: str, output: Path | None = None, folder: Path = MODELS, kernel: str = "auto",
+          **options) -> Path:
+    """Build the FMU ``name`` (a key of TARGETS) with build options (``kernel``: "auto", "yes"
+    or "no" for the string FMU's compiled kernel); returns its path."""
     from viscostring.fmi.build import build_fmu
     target = TARGETS[name]
     output = Path(output) if output is not None else Path(folder) / f"{name}.fmu"
-    return build_fmu(target.script, output, target.info(), options)
+    return build_fmu(target.script, output, target.info(), options,
+                     kernel=kernel if target.steps_string else None)
+
+
+def built_line(name: str, path: Path, options: dict) -> str:
+    """The build output line: what was written, and for the string FMU what steps it."""
+    from viscostring.fmi import carried_kernel
+    from viscostring.fmi.build import fmu_kernel
+    what = TARGETS[name].describe(options)
+    if TARGETS[name].steps_string:
+        what += f"; {carried_kernel.describe(fmu_kernel(path))}"
+    return f"wrote {path} ({what})"
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -81,6 +98,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--modes", type=int, default=DEFAULT_MODES,
                    help=f"number of sine modes N of the string (default {DEFAULT_MODES}); the "
                         f"FMU then has outputs f[1]..f[N]")
+    p.add_argument("--kernel", choices=("auto", "yes", "no"), default="auto",
+                   help="the string FMU's compiled step kernel (pythonfmu backend): auto (default) "
+                        "builds it with the C compiler and carries it in the FMU, or says why not "
+                        "and builds an FMU that runs on numpy; yes: fail without it; no: leave it out")
     p.add_argument("--backend", choices=("pythonfmu", "native"), default="pythonfmu",
                    help="pythonfmu (default): Python slaves, need Python with numpy/scipy at run "
                         "time; native: C code compiled with the system C compiler, needs nothing "
@@ -115,12 +136,12 @@ def main(argv=None) -> int:
     status = 0
     for name in names:
         try:
-            path = build(name, args.output, args.dir, **options[name])
+            path = build(name, args.output, args.dir, kernel=args.kernel, **options[name])
         except (BuildError, ValueError) as exc:
             print(f"build_fmu: {name}: {exc}", file=sys.stderr)
             status = 1
             continue
-        print(f"wrote {path} ({TARGETS[name].describe(options[name])})")
+        print(built_line(name, path, options[name]))
     if status == 0 and args.output is None and {"ViscoelasticString", "BeltDrive"} <= set(names):
         from viscostring.studies.belt import write_belt_ssp
         ssp = write_belt_ssp(args.dir / "belt_drive.ssp", args.dir / "ViscoelasticString.fmu",

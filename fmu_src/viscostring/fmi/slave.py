@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import math
+import operator
 from pathlib import Path
 
 import numpy as np
@@ -34,11 +35,14 @@ from pythonfmu import __version__ as PYTHONFMU_VERSION
 from .. import __version__ as PACKAGE_VERSION
 from . import state as state_codec
 from .rules import TIME_RTOL
-from .table import ModelInfo, Scalar
+from .table import ModelInfo, Scalar, open_bounds
 from .xml import model_description
 
 
 _NAN = float("nan")
+_INF = math.inf
+#: Distinct output requests (value-reference lists) whose output spans are remembered.
+_REQUEST_CACHE = 64
 #: Phases of the FMI 2.0 co-simulation state machine as seen by the slave.
 INSTANTIATED, INITIALIZATION, STEP, TERMINATED = "instantiated", "initialization", "step", "terminated"
 
@@ -81,6 +85,17 @@ class TableSlave(Fmi2Slave):
         self._integer = frozenset(s.value_reference for s in self.scalars if s.variable.type == "Integer")
         self._inputs = [s for s in self.scalars if s.variable.causality == "input"]
         self._input_refs = frozenset(s.value_reference for s in self._inputs)
+        # the per-step input check, done in C when every input is a Real without choices: each
+        # value strictly inside its open bounds (table.open_bounds); otherwise, and to find the
+        # message when it fails, the scalars' own checks
+        self._fast_inputs = bool(self._inputs) and all(
+            s.variable.type == "Real" and not s.variable.choices for s in self._inputs)
+        if self._fast_inputs:
+            refs = [s.value_reference for s in self._inputs]
+            bounds = [open_bounds(s.variable) for s in self._inputs]
+            self._input_values = operator.itemgetter(*refs) if len(refs) > 1 else (lambda v: (v[refs[0]],))
+            self._input_lows = tuple(lo for lo, _ in bounds)
+            self._input_highs = tuple(hi for _, hi in bounds)
         self._param_refs = frozenset(s.value_reference for s in self.scalars
                                      if s.variable.causality == "parameter")
         self._param_order = sorted(self._param_refs)
@@ -94,8 +109,11 @@ class TableSlave(Fmi2Slave):
                               for base, refs in spans.items()]
         self._span_of = {vr: i for i, (_, lo, hi, _) in enumerate(self._output_spans)
                          for vr in range(lo, hi)}
+        self._spans_of_request: dict[tuple, tuple] = {}   # getter's value references -> output spans
+        self._all_spans = frozenset(range(len(self._output_spans)))
         self._fresh: set[int] = set()  # output spans computed since the outputs became stale
         self._computed = None          # the outputs() mapping of the current state
+        self._plan_of, self._plan = None, []   # that mapping per output span: (lo, hi, is_array, value)
         self.time = 0.0
         self.phase = INSTANTIATED
         self._built_with = None        # parameter values the solver was built from
@@ -110,9 +128,10 @@ class TableSlave(Fmi2Slave):
 
     @staticmethod
     def _initial_value(s: Scalar):
-        if s.start is not None:
-            return s.start
-        return _NAN if s.variable.type == "Real" else 0
+        """The start value; a Real is always held as a float (the getters return values as held)."""
+        if s.variable.type == "Real":
+            return _NAN if s.start is None else float(s.start)
+        return 0 if s.start is None else s.start
 
     def to_xml(self, model_options=None):
         """The complete modelDescription from the table (pythonfmu's own lacks units and
@@ -132,9 +151,11 @@ class TableSlave(Fmi2Slave):
         Raise StepRejected to refuse the step."""
         raise NotImplementedError
 
-    def outputs(self) -> dict:
+    def outputs(self):
         """Current outputs by table name (arrays as sequences). A value may be a zero-argument
-        callable: it is evaluated only when the host reads that output."""
+        callable: it is evaluated only when the host reads that output. Or, for outputs that
+        cost little together, one callable ``write(values)`` that sets every output in the
+        value list (by value reference) at once."""
         raise NotImplementedError
 
     def save_solver(self) -> bytes:
@@ -161,11 +182,13 @@ class TableSlave(Fmi2Slave):
         return {v.name: self.array(v.name) if v.is_array else self.value(v.name)
                 for v in self.info.variables if v.causality == "parameter"}
 
-    def warn_once(self, key: str, message: str) -> None:
-        """Log a Warning the first time ``key`` is raised (until ``clear_warning(key)``)."""
+    def warn_once(self, key: str, message) -> None:
+        """Log a Warning the first time ``key`` is raised (until ``clear_warning(key)``).
+        ``message``: the text, or a zero-argument callable that formats it (called only when
+        the warning is logged)."""
         if key not in self._warned:
             self._warned.add(key)
-            self.log(message, Fmi2Status.warning)
+            self.log(message() if callable(message) else message, Fmi2Status.warning)
 
     def clear_warning(self, key: str) -> None:
         self._warned.discard(key)
@@ -206,7 +229,22 @@ class TableSlave(Fmi2Slave):
 
     def do_step(self, current_time, step_size):
         try:
-            return self._do_step(current_time, step_size)
+            t, h, time = current_time, step_size, self.time
+            # the common case in one test: running, a float step > 0 from the current time
+            # (within TIME_RTOL * max(|time|, h)), inputs in range; anything else takes _do_step,
+            # which finds and reports the problem
+            if not (self._failure is None and self.phase == STEP and type(h) is float
+                    and 0.0 < h < _INF and type(t) is float and -_INF < t < _INF
+                    and abs(t - time) <= TIME_RTOL * (h if h > abs(time) else abs(time))
+                    and (self._inputs_checked or self._inputs_in_range())):
+                return self._do_step(t, h)
+            try:
+                self.step(t, h)
+            except StepRejected as exc:
+                return self._rejected(t, exc)
+            self.time = t + h
+            self._outputs_stale = True
+            return True
         except Exception as exc:  # an unexpected error leaves the solver state unknown
             self._fail(f"doStep at t = {current_time!r} s: internal error "
                        f"{type(exc).__name__}: {exc}; no further steps are possible")
@@ -229,14 +267,17 @@ class TableSlave(Fmi2Slave):
         try:
             self.step(t, h)
         except StepRejected as exc:
-            if exc.persistent:
-                self._fail(f"doStep at t = {t!r} s failed: {exc}")
-            else:
-                self.log(f"doStep at t = {t!r} s rejected: {exc}", Fmi2Status.discard)
-            return False
+            return self._rejected(t, exc)
         self.time = t + h
         self._outputs_stale = True
         return True
+
+    def _rejected(self, t, exc: StepRejected) -> bool:
+        if exc.persistent:
+            self._fail(f"doStep at t = {t!r} s failed: {exc}")
+        else:
+            self.log(f"doStep at t = {t!r} s rejected: {exc}", Fmi2Status.discard)
+        return False
 
     def _check_step(self, t, h) -> str | None:
         if not (isinstance(h, float) and math.isfinite(h) and h > 0.0):
@@ -249,6 +290,16 @@ class TableSlave(Fmi2Slave):
                     f"{self.time!r} s (allowed: within {tol:.3g} s); restore an FMU state to "
                     f"go back in time")
         return None
+
+    def _inputs_in_range(self) -> bool:
+        """True (and remembered until an input is set) when every input is in its range."""
+        if self._fast_inputs:
+            xs = self._input_values(self.values)
+            ok = all(map(operator.gt, xs, self._input_lows)) and all(map(operator.lt, xs, self._input_highs))
+        else:
+            ok = self._check_inputs() is None
+        self._inputs_checked = ok
+        return ok
 
     def _check_inputs(self) -> str | None:
         for s in self._inputs:
@@ -285,11 +336,24 @@ class TableSlave(Fmi2Slave):
         """Compute the outputs among ``vrs`` that are stale (only those: outputs are lazy)."""
         if self._outputs_stale:
             self._outputs_stale = False
-            self._fresh = set()
             self._computed = None
-        if len(self._fresh) < len(self._output_spans):
-            span_of = self._span_of
-            needed = {span_of[vr] for vr in vrs if vr in span_of} - self._fresh
+            if self.phase == STEP and self._failure is None and self._built_with is not None:
+                write = self.outputs()
+                if callable(write):                 # every output at once
+                    write(self.values)
+                    self._fresh = self._all_spans
+                    return
+            self._fresh = set()
+        fresh = self._fresh
+        if len(fresh) < len(self._output_spans):
+            key = tuple(vrs)
+            spans = self._spans_of_request.get(key)
+            if spans is None:
+                if len(self._spans_of_request) >= _REQUEST_CACHE:
+                    self._spans_of_request.clear()
+                span_of = self._span_of
+                spans = self._spans_of_request[key] = tuple({span_of[vr] for vr in key if vr in span_of})
+            needed = [i for i in spans if i not in fresh]
             if needed:
                 self._refresh_outputs(needed)
 
@@ -300,20 +364,31 @@ class TableSlave(Fmi2Slave):
                 self._outputs_stale = False
             else:
                 ok = self._failure is None and self._built_with is not None
-            self._computed = self.outputs() if ok else {}
-        values = self.values
+            computed = self.outputs() if ok else {}
+            if callable(computed):              # writes every output at once
+                computed(self.values)
+                self._fresh = self._all_spans
+                return
+            if computed is not self._plan_of:   # the same mapping each step: plan it once
+                self._plan_of = computed
+                self._plan = [(lo, hi, is_array, computed.get(base, _NAN))
+                              for base, lo, hi, is_array in self._output_spans]
+            self._computed = computed
+        values, plan = self.values, self._plan
         for index in needed:
-            base, lo, hi, is_array = self._output_spans[index]
-            v = self._computed.get(base, _NAN)
+            lo, hi, is_array, v = plan[index]
             if callable(v):
                 v = v()
             if not is_array:
                 values[lo] = float(v)
+            elif type(v) is np.ndarray and v.shape == (hi - lo,) and v.dtype == np.float64:
+                values[lo:hi] = v.tolist()
             elif np.ndim(v) == 0:
                 values[lo:hi] = [float(v)] * (hi - lo)
             else:
                 values[lo:hi] = np.asarray(v, float).tolist()
-            self._fresh.add(index)
+        fresh = self._fresh | set(needed)
+        self._fresh = self._all_spans if len(fresh) == len(self._all_spans) else fresh
 
     def _get(self, vrs, allowed: frozenset, kind: str, cast, fallback):
         try:
@@ -359,6 +434,13 @@ class TableSlave(Fmi2Slave):
             self._error(f"fmi2Set{kind}: internal error {type(exc).__name__}: {exc}")
 
     def get_real(self, vrs):
+        try:                           # the per-step call: Real variables, outputs fresh (floats)
+            if self._outputs_stale or self._fresh is not self._all_spans:
+                self._ensure_outputs(vrs)
+            if self._real.issuperset(vrs):
+                return list(map(self.values.__getitem__, vrs))
+        except Exception:
+            pass                       # _get reports it
         return self._get(vrs, self._real, "Real", float, _NAN)
 
     def get_integer(self, vrs):
@@ -371,6 +453,15 @@ class TableSlave(Fmi2Slave):
         return self._get(vrs, frozenset(), "String", str, "")
 
     def set_real(self, vrs, values):
+        if self._input_refs.issuperset(vrs):       # the per-step call: inputs only
+            try:
+                store = self.values
+                for vr, value in zip(vrs, values):
+                    store[vr] = float(value)
+                self._inputs_checked = False
+                return
+            except Exception:
+                pass                               # _set reports it
         self._set(vrs, values, self._real, "Real", float)
 
     def set_integer(self, vrs, values):

@@ -4,12 +4,17 @@ No physics here: the parameters (the table's names are Span's) build a Span, eac
 ``Span.step`` with the held inputs of docs/model.md section 8, and the outputs are the Span's.
 What is left is FMI: turning failures into statuses and log messages, warnings logged once.
 The variables are declared once in ``string_table``; the FMI machinery is ``slave.TableSlave``.
+
+Each instance steps on the compiled kernel the FMU carries in its resources (``carried_kernel``)
+when it loads on this platform, and on numpy otherwise; one log message per instance says which
+(status OK on the kernel, Warning on numpy, with the reason).
 """
 
 from __future__ import annotations
 
 from ..core.integrate import CONVERGENCE_THRESHOLD, NonFiniteStateError
 from ..core.span import Span
+from . import carried_kernel
 from .slave import Fmi2Status, StepRejected, TableSlave
 from .string_table import STRING_FMU
 
@@ -23,17 +28,57 @@ class ViscoelasticString(TableSlave):
 
     info = STRING_FMU
 
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._kernel_library, self._kernel_note = carried_kernel.load(self.resources)
+        self._backend_told = False
+        self._speed_vr, self._acceleration_vr, self._tension_vr = (
+            self._index[n] for n in ("speed", "acceleration", "tension"))
+        self._f_refs = slice(self._index["f[1]"], self._index["f[1]"] + self.config["n_modes"])
+        self._w_mid_vr, self._dynamic_tension_vr, self._fraction_vr = (
+            self._index[n] for n in ("w_mid", "dynamic_tension", "top_energy_fraction"))
+
     def build(self, start_time: float) -> None:
-        span = Span.from_parameters(self.parameter_values(), self.config["n_modes"], start_time)
+        library = self._kernel_library
+        span = Span.from_parameters(self.parameter_values(), self.config["n_modes"], start_time,
+                                    backend="numpy" if library is None else "auto", library=library)
         if span.max_step_exceeds_automatic:
             self.log(f"max_step = {self.value('max_step')!r} s is larger than the automatic step "
                      f"{span.automatic_step:.4g} s for this mode count and material; the results "
                      f"may be inaccurate or the state may diverge", Fmi2Status.warning)
         self._span = span
         self._steps_unchecked = 0
+        if span.stepper.backend == "c":     # every output is cheap after a kernel step: all at once
+            self._outputs = self._write_outputs
+        else:                               # numpy: each output only when it is read
+            self._outputs = {"f": lambda: span.f, "w_mid": lambda: span.w_mid,
+                             "dynamic_tension": lambda: span.dynamic_tension,
+                             "top_energy_fraction": self._convergence_indicator}
+        self._tell_backend(span)
+
+    def _tell_backend(self, span: Span) -> None:
+        """The one message per instance on what steps it: the carried kernel or numpy."""
+        if self._backend_told:
+            return
+        self._backend_told = True
+        if span.stepper.backend == "c":
+            self.log(f"{self.info.model_name} steps on the compiled kernel ({self._kernel_note})",
+                     Fmi2Status.ok)
+        else:
+            why = (self._kernel_note if self._kernel_library is None else
+                   f"the kernel does not cover this model ({span.stepper.method})")
+            self.log(f"{self.info.model_name} steps on numpy, not on the compiled kernel, and is "
+                     f"slower: {why}", Fmi2Status.warning)
+
+    @property
+    def backend(self) -> str:
+        """"c" (the compiled kernel) or "numpy": what steps this instance (after the build)."""
+        return self._span.stepper.backend
 
     def step(self, current_time: float, step_size: float) -> None:
-        speed, acceleration, tension = (self.value(n) for n in ("speed", "acceleration", "tension"))
+        values = self.values
+        speed, acceleration, tension = (values[self._speed_vr], values[self._acceleration_vr],
+                                        values[self._tension_vr])
         self._check_supercritical(speed, speed + acceleration * step_size, tension)
         try:
             self._span.step(current_time, step_size, speed, acceleration, tension)
@@ -50,32 +95,42 @@ class ViscoelasticString(TableSlave):
 
     def _check_supercritical(self, v_start: float, v_end: float, tension: float) -> None:
         critical = self._span.critical_speed(tension)
-        fastest = max(abs(v_start), abs(v_end))
-        if fastest >= critical:
-            self.warn_once("supercritical",
+        if v_start >= critical or -v_start >= critical or v_end >= critical or -v_end >= critical:
+            fastest = max(abs(v_start), abs(v_end))
+            self.warn_once("supercritical", lambda:
                            f"speed = {v_start!r} m/s (|v| up to {fastest:.6g} m/s in this step) is "
                            f"supercritical: at or above sqrt(tension/(rho A)) = {critical:.6g} m/s "
                            f"for tension = {tension!r} N; simulated, but the linear string "
                            f"diverges (logged once until the speed is subcritical again)")
-        else:
+        elif "supercritical" in self._warned:
             self.clear_warning("supercritical")
 
-    def outputs(self) -> dict:
-        span = self._span
-        return {"f": span.f, "w_mid": lambda: span.w_mid,
-                "dynamic_tension": lambda: span.dynamic_tension,
-                "top_energy_fraction": self._convergence_indicator}
+    def outputs(self):
+        return self._outputs
+
+    def _write_outputs(self, values: list) -> None:
+        """Every output of the current state into the value list (the kernel backend)."""
+        f, w_mid, dynamic_tension, fraction = self._span.outputs()
+        values[self._f_refs] = f
+        values[self._w_mid_vr] = w_mid
+        values[self._dynamic_tension_vr] = dynamic_tension
+        values[self._fraction_vr] = fraction
+        if fraction > CONVERGENCE_THRESHOLD and "convergence" not in self._warned:
+            self._warn_not_converged(fraction)
 
     def _convergence_indicator(self) -> float:
         """top_energy_fraction; warns once when the modal series is not converged."""
         fraction = self._span.top_energy_fraction
         if fraction > CONVERGENCE_THRESHOLD:
-            self.warn_once("convergence",
-                           f"top_energy_fraction = {fraction:.3g} exceeds "
-                           f"{CONVERGENCE_THRESHOLD:g} at t = {self.time:.6g} s: the modal series "
-                           f"is not converged with {self.config['n_modes']} modes (build with "
-                           f"more modes or use strain = 1)")
+            self._warn_not_converged(fraction)
         return fraction
+
+    def _warn_not_converged(self, fraction: float) -> None:
+        self.warn_once("convergence", lambda:
+                       f"top_energy_fraction = {fraction:.3g} exceeds "
+                       f"{CONVERGENCE_THRESHOLD:g} at t = {self.time:.6g} s: the modal series "
+                       f"is not converged with {self.config['n_modes']} modes (build with "
+                       f"more modes or use strain = 1)")
 
     def save_solver(self) -> bytes:
         return self._span.get_state()

@@ -155,25 +155,44 @@ class Scalar:
 
 def check_value(var: Variable, value, name: str | None = None) -> str | None:
     """None if ``value`` is allowed for ``var``, else a message with name, value and range."""
+    if is_allowed(var, value):
+        return None                     # no message is formatted for a valid value
     name = var.name if name is None else name
     unit = f" {var.unit}" if var.unit and var.unit != "1" else ""
-    bad = f"{name} = {value!r}{unit} is not allowed (allowed range: {var.range_text()})"
+    return f"{name} = {value!r}{unit} is not allowed (allowed range: {var.range_text()})"
+
+
+def is_allowed(var: Variable, value) -> bool:
+    """True if ``value`` lies in the range of ``var`` (type, finiteness, choices, bounds)."""
     if var.type == "Boolean":
-        return None if isinstance(value, (bool, numbers.Integral)) else bad
+        return isinstance(value, (bool, numbers.Integral))
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        return bad
+        return False
     if var.type == "Integer" and not float(value).is_integer():
-        return bad
+        return False
     x = float(value)
     if not math.isfinite(x):
-        return bad
+        return False
     if var.choices:
-        return None if int(x) in {v for v, _ in var.choices} else bad
+        return int(x) in {v for v, _ in var.choices}
     if var.minimum is not None and (x < var.minimum or (var.min_open and x == var.minimum)):
-        return bad
+        return False
     if var.maximum is not None and (x > var.maximum or (var.max_open and x == var.maximum)):
-        return bad
-    return None
+        return False
+    return True
+
+
+def open_bounds(var: Variable) -> tuple[float, float]:
+    """(lo, hi) such that a float x is allowed for the Real variable ``var`` (no choices) exactly
+    when lo < x < hi: a closed bound b becomes the float next to it outside the range, a missing
+    one -inf or inf (which also refuses infinities and NaN). The per-step input check."""
+    if var.type != "Real" or var.choices:
+        raise ValueError(f"{var.name}: open bounds exist for Real variables without choices")
+    lo = -math.inf if var.minimum is None else (var.minimum if var.min_open
+                                                else math.nextafter(var.minimum, -math.inf))
+    hi = math.inf if var.maximum is None else (var.maximum if var.max_open
+                                               else math.nextafter(var.maximum, math.inf))
+    return float(lo), float(hi)
 
 
 @dataclass(frozen=True)
