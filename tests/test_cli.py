@@ -68,6 +68,7 @@ def test_simulate_through_the_fmu_matches_the_core(tmp_path, string_fmu):
     fmu = run_cli("simulate", "--engine", "fmu", "--fmu", string_fmu, *SMALL, "--out", tmp_path, "--name", "fmu")
     core = run_cli("simulate", "--engine", "core", *SMALL, "--out", tmp_path, "--name", "core")
     assert fmu.returncode == 0 and core.returncode == 0, fmu.stderr + core.stderr
+    assert "ViscoelasticString steps on the compiled kernel" in fmu.stdout, fmu.stdout + fmu.stderr
     _, a = read_csv(tmp_path / "fmu.csv")
     _, b = read_csv(tmp_path / "core.csv")
     assert np.abs(a[:, 1:6] - b[:, 1:6]).max() < 1e-12
@@ -297,7 +298,9 @@ def test_build_subcommand_builds_a_valid_fmu(tmp_path):
     bad = run_cli("build", "--model", "ViscoelasticString", "--modes", "0", "--output", out)
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
     plain = run_cli("build", "--modes", "3", "--output", tmp_path / "plain.fmu")   # no --model
-    assert plain.returncode == 0 and "(ViscoelasticString, 3 modes)" in plain.stdout, plain.stdout
+    from viscostring.core.kernel import platform_folder
+    said = f"(ViscoelasticString, 3 modes; carries the compiled kernel for {platform_folder()})"
+    assert plain.returncode == 0 and said in plain.stdout, plain.stdout
 
 
 @pytest.mark.slow

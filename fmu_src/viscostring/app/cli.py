@@ -120,6 +120,11 @@ def cmd_simulate(args) -> None:
                 build_fmus(["ViscoelasticString"], case.modes, fmu)
         result = run_fmu(case, fmu, progress)
     progress.close()
+    if result.engine == "fmu":
+        if result.backend == "c":
+            print(result.backend_note)
+        else:
+            warn(prog, result.backend_note)
     out = Path(args.out)
     csv_path = write_csv(result, out / f"{args.name}.csv")
     png_path = plot_amplitudes(result, case, out / f"{args.name}.png")

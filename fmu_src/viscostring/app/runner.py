@@ -13,6 +13,7 @@ from typing import Callable
 import numpy as np
 
 from .case import Case
+from ..fmi.carried_kernel import backend_of_message
 from ..core.integrate import CONVERGENCE_THRESHOLD
 from ..studies.plotting import subplots
 
@@ -35,6 +36,10 @@ class RunResult:
         Convergence indicator.
     engine : str
         "core" or "fmu".
+    backend : str
+        What stepped: "c" (the compiled kernel) or "numpy"; for the FMU as its instance said.
+    backend_note : str
+        The FMU's message about it (empty for the core).
     """
 
     t: np.ndarray
@@ -42,6 +47,8 @@ class RunResult:
     w_mid: np.ndarray
     top_energy_fraction: np.ndarray
     engine: str
+    backend: str = ""
+    backend_note: str = ""
 
     @property
     def converged(self) -> bool:
@@ -61,7 +68,7 @@ def run_core(case: Case, progress: Callable[[int, int], None] | None = None) -> 
         f[k], w_mid[k], frac[k] = span.f, span.w_mid, span.top_energy_fraction
         if progress is not None:
             progress(k + 1, t.size)
-    return RunResult(t, f, w_mid, frac, "core")
+    return RunResult(t, f, w_mid, frac, "core", span.stepper.backend)
 
 
 def input_signals(case: Case) -> np.ndarray:
@@ -98,16 +105,26 @@ def run_fmu(case: Case, fmu_path, progress: Callable[[int, int], None] | None = 
         progress(min(total, int(round(time / case.output_interval)) + 1), total)
         return True
 
+    said: list[tuple[str, str]] = []        # (backend, message) of the instance's backend message
+
+    def logger(env, instance, status, category, message):
+        text = message.decode(errors="replace")
+        backend = backend_of_message(text)
+        if backend is not None:
+            said.append((backend, text))
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         res = simulate_fmu(str(fmu_path), start_values=case.fmu_start_values(), input=input_signals(case),
                            output=names, stop_time=float(t[-1]), output_interval=case.output_interval,
-                           step_finished=None if progress is None else step_cb)
+                           step_finished=None if progress is None else step_cb,
+                           debug_logging=True, logger=logger)
     if res["time"].size < t.size or not math.isclose(res["time"][-1], t[-1], rel_tol=1e-9, abs_tol=1e-12):
         raise RuntimeError(f"the FMU stopped early at t = {res['time'][-1]:.6g} s of {t[-1]:.6g} s "
                            f"(a step failed; run with the core engine or see the FMU log)")
     f = np.column_stack([res[n] for n in names[:case.modes]])
-    return RunResult(res["time"], f, res["w_mid"], res["top_energy_fraction"], "fmu")
+    backend, note = said[0] if said else ("", "the FMU did not say what steps it (built before it carried the kernel?)")
+    return RunResult(res["time"], f, res["w_mid"], res["top_energy_fraction"], "fmu", backend, note)
 
 
 def write_csv(result: RunResult, path) -> Path:

@@ -27,6 +27,9 @@ FOLDER = "kernel"
 MANIFEST = "kernel.json"
 #: Manifest format version.
 FORMAT = 1
+#: The words of the one message per instance that says what steps it (the CLI looks for them).
+ON_KERNEL = "steps on the compiled kernel"
+ON_NUMPY = "steps on numpy, not on the compiled kernel"
 
 
 def write(resources: Path, library: Path | None, note: str,
@@ -86,3 +89,12 @@ def describe(manifest: dict | None) -> str:
     if libraries:
         return f"carries the compiled kernel for {', '.join(sorted(libraries))}"
     return f"no compiled kernel, runs on numpy: {manifest.get('note')}"
+
+
+def backend_of_message(text: str) -> str | None:
+    """"c" or "numpy" if ``text`` is an instance's message about what steps it, else None."""
+    if ON_KERNEL in text:
+        return "c"
+    if ON_NUMPY in text:
+        return "numpy"
+    return None

@@ -62,13 +62,13 @@ class ViscoelasticString(TableSlave):
             return
         self._backend_told = True
         if span.stepper.backend == "c":
-            self.log(f"{self.info.model_name} steps on the compiled kernel ({self._kernel_note})",
+            self.log(f"{self.info.model_name} {carried_kernel.ON_KERNEL} ({self._kernel_note})",
                      Fmi2Status.ok)
         else:
             why = (self._kernel_note if self._kernel_library is None else
                    f"the kernel does not cover this model ({span.stepper.method})")
-            self.log(f"{self.info.model_name} steps on numpy, not on the compiled kernel, and is "
-                     f"slower: {why}", Fmi2Status.warning)
+            self.log(f"{self.info.model_name} {carried_kernel.ON_NUMPY}, and is slower: {why}",
+                     Fmi2Status.warning)
 
     @property
     def backend(self) -> str:

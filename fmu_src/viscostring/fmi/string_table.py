@@ -80,8 +80,10 @@ VARIABLES = (
              start=0, initial="exact", minimum=min(STRAIN_KINDS), maximum=max(STRAIN_KINDS),
              choices=tuple((k.code, k.label) for k in STRAIN_REGISTRY)),
     _param("max_step", "s", 0.0,
-           "Upper bound on the internal RK4 step; 0 = automatic (from the mode count and the "
-           "material, so that the integration error stays small).", minimum=0.0),
+           "Upper bound on the internal step of the integrator (classical RK4 for materials 0 "
+           "and 1, ETDRK4 for material 2, whose stiff relaxation it integrates exactly); 0 = "
+           "automatic (from the mode count, the material and its method, so that the "
+           "integration error stays small).", minimum=0.0),
     _param("f0", "1", _f0_start,
            "Initial nondimensional amplitude f_{i}(0) of sine mode {i} "
            "(w = L sum_n f_n sin(n pi x / L)).", size="n_modes"),
@@ -124,8 +126,8 @@ Derived defaults: c2 = {c2:.6g} m/s, one unit of tau = {tscale:.6g} s.</p>"""),
 <p>For a step [t_k, t_k + h] the FMU uses the input values set before <code>fmi2DoStep</code>:
 the tension T_k is held, the speed is v(t) = v_k + a_k (t - t_k) with the acceleration a_k held,
 so speed and acceleration stay consistent; a master that sets only the speed gets
-piecewise-constant speed and no acceleration term. Internal RK4 sub-steps land exactly on
-t_k + h; any communication step size is accepted.</p>"""),
+piecewise-constant speed and no acceleration term. Internal sub-steps (RK4, or ETDRK4 for the
+differential law) land exactly on t_k + h; any communication step size is accepted.</p>"""),
     ("Outputs and two-way coupling", """
 <p>No output depends directly on an input at the same communication point (the Outputs in the
 ModelStructure list no dependencies), so feeding <code>dynamic_tension</code> back into the drive
@@ -175,6 +177,12 @@ e.g. <code>LD_PRELOAD=/usr/lib/x86_64-linux-gnu/libpython3.11.so.1.0 your-tool .
 (find yours with <code>python3 -c "import sysconfig; print(sysconfig.get_config_var('LIBDIR'))"</code>);
 set PYTHONHOME/PYTHONPATH if that interpreter is not the system one.
 On Windows the Python DLL must be on PATH.</li>
+<li>The FMU steps on a compiled C kernel that it carries for the platform it was built on
+(<code>resources/kernel/</code>; <code>build_fmu.py --kernel no</code> leaves it out). Each
+instance logs one message saying what steps it: status OK "steps on the compiled kernel", or
+status Warning "steps on numpy ... and is slower" with the reason (no library for this
+platform, a library that does not load here); the results are the same either way to
+round-off.</li>
 <li>Several instances may live in one process (one per span); they share nothing. Two different
 builds of this FMU (e.g. different N) in one process share the Python code of the one loaded
 first (pythonfmu caches the slave module by name); each instance still uses its own mode count.</li>
