@@ -109,13 +109,14 @@ def default_parameters() -> dict:
 
 class CoreDriver:
     """The core span (``core.span.Span``) driven directly, with the FMU's default parameters:
-    what the FMU must reproduce bit for bit when given the same inputs."""
+    what the FMU must reproduce bit for bit when given the same inputs. ``backend``: the core's
+    stepping backend, "c" or "numpy" as the FMU build compared with ("auto": the kernel if built)."""
 
-    def __init__(self, n_modes, start_time=0.0, **overrides):
+    def __init__(self, n_modes, start_time=0.0, backend="auto", **overrides):
         p = default_parameters()
         p.update(overrides)
         p["f0"], p["df0"] = _modal(p["f0"], n_modes), _modal(p["df0"], n_modes)
-        self.span = Span.from_parameters(p, n_modes, start_time)
+        self.span = Span.from_parameters(p, n_modes, start_time, backend=backend)
 
     @property
     def time(self) -> float:

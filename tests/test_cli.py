@@ -62,10 +62,11 @@ def test_simulate_core_writes_csv_and_png(tmp_path):
 
 
 @pytest.mark.slow
-def test_simulate_through_the_fmu_matches_the_core(tmp_path, string_fmu):
+def test_simulate_through_the_fmu_matches_the_core(tmp_path, kernel_string_fmu):
     """Constant speed and tension: the FMU's held inputs are exact, so both engines step the same
     equations on the same internal grid."""
-    fmu = run_cli("simulate", "--engine", "fmu", "--fmu", string_fmu, *SMALL, "--out", tmp_path, "--name", "fmu")
+    fmu = run_cli("simulate", "--engine", "fmu", "--fmu", kernel_string_fmu, *SMALL, "--out", tmp_path,
+                  "--name", "fmu")
     core = run_cli("simulate", "--engine", "core", *SMALL, "--out", tmp_path, "--name", "core")
     assert fmu.returncode == 0 and core.returncode == 0, fmu.stderr + core.stderr
     assert "ViscoelasticString steps on the compiled kernel" in fmu.stdout, fmu.stdout + fmu.stderr

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
 import sys
 import zipfile
@@ -11,9 +12,13 @@ from pathlib import Path
 from xml.etree import ElementTree
 
 import pytest
+from backends import needs_kernel
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
+from viscostring.core import kernel
+from viscostring.core.kernel.extension import sources_digest
+from viscostring.fmi.build import check_fmu
 from viscostring.fmi.docs import markdown_table
 from viscostring.fmi.string_table import STRING_FMU
 from viscostring.fmi.table import Variable, check_value
@@ -27,19 +32,21 @@ PARAMETERS = {"L": "m", "rho": "kg/m3", "A": "m2", "E1": "Pa", "E2": "Pa", "eta2
               "T0": "N", "max_step": "s"}
 
 
-@pytest.mark.parametrize("n_modes", [4, pytest.param(8, marks=pytest.mark.slow),
-                                     pytest.param(16, marks=pytest.mark.slow)])
-def test_fmpy_validate_reports_no_problem(build_string_fmu, n_modes):
-    path = build_string_fmu(n_modes)
+@pytest.mark.parametrize("n_modes, backend", [pytest.param(4, "c", marks=needs_kernel), (4, "numpy"),
+                                              pytest.param(8, "c", marks=[pytest.mark.slow, needs_kernel]),
+                                              pytest.param(16, "c", marks=[pytest.mark.slow, needs_kernel])])
+def test_fmpy_validate_reports_no_problem(build_string_fmu, n_modes, backend):
+    path = build_string_fmu(n_modes, backend)
     assert validate_fmu(str(path)) == [], f"fmpy validate found problems in the N={n_modes} build"
     proc = subprocess.run([sys.executable, "-c", "import sys; from fmpy.cli import main; sys.exit(main())",
                            "validate", str(path)], capture_output=True, text=True)
     assert proc.returncode == 0 and "No problems found" in proc.stdout, proc.stdout + proc.stderr
 
 
-@pytest.mark.parametrize("n_modes", [4, pytest.param(16, marks=pytest.mark.slow)])
-def test_fmu_manipulation_toolbox_check_passes(build_string_fmu, n_modes):
-    path = build_string_fmu(n_modes)
+@pytest.mark.parametrize("n_modes, backend", [pytest.param(4, "c", marks=needs_kernel), (4, "numpy"),
+                                              pytest.param(16, "c", marks=[pytest.mark.slow, needs_kernel])])
+def test_fmu_manipulation_toolbox_check_passes(build_string_fmu, n_modes, backend):
+    path = build_string_fmu(n_modes, backend)
     cmd = [str(FMUTOOL)] if FMUTOOL.exists() else [sys.executable, "-m", "fmu_manipulation_toolbox"]
     proc = subprocess.run(cmd + ["-input", str(path), "-check"], capture_output=True, text=True)
     log = proc.stdout + proc.stderr
@@ -172,3 +179,73 @@ def test_readme_table_lists_every_variable():
     for var in STRING_FMU.variables:
         assert f"`{var.name}" in table, var.name
     assert "`f[1..4]`" in table
+
+
+# -- the compiled kernel the FMU carries (resources/kernel/, see viscostring.fmi.carried_kernel) -----
+def _manifest(path) -> dict:
+    with zipfile.ZipFile(path) as zf:
+        return json.loads(zf.read("resources/kernel/kernel.json"))
+
+
+def test_archive_carries_the_kernel_built_from_its_own_sources(build_string_fmu, fmu_backend, tmp_path):
+    path = build_string_fmu(4, fmu_backend)
+    manifest = _manifest(path)
+    with zipfile.ZipFile(path) as zf:
+        names = zf.namelist()
+        for name in ("vs_kernel.c", "vs_kernel.h"):
+            (tmp_path / name).write_bytes(zf.read(f"resources/viscostring/core/kernel/{name}"))
+    assert not [n for n in names if "/_vs_kernel." in n and not n.startswith("resources/kernel/")], \
+        "the package copy must not carry an in-place library of the editable install"
+    assert manifest["sources_sha256"] == sources_digest(tmp_path) == sources_digest(kernel.SOURCE_DIR)
+    assert manifest["abi_version"] == kernel.ABI_VERSION
+    libraries = [n for n in names if n.startswith("resources/kernel/") and not n.endswith(".json")]
+    if fmu_backend == "c":
+        platform = kernel.platform_folder()
+        assert list(manifest["libraries"]) == [platform], manifest
+        assert libraries == [f"resources/kernel/{manifest['libraries'][platform]}"], libraries
+    else:
+        assert manifest["libraries"] == {} and "--kernel no" in manifest["note"], manifest
+        assert libraries == [], libraries
+    assert check_fmu(path, STRING_FMU, {"n_modes": 4}, kernel=True) == []
+
+
+def _rewrite(src, dst, change) -> None:
+    """Copy the archive src to dst with change(name, data) -> data or None (drop the member)."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = change(item.filename, zin.read(item.filename))
+            if data is not None:
+                zout.writestr(item, data)
+
+
+@needs_kernel
+def test_check_fmu_finds_a_kernel_that_does_not_match(build_string_fmu, tmp_path):
+    path = build_string_fmu(4, "c")
+    edited = tmp_path / "edited.fmu"
+    _rewrite(path, edited, lambda n, d: d + b"\n/* edited */\n" if n.endswith("core/kernel/vs_kernel.c") else d)
+    problems = check_fmu(edited, STRING_FMU, {"n_modes": 4}, kernel=True)
+    assert any("built from other sources" in p for p in problems), problems
+    stripped = tmp_path / "stripped.fmu"
+    _rewrite(path, stripped, lambda n, d: None if n.endswith("_vs_kernel.so") else d)
+    problems = check_fmu(stripped, STRING_FMU, {"n_modes": 4}, kernel=True)
+    assert any("which is not in the archive" in p for p in problems), problems
+
+
+@pytest.mark.slow
+def test_build_without_a_compiler_says_so_and_runs_on_numpy(tmp_path):
+    """CC names a missing program: --kernel auto builds an FMU without the kernel and says why;
+    --kernel yes fails (exit 1) saying why; neither leaves a half-built file."""
+    env = {**os.environ, "CC": "/nonexistent/cc"}
+    out = tmp_path / "NoCompiler.fmu"
+    proc = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--modes", "2", "--output", str(out)],
+                          capture_output=True, text=True, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert "no compiled kernel, runs on numpy: the kernel could not be compiled" in proc.stdout, proc.stdout
+    assert "/nonexistent/cc" in proc.stdout, proc.stdout
+    assert _manifest(out)["libraries"] == {}
+    strict = tmp_path / "Strict.fmu"
+    proc = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--modes", "2", "--kernel", "yes",
+                           "--output", str(strict)], capture_output=True, text=True, env=env)
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert "the compiled kernel could not be built" in proc.stderr, proc.stderr
+    assert not strict.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["NoCompiler.fmu"]

@@ -61,14 +61,14 @@ def assert_matches_core(fmu_out: np.ndarray, core_out: np.ndarray, n_modes: int,
                                err_msg=f"{what}: top_energy_fraction differs")
 
 
-def test_simulate_fmu_with_input_signal_matches_core(string_fmu):
+def test_simulate_fmu_with_input_signal_matches_core(string_fmu, fmu_backend):
     n, steps = 4, 200
     t_end = steps * H
     sig = signal_table(t_end)
     res = simulate_fmu(str(string_fmu), stop_time=t_end, output_interval=H, input=sig)
     assert res["time"].size == steps + 1, "simulate_fmu ended early (a step was discarded)"
 
-    core = CoreDriver(n)
+    core = CoreDriver(n, backend=fmu_backend)
     rows = [core.outputs()]
     for k in range(steps):
         t = k * H   # fmpy's communication points: start + k * interval
@@ -83,12 +83,13 @@ def test_simulate_fmu_with_input_signal_matches_core(string_fmu):
 
 
 @pytest.mark.parametrize("material, strain", [(1, 0), (0, 0), (2, 1), (1, 1)])
-def test_hand_written_loop_matches_core(string_fmu, material, strain):
+def test_hand_written_loop_matches_core(string_fmu, fmu_backend, material, strain):
     """FMU2Slave loop with uneven communication steps and inputs changing every step."""
     params = {"material": material, "strain": strain, **array_parameters("f0", [0.01, 0.0, 0.002]),
               "df0[2]": 0.05}
     s = Session(string_fmu, parameters=params)
-    core = CoreDriver(4, material=material, strain=strain, f0=[0.01, 0.0, 0.002], df0=[0.0, 0.05])
+    core = CoreDriver(4, backend=fmu_backend, material=material, strain=strain, f0=[0.01, 0.0, 0.002],
+                      df0=[0.0, 0.05])
     rng = np.random.default_rng(7)
     steps = rng.choice([3.7e-5, 1e-4, 2.5e-4, 1.3e-6], size=60)
     fmu_rows, core_rows = [s.outputs()], [core.outputs()]

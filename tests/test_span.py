@@ -10,7 +10,7 @@ import pytest
 
 from viscostring import Span
 from viscostring.core.excitation import Held
-from viscostring.core.integrate import NonFiniteStateError, Stepper
+from viscostring.core.integrate import ETD_STIFF_FACTOR, NonFiniteStateError, Stepper, default_max_step
 from viscostring.core.materials import make_material
 from viscostring.core.model import StringModel
 from viscostring.core.parameters import fig4_physical
@@ -101,3 +101,56 @@ def test_a_diverging_state_is_reported_and_the_last_finite_state_kept():
             before = span.f
             span.step(k * H, H, 20.0 * PHYS.wave_speed, 0.0, 100.0)
     assert np.all(np.isfinite(span.f)) and before is not None
+
+
+def test_differential_law_steps_with_etdrk4_at_its_own_automatic_step(backend):
+    """Material 2 (the FMU's differential law) uses the method its documentation states, ETDRK4,
+    with the step chosen for it: lam_max d = ETD_STIFF_FACTOR (k3 = 1000: d = 1e-3, 10 steps per
+    1e-4 s once the graded initial layer is over), and equals a Stepper told so explicitly."""
+    span = Span(PHYS, 4, material=2, f0=[0.01], backend=backend)
+    st = span.stepper
+    assert st.method == "etdrk4" and st.backend == backend
+    assert st.max_step == default_max_step(span.model, "etdrk4") == pytest.approx(ETD_STIFF_FACTOR / 1000.0,
+                                                                                  rel=1e-12)
+    assert span.automatic_step == pytest.approx(PHYS.t(st.max_step), rel=1e-15)
+    held = Held()
+    model = StringModel(4, make_material("three-parameter-differential", PHYS.to_nondimensional()),
+                        excitation=held)
+    ref = Stepper(model, [0.01], method="etdrk4", max_step=ETD_STIFF_FACTOR / 1000.0, backend=backend)
+    for k in range(40):
+        span.step(k * H, H, 15.0, 0.0, 100.0)
+        held.set(PHYS.speed_to_c(15.0), 0.0, 1.0, ref.tau)
+        ref.advance_to(PHYS.tau(k * H + H))          # the time Span.step lands on: t + h
+        assert span.f.tobytes() == ref.f.tobytes(), f"step {k}"
+    steps = st.n_steps
+    span.step(40 * H, H, 15.0, 0.0, 100.0)
+    assert st.n_steps - steps == math.ceil(PHYS.tau(H) / st.max_step) == 10
+
+
+def test_outputs_together_equal_the_properties(backend):
+    """Span.outputs() (the FMU's per-step read) against each property, after steps and after a
+    restored state (the kernel's recorded diagnostics must not outlive the state they belong to)."""
+    span = Span(PHYS, 8, f0=[0.01, 0.0, 0.003], backend=backend)
+
+    def one_by_one():
+        return span.f.tolist(), span.w_mid, span.dynamic_tension, span.top_energy_fraction
+
+    for k in range(5):
+        span.step(k * H, H, 25.0, 1e3, 95.0)
+        assert span.outputs() == one_by_one(), f"step {k}"
+    early = span.get_state()
+    expected = span.outputs()
+    for k in range(5, 9):
+        span.step(k * H, H, 25.0, 1e3, 95.0)
+    span.set_state(early)
+    assert span.outputs() == expected == one_by_one(), "outputs after set_state belong to the old state"
+    assert expected[1] == pytest.approx(PHYS.L * math.fsum(
+        f * math.sin(n * math.pi / 2) for n, f in enumerate(expected[0], start=1)), rel=1e-15, abs=1e-30)
+
+
+def test_inputs_of_other_number_types_take_the_checked_path_to_the_same_bits():
+    a, b = Span(PHYS, 4, f0=[0.01]), Span(PHYS, 4, f0=[0.01])
+    for k in range(6):
+        a.step(k * H, H, 20.0, 100.0, 100.0)
+        b.step(np.float64(k * H), np.float64(H), 20, np.float32(100.0), 100)
+    assert a.outputs() == b.outputs()

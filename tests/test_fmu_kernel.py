@@ -1,0 +1,192 @@
+"""The compiled kernel inside the FMU: each instance says once what steps it, an FMU whose kernel
+cannot load runs on numpy with exactly one notice and numpy's numbers, a non-finite state fails
+alike on both, and the kernel still runs in a fresh isolated process (``python -I -S``)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import sysconfig
+import textwrap
+import zipfile
+
+import numpy as np
+import pytest
+from fmpy.fmi1 import FMICallException
+
+from backends import needs_kernel
+from fmu_support import DISCARD, ERROR, CoreDriver, Session
+from viscostring.core import kernel
+from viscostring.fmi.carried_kernel import ON_KERNEL, ON_NUMPY
+
+H = 1e-4
+OK, WARNING = 0, 1
+STEPS = 30
+
+
+def inputs(k: int) -> dict:
+    return {"speed": 20.0 + 6.0 * np.sin(0.3 * k), "acceleration": 2e3 * np.cos(0.3 * k),
+            "tension": 100.0 + 9.0 * np.sin(0.2 * k)}
+
+
+def run(path, params=None) -> tuple[np.ndarray, Session]:
+    """Outputs after each of STEPS doSteps with inputs(k), and the closed session (its messages)."""
+    s = Session(path, parameters=params)
+    try:
+        rows = [s.outputs()]
+        for k in range(STEPS):
+            s.set(**inputs(k))
+            s.step(H)
+            rows.append(s.outputs())
+    finally:
+        s.close()
+    return np.array(rows), s
+
+
+def core_rows(backend: str, params=None) -> np.ndarray:
+    core = CoreDriver(4, backend=backend, **(params or {}))
+    rows = [core.outputs()]
+    for k in range(STEPS):
+        core.step(H, **inputs(k))
+        rows.append(core.outputs())
+    return np.array(rows)
+
+
+def backend_messages(s: Session) -> list[tuple[int, str, str]]:
+    return [m for m in s.messages if "compiled kernel" in m[2]]
+
+
+@pytest.mark.parametrize("material", [1, 2])
+def test_each_instance_says_once_what_steps_it(string_fmu, fmu_backend, material):
+    rows, s = run(string_fmu, {"material": material})
+    said = backend_messages(s)
+    assert len(said) == 1, said
+    status, category, text = said[0]
+    if fmu_backend == "c":
+        assert status == OK and ON_KERNEL in text and f"resources/kernel/{kernel.platform_folder()}" in text, said
+    else:
+        assert status == WARNING and ON_NUMPY in text and "--kernel no" in text, said
+        assert category == "logStatusWarning", said
+    assert rows.tobytes() == core_rows(fmu_backend, {"material": material}).tobytes(), \
+        "the FMU differs from the core on the same backend"
+
+
+def _variant(src, dst, change) -> None:
+    """Copy the FMU src to dst, members rewritten by change(name, data) -> data or None (dropped)."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = change(item.filename, zin.read(item.filename))
+            if data is not None:
+                zout.writestr(item, data)
+
+
+def _broken_library(name, data):
+    return b"\x7fELF not a library" if name.endswith("_vs_kernel.so") else data
+
+
+def _other_platform(name, data):
+    if name.endswith("_vs_kernel.so"):
+        return None
+    if name == "resources/kernel/kernel.json":
+        manifest = json.loads(data)
+        manifest["libraries"] = {"win64": "win64/_vs_kernel.dll"}
+        return json.dumps(manifest).encode()
+    return data
+
+
+def _no_manifest(name, data):
+    return None if name.startswith("resources/kernel/") else data
+
+
+@needs_kernel
+@pytest.mark.parametrize("change, reason", [
+    (_broken_library, "cannot be used here"),
+    (_other_platform, f"carries the kernel for win64, not for this platform ({kernel.platform_folder()})"),
+    (_no_manifest, "carries no resources/kernel/kernel.json"),
+])
+def test_a_kernel_that_cannot_load_gives_one_notice_and_numpys_results(build_string_fmu, tmp_path, capfd,
+                                                                      change, reason):
+    broken = tmp_path / "Broken.fmu"
+    _variant(build_string_fmu(4, "c"), broken, change)
+    capfd.readouterr()
+    rows, s = run(broken)
+    out, err = capfd.readouterr()
+    said = backend_messages(s)
+    assert len(said) == 1 and said[0][0] == WARNING and said[0][1] == "logStatusWarning", said
+    assert ON_NUMPY in said[0][2] and reason in said[0][2], said
+    assert not [m for m in s.messages if m[0] > WARNING], s.messages
+    assert err == "" and out == "", f"the notice must go through the FMI logger only: {out!r} {err!r}"
+    numpy_rows, _ = run(build_string_fmu(4, "numpy"))
+    assert rows.tobytes() == numpy_rows.tobytes() == core_rows("numpy").tobytes()
+
+
+def _diverge(path) -> tuple[float, str, np.ndarray]:
+    """Step a too-large elastic amplitude with a too-large max_step until the state is not finite:
+    (time of the failing step, the Error message, outputs before it)."""
+    s = Session(path, parameters={"material": 0, "f0[1]": 2.0, "max_step": 1e-3})
+    try:
+        last = s.outputs()
+        with pytest.raises(FMICallException) as exc:
+            for _ in range(50):
+                s.step(1e-3)
+                last = s.outputs()
+        assert exc.value.status == DISCARD
+        return s.time, s.texts(ERROR)[-1], last
+    finally:
+        s.close()
+
+
+@needs_kernel
+def test_a_non_finite_state_fails_alike_on_the_kernel_and_on_numpy(build_string_fmu):
+    on_kernel = _diverge(build_string_fmu(4, "c"))
+    on_numpy = _diverge(build_string_fmu(4, "numpy"))
+    assert "the solver state became non-finite (state became non-finite at tau=" in on_kernel[1], on_kernel[1]
+    assert on_kernel[0] == on_numpy[0], "the step that fails differs"
+    assert on_kernel[1] == on_numpy[1], f"messages differ:\n{on_kernel[1]}\n{on_numpy[1]}"
+    # the last finite state has grown by 1e100: the backends' round-off (1e-16 relative, see
+    # test_kernel.py) is amplified alike, so compare each output relative to the largest of its kind
+    f_k, f_n = on_kernel[2][:4], on_numpy[2][:4]
+    np.testing.assert_allclose(f_k, f_n, rtol=0, atol=1e-10 * np.abs(f_n).max(),
+                               err_msg="the last finite amplitudes differ between the backends")
+    np.testing.assert_allclose(on_kernel[2][4:], on_numpy[2][4:], rtol=1e-10,
+                               err_msg="the last finite w_mid, tension, indicator differ")
+
+
+# A fresh interpreter with neither site-packages processing nor viscostring importable; fmpy,
+# numpy and scipy from site-packages appended by hand. It prints the FMU's message on what steps it.
+_ISOLATED = textwrap.dedent("""
+    import importlib.util, sys
+    site, fmu, out = sys.argv[1:4]
+    sys.path.append(site)
+    assert importlib.util.find_spec("viscostring") is None, "viscostring is importable"
+    import numpy as np
+    from fmpy import simulate_fmu
+    said = []
+    def logger(env, name, status, category, message):
+        said.append((status, message.decode()))
+    res = simulate_fmu(fmu, stop_time=0.005, output_interval=1e-4, start_values={"speed": 20.0},
+                       debug_logging=True, logger=logger)
+    np.save(out, np.column_stack([res[n] for n in res.dtype.names]))
+    for status, text in said:
+        if "compiled kernel" in text:
+            print(status, text)
+""")
+
+
+@needs_kernel
+def test_the_kernel_runs_in_a_fresh_isolated_process(build_string_fmu, tmp_path):
+    path = build_string_fmu(4, "c")
+    out = tmp_path / "isolated.npy"
+    proc = subprocess.run([sys.executable, "-I", "-S", "-c", _ISOLATED, sysconfig.get_paths()["purelib"],
+                           str(path), str(out)], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    lines = proc.stdout.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"{OK} ") and ON_KERNEL in lines[0], proc.stdout
+    core = CoreDriver(4, backend="c")
+    rows = [core.outputs()]
+    for k in range(50):
+        core.step((k + 1) * H - k * H, 20.0, 0.0, 100.0, t=k * H)
+        rows.append(core.outputs())
+    there = np.load(out)
+    assert there[:, 1:5].tobytes() == np.array(rows)[:, :4].tobytes(), "f differs from the core on the kernel"
