@@ -30,6 +30,7 @@ from .parameters import check_finite, check_positive
 METHODS = ("rk4", "adaptive", "etdrk4")
 #: ``backend`` values of Stepper and simulate.
 BACKENDS = ("auto", "numpy", "c")
+_KERNEL_OK = kernel.OK
 
 #: ETDRK4 coefficients phi(z), z = d L (real, <= 0): Taylor series (Horner, fixed terms) for
 #: |z| <= _ETD_SERIES_RADIUS, closed forms beyond. 30 terms truncate below 1e-24 at |z| = 2; the
@@ -403,7 +404,8 @@ class Stepper:
         NonFiniteStateError
             If the state becomes NaN or infinite; the stepper keeps the last finite state.
         """
-        tau_target = check_finite("tau_target", tau_target)
+        if not (type(tau_target) is float and math.isfinite(tau_target)):   # fast path: per-step calls
+            tau_target = check_finite("tau_target", tau_target)
         span = tau_target - self.tau
         if span < 0.0:
             raise ValueError(f"tau_target must be >= the current time {self.tau!r}, got {tau_target!r}")
@@ -411,7 +413,7 @@ class Stepper:
             return
         if self._kernel is not None:
             status, tau_fail = self._kernel.advance(self, tau_target)
-            if status != kernel.OK:
+            if status != _KERNEL_OK:
                 self._kernel_failure(status, tau_fail)
             return
         if self.method == "adaptive":
