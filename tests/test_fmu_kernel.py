@@ -190,3 +190,80 @@ def test_the_kernel_runs_in_a_fresh_isolated_process(build_string_fmu, tmp_path)
         rows.append(core.outputs())
     there = np.load(out)
     assert there[:, 1:5].tobytes() == np.array(rows)[:, :4].tobytes(), "f differs from the core on the kernel"
+
+
+# Two instances (the integral and the differential law), steps, FMU state round trip, reset, free.
+_DRIVER = textwrap.dedent("""
+    import sys
+    import numpy as np
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    path = sys.argv[1]
+    md = read_model_description(path)
+    unzip = extract(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    outs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
+    fmus = []
+    for name, material in (("a", 1), ("b", 2)):
+        f = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName=name)
+        f.instantiate(loggingOn=True)          # fmpy's logger prints the FMU's messages
+        f.setupExperiment(startTime=0.0)
+        f.enterInitializationMode()
+        f.setInteger([vr["material"]], [material])
+        f.exitInitializationMode()
+        fmus.append(f)
+    for k in range(200):
+        for f in fmus:
+            f.setReal([vr["speed"], vr["tension"]], [20.0 + np.sin(0.1 * k), 100.0])
+            f.doStep(k * 1e-4, 1e-4)
+            assert np.all(np.isfinite(f.getReal(outs)))
+    blob = fmus[0].serializeFMUstate(fmus[0].getFMUstate())
+    for k in range(200, 220):
+        fmus[0].doStep(k * 1e-4, 1e-4)
+    fmus[0].setFMUstate(fmus[0].deSerializeFMUstate(blob))
+    fmus[0].doStep(200 * 1e-4, 1e-4)
+    fmus[1].reset()
+    for f in fmus:
+        f.terminate()
+        f.freeInstance()
+    print("driver done", flush=True)
+""")
+
+
+def _sanitizer_runtime() -> str | None:
+    """LD_PRELOAD value for GCC's AddressSanitizer and UBSan runtimes, None if there are none."""
+    import shutil
+    cc = shutil.which("gcc")
+    if cc is None:
+        return None
+    libs = [subprocess.run([cc, f"-print-file-name={n}"], capture_output=True, text=True).stdout.strip()
+            for n in ("libasan.so", "libubsan.so")]
+    return ":".join(libs) if all(lib.startswith("/") for lib in libs) else None
+
+
+@pytest.mark.slow
+@needs_kernel
+def test_the_kernel_inside_the_fmu_is_clean_under_address_and_ub_sanitizers(build_string_fmu, tmp_path):
+    """The FMU's kernel built with -fsanitize=address,undefined by the same setuptools machinery
+    (CFLAGS/LDFLAGS), put into the FMU, driven through fmpy in a process with the sanitizer
+    runtimes preloaded: no report, a normal end (the driver frees every instance)."""
+    import os
+    preload = _sanitizer_runtime()
+    if preload is None:
+        pytest.skip("gcc's libasan/libubsan not found")
+    flags = "-fsanitize=address,undefined -fno-omit-frame-pointer"
+    env = {**os.environ, "CFLAGS": flags, "LDFLAGS": "-fsanitize=address,undefined"}
+    proc = subprocess.run([sys.executable, str(kernel.SOURCE_DIR / "extension.py"), str(tmp_path / "asan")],
+                          capture_output=True, text=True, env=env, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    lib = (tmp_path / "asan" / "_vs_kernel.so").read_bytes()
+    instrumented = tmp_path / "Sanitized.fmu"
+    _variant(build_string_fmu(4, "c"), instrumented, lambda n, d: lib if n.endswith("_vs_kernel.so") else d)
+    run_env = {**os.environ, "LD_PRELOAD": preload, "ASAN_OPTIONS": "detect_leaks=0:abort_on_error=1",
+               "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1"}
+    proc = subprocess.run([sys.executable, "-c", _DRIVER, str(instrumented)], capture_output=True, text=True,
+                          env=run_env, timeout=300)
+    assert proc.returncode == 0 and "driver done" in proc.stdout, proc.stdout + proc.stderr[-3000:]
+    assert proc.stdout.count(ON_KERNEL) == 2, proc.stdout      # both instances on the instrumented kernel
+    assert "runtime error" not in proc.stderr and "AddressSanitizer" not in proc.stderr, proc.stderr[-3000:]
