@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import shutil
 import tempfile
+import zipfile
 
 import numpy as np
 from fmpy import extract, read_model_description
@@ -149,3 +150,13 @@ def array_parameters(prefix, values) -> dict:
 def temporary_copy(path) -> str:
     """A private unzip directory of the FMU (for instances that must not share one)."""
     return extract(str(path), unzipdir=tempfile.mkdtemp(prefix="fmu_"))
+
+
+def rewrite_fmu(src, dst, change) -> None:
+    """Copy the FMU archive src to dst with each member rewritten by change(name, data) -> data,
+    or dropped when it returns None (for FMUs with a broken or missing part)."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = change(item.filename, zin.read(item.filename))
+            if data is not None:
+                zout.writestr(item, data)

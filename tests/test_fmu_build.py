@@ -13,6 +13,7 @@ from xml.etree import ElementTree
 
 import pytest
 from backends import needs_kernel
+from fmu_support import rewrite_fmu
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
@@ -209,24 +210,15 @@ def test_archive_carries_the_kernel_built_from_its_own_sources(build_string_fmu,
     assert check_fmu(path, STRING_FMU, {"n_modes": 4}, kernel=True) == []
 
 
-def _rewrite(src, dst, change) -> None:
-    """Copy the archive src to dst with change(name, data) -> data or None (drop the member)."""
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
-        for item in zin.infolist():
-            data = change(item.filename, zin.read(item.filename))
-            if data is not None:
-                zout.writestr(item, data)
-
-
 @needs_kernel
 def test_check_fmu_finds_a_kernel_that_does_not_match(build_string_fmu, tmp_path):
     path = build_string_fmu(4, "c")
     edited = tmp_path / "edited.fmu"
-    _rewrite(path, edited, lambda n, d: d + b"\n/* edited */\n" if n.endswith("core/kernel/vs_kernel.c") else d)
+    rewrite_fmu(path, edited, lambda n, d: d + b"\n/* edited */\n" if n.endswith("core/kernel/vs_kernel.c") else d)
     problems = check_fmu(edited, STRING_FMU, {"n_modes": 4}, kernel=True)
     assert any("built from other sources" in p for p in problems), problems
     stripped = tmp_path / "stripped.fmu"
-    _rewrite(path, stripped, lambda n, d: None if n.endswith("_vs_kernel.so") else d)
+    rewrite_fmu(path, stripped, lambda n, d: None if n.endswith("_vs_kernel.so") else d)
     problems = check_fmu(stripped, STRING_FMU, {"n_modes": 4}, kernel=True)
     assert any("which is not in the archive" in p for p in problems), problems
 

@@ -9,14 +9,13 @@ import subprocess
 import sys
 import sysconfig
 import textwrap
-import zipfile
 
 import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 
 from backends import needs_kernel
-from fmu_support import DISCARD, ERROR, CoreDriver, Session
+from fmu_support import DISCARD, ERROR, CoreDriver, Session, rewrite_fmu
 from viscostring.core import kernel
 from viscostring.fmi.carried_kernel import ON_KERNEL, ON_NUMPY
 
@@ -72,15 +71,6 @@ def test_each_instance_says_once_what_steps_it(string_fmu, fmu_backend, material
         "the FMU differs from the core on the same backend"
 
 
-def _variant(src, dst, change) -> None:
-    """Copy the FMU src to dst, members rewritten by change(name, data) -> data or None (dropped)."""
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
-        for item in zin.infolist():
-            data = change(item.filename, zin.read(item.filename))
-            if data is not None:
-                zout.writestr(item, data)
-
-
 def _broken_library(name, data):
     return b"\x7fELF not a library" if name.endswith("_vs_kernel.so") else data
 
@@ -108,7 +98,7 @@ def _no_manifest(name, data):
 def test_a_kernel_that_cannot_load_gives_one_notice_and_numpys_results(build_string_fmu, tmp_path, capfd,
                                                                       change, reason):
     broken = tmp_path / "Broken.fmu"
-    _variant(build_string_fmu(4, "c"), broken, change)
+    rewrite_fmu(build_string_fmu(4, "c"), broken, change)
     capfd.readouterr()
     rows, s = run(broken)
     out, err = capfd.readouterr()
@@ -259,7 +249,7 @@ def test_the_kernel_inside_the_fmu_is_clean_under_address_and_ub_sanitizers(buil
     assert proc.returncode == 0, proc.stderr
     lib = (tmp_path / "asan" / "_vs_kernel.so").read_bytes()
     instrumented = tmp_path / "Sanitized.fmu"
-    _variant(build_string_fmu(4, "c"), instrumented, lambda n, d: lib if n.endswith("_vs_kernel.so") else d)
+    rewrite_fmu(build_string_fmu(4, "c"), instrumented, lambda n, d: lib if n.endswith("_vs_kernel.so") else d)
     run_env = {**os.environ, "LD_PRELOAD": preload, "ASAN_OPTIONS": "detect_leaks=0:abort_on_error=1",
                "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1"}
     proc = subprocess.run([sys.executable, "-c", _DRIVER, str(instrumented)], capture_output=True, text=True,

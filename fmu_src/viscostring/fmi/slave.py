@@ -238,13 +238,7 @@ class TableSlave(Fmi2Slave):
                     and abs(t - time) <= TIME_RTOL * (h if h > abs(time) else abs(time))
                     and (self._inputs_checked or self._inputs_in_range())):
                 return self._do_step(t, h)
-            try:
-                self.step(t, h)
-            except StepRejected as exc:
-                return self._rejected(t, exc)
-            self.time = t + h
-            self._outputs_stale = True
-            return True
+            return self._take_step(t, h)
         except Exception as exc:  # an unexpected error leaves the solver state unknown
             self._fail(f"doStep at t = {current_time!r} s: internal error "
                        f"{type(exc).__name__}: {exc}; no further steps are possible")
@@ -264,6 +258,10 @@ class TableSlave(Fmi2Slave):
         if problem is not None:
             self.log(f"doStep at t = {t!r} s rejected: {problem}", Fmi2Status.discard)
             return False
+        return self._take_step(t, h)
+
+    def _take_step(self, t, h) -> bool:
+        """The checked step: the subclass steps, or rejects with StepRejected."""
         try:
             self.step(t, h)
         except StepRejected as exc:
