@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import shutil
 import tempfile
+import zipfile
 
 import numpy as np
 from fmpy import extract, read_model_description
@@ -121,13 +122,14 @@ def default_parameters() -> dict:
 
 class CoreDriver:
     """The core span (``core.span.Span``) driven directly, with the FMU's default parameters:
-    what the FMU must reproduce bit for bit when given the same inputs."""
+    what the FMU must reproduce bit for bit when given the same inputs. ``backend``: the core's
+    stepping backend, "c" or "numpy" as the FMU build compared with ("auto": the kernel if built)."""
 
-    def __init__(self, n_modes, start_time=0.0, **overrides):
+    def __init__(self, n_modes, start_time=0.0, backend="auto", **overrides):
         p = default_parameters()
         p.update(overrides)
         p["f0"], p["df0"] = _modal(p["f0"], n_modes), _modal(p["df0"], n_modes)
-        self.span = Span.from_parameters(p, n_modes, start_time)
+        self.span = Span.from_parameters(p, n_modes, start_time, backend=backend)
 
     @property
     def time(self) -> float:
@@ -182,3 +184,13 @@ def check_fig4_against_reference(path, steps: int = 150, h: float = 1e-4) -> Non
         assert np.all(err <= bound), (f"material={material}: |FMU - reference| = {err} exceeds "
                                       f"twice the reference error estimate {ref.error_estimate}")
         assert err[0] < 1e-4 * np.abs(ref.f[:, 0]).max(), f"material={material}: f1 error {err[0]:.2e}"
+
+
+def rewrite_fmu(src, dst, change) -> None:
+    """Copy the FMU archive src to dst with each member rewritten by change(name, data) -> data,
+    or dropped when it returns None (for FMUs with a broken or missing part)."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = change(item.filename, zin.read(item.filename))
+            if data is not None:
+                zout.writestr(item, data)
