@@ -129,23 +129,33 @@ def compare(runs, label):
     return gaps
 
 
-def paired_run(law, method, strain, n, excitation, track=False, n_outputs=100, substeps=2.5):
-    """Both backends through the same calls: ~substeps internal steps per output (n_outputs)."""
-    runs, steppers = {}, {}
-    for backend in ("numpy", "c"):
-        model = StringModel(n, LAWS[law](), strain=strain, excitation=_excitation(excitation),
-                            track_dissipation=track)
-        steppers[backend] = Stepper(model, F0[:n], DF0[:n], method=method, backend=backend)
-        runs[backend] = Trajectory()
-        runs[backend].record(steppers[backend])
+def run_both(make_stepper, drive, n_outputs):
+    """The same calls on a numpy and a kernel Stepper (``make_stepper(backend)``), recorded after
+    each ``drive(stepper, k)`` for k < n_outputs: ({backend: Trajectory}, {backend: Stepper})."""
+    steppers = {backend: make_stepper(backend) for backend in ("numpy", "c")}
     assert steppers["c"].backend == "c" and steppers["numpy"].backend == "numpy"
-    h = substeps * steppers["numpy"].max_step
+    runs = {backend: Trajectory() for backend in steppers}
+    for backend, st in steppers.items():
+        runs[backend].record(st)
     for k in range(n_outputs):
         for backend, st in steppers.items():
-            if excitation == "held":
-                st.model.excitation.set(*_held_inputs(k, st.tau))
-            st.advance_to((k + 1) * h)
+            drive(st, k)
             runs[backend].record(st)
+    return runs, steppers
+
+
+def paired_run(law, method, strain, n, excitation, track=False, n_outputs=100, substeps=2.5):
+    """Both backends through the same calls: ~substeps internal steps per output (n_outputs)."""
+    def make(backend):
+        model = StringModel(n, LAWS[law](), strain=strain, excitation=_excitation(excitation),
+                            track_dissipation=track)
+        return Stepper(model, F0[:n], DF0[:n], method=method, backend=backend)
+
+    def drive(st, k):
+        if excitation == "held":
+            st.model.excitation.set(*_held_inputs(k, st.tau))
+        st.advance_to((k + 1) * substeps * st.max_step)
+    runs, steppers = run_both(make, drive, n_outputs)
     assert steppers["c"].n_steps >= 2 * n_outputs, steppers["c"].n_steps
     return runs
 
@@ -274,15 +284,8 @@ def frame_drive(st, k0, k1):
 
 
 def frame_paired_run(law, method, strain, n, excitation, inflow_strain=0.0):
-    runs, steppers = {}, {}
-    for backend in ("numpy", "c"):
-        steppers[backend] = frame_stepper(law, method, strain, n, excitation, backend, inflow_strain)
-        runs[backend] = Trajectory()
-        runs[backend].record(steppers[backend])
-    for k in range(FRAME_OUTPUTS):
-        for backend, st in steppers.items():
-            frame_drive(st, k, k + 1)
-            runs[backend].record(st)
+    runs, steppers = run_both(lambda backend: frame_stepper(law, method, strain, n, excitation, backend, inflow_strain),
+                              lambda st, k: frame_drive(st, k, k + 1), FRAME_OUTPUTS)
     st = steppers["numpy"]
     y1 = st.model.frame_law.memory.trace(st.history, *st.model.frame_law.memory.newest(st.history))
     assert np.abs(y1).max() > 0.0, "the run did not reach the inflow record"
@@ -642,3 +645,18 @@ def test_steppers_in_parallel_threads_equal_their_serial_runs():
         th.join()
     for st, ref in zip(steppers, serial):
         assert np.array_equal(st.y, ref)
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="reads the ELF dynamic symbols with nm")
+def test_library_exports_only_the_public_api():
+    """The library (and so the native FMU that links the same sources) exports exactly the
+    functions vs_kernel.h declares VS_API; vs_frame.c's functions shared with vs_kernel.c stay
+    hidden (VS_INTERNAL)."""
+    import re
+    header = (kernel.SOURCE_DIR / "vs_kernel.h").read_text()
+    declared = set(re.findall(r"^VS_API\s+[\w\s\*]*?\b(vs_\w+)\s*\(", header, flags=re.M))
+    path = kernel.library()._name
+    out = subprocess.run(["nm", "-D", "--defined-only", path], capture_output=True, text=True, check=True).stdout
+    exported = {line.split()[-1] for line in out.splitlines() if line.strip()}
+    assert "vs_run" in declared and "vs_frame_record_capacity" in declared, declared
+    assert exported == declared, f"exported but not API: {exported - declared}; API not exported: {declared - exported}"

@@ -19,6 +19,14 @@
 #ifndef VS_FRAME_H
 #define VS_FRAME_H
 
+/* Functions shared by vs_frame.c and vs_kernel.c only: hidden from the library's (or the native
+ * FMU's) exported symbols, which are the public API alone. */
+#if defined(__GNUC__) && __GNUC__ >= 4 && !defined(_WIN32) && !defined(__CYGWIN__)
+#define VS_INTERNAL __attribute__((visibility("hidden")))
+#else
+#define VS_INTERNAL
+#endif
+
 #include <stddef.h>
 
 /* material_frame.MemoryLayout.HEADER, AGE_CUTOFF, RECORD_MARGIN, UNSET_SPEED */
@@ -57,58 +65,58 @@ typedef struct vs_frame_view {
 } vs_frame_view;
 
 /* y = A x for A (rows x cols) given as its transpose (vs_kernel.c, the kernel's summation order). */
-void vs_matvec_transposed(const double *AT, const double *x, size_t rows, size_t cols, double *y);
+VS_INTERNAL void vs_matvec_transposed(const double *AT, const double *x, size_t rows, size_t cols, double *y);
 
 /* -- layout ----------------------------------------------------------------------------------- */
 /* Fill the sizes of fr (not the offsets). */
-void vs_frame_setup(vs_frame *fr, int integral, int rule, int local, int J, int K1, int P, double z_in,
-                    double lam_min, size_t capacity);
+VS_INTERNAL void vs_frame_setup(vs_frame *fr, int integral, int rule, int local, int J, int K1, int P, double z_in,
+                                double lam_min, size_t capacity);
 /* Doubles of the model data (the spectrum matrices) and of a frame memory with R entries. */
-size_t vs_frame_model_doubles(const vs_frame *fr);
-size_t vs_frame_memory_doubles(const vs_frame *fr, size_t capacity);
+VS_INTERNAL size_t vs_frame_model_doubles(const vs_frame *fr);
+VS_INTERNAL size_t vs_frame_memory_doubles(const vs_frame *fr, size_t capacity);
 /* Doubles of workspace vs_frame_* functions need (the stage slots and scratch). */
-size_t vs_frame_work_doubles(const vs_frame *fr);
+VS_INTERNAL size_t vs_frame_work_doubles(const vs_frame *fr);
 /* Compute the spectrum matrices on the M + 1 nodes x_j = j / M into the model block. */
-void vs_frame_build(const vs_frame *fr, int M, const double *weights, double *F, double *inv, double *H,
-                    double *kpi, double *signs, double *nu);
+VS_INTERNAL void vs_frame_build(const vs_frame *fr, int M, const double *weights, double *F, double *inv, double *H,
+                                double *kpi, double *signs, double *nu);
 /* Record entries a run needs at most: speed >= c_min (0: any), every vs_advance call (vs_run
    output interval) at least min_interval long, the fixed step bound max_step. */
-size_t vs_frame_entries(double lam_min, double c_min, double min_interval, double max_step);
+VS_INTERNAL size_t vs_frame_entries(double lam_min, double c_min, double min_interval, double max_step);
 
 /* -- state -------------------------------------------------------------------------------------- */
 /* VS_OK, VS_ERR_ARGUMENT (header not a record: capacity, head, count) or VS_ERR_SIZE (the array
    is shorter than its capacity needs). */
-int vs_frame_check_memory(const vs_frame *fr, const double *mem, size_t size);
+VS_INTERNAL int vs_frame_check_memory(const vs_frame *fr, const double *mem, size_t size);
 /* The initial memory (capacity fr->capacity) at tau0 for the initial strain e0 (P) and, for the
    differential law, the moment blocks in y (z_block: J x block). */
-void vs_frame_init(const vs_frame_view *v, const double *e0, double tau0, double *mem, double *z_block);
+VS_INTERNAL void vs_frame_init(const vs_frame_view *v, const double *e0, double tau0, double *mem, double *z_block);
 
 /* -- a step -------------------------------------------------------------------------------------- */
 /* Doubles of one stage slot: c, y1 (J), Zf, Wf, w1 (2 x J x K1 each, re then im). */
-size_t vs_frame_slot_doubles(const vs_frame *fr);
+VS_INTERNAL size_t vs_frame_slot_doubles(const vs_frame *fr);
 /* The stage at offset theta into the step from t0 (speed c0, c0' at t0; c1, c1' at t0 + theta)
    into slot; ehat_ref: the strain coefficients at the step start (integral laws). VS_OK, or
    VS_ERR_SPEED (c1 < 0, or the material crosses the span within the step) with *tau_fail. */
-int vs_frame_stage(const vs_frame_view *v, const double *mem, const double *ehat_ref, double t0, double theta,
-                   double c0, double dc0, double c1, double dc1, double *slot, double *work, double *tau_fail);
+VS_INTERNAL int vs_frame_stage(const vs_frame_view *v, const double *mem, const double *ehat_ref, double t0, double theta,
+                               double c0, double dc0, double c1, double dc1, double *slot, double *work, double *tau_fail);
 /* Strain coefficients (K1) of the strain e (P). */
-void vs_frame_coefficients(const vs_frame_view *v, const double *e, double *ehat);
+VS_INTERNAL void vs_frame_coefficients(const vs_frame_view *v, const double *e, double *ehat);
 /* The stress s (P) at the stage strain e (P) and, for the differential law, the rates zdot of the
    moment blocks z (J x block). */
-void vs_frame_stress(const vs_frame_view *v, const double *slot, const double *e, const double *z, double *s,
-                     double *zdot, double *work);
+VS_INTERNAL void vs_frame_stress(const vs_frame_view *v, const double *slot, const double *e, const double *z, double *s,
+                                 double *zdot, double *work);
 /* The memory after the step [t0, t0 + d] whose stages vs_frame_stage prepared in work (slot 2 is
    the recursion to the step end): VS_OK, VS_ERR_SPEED (with *tau_fail) or VS_ERR_CAPACITY (the
    record is full); nothing changes unless VS_OK. e_new: the new strain (P); z_new: the new moment
    blocks (differential law). */
-int vs_frame_commit(const vs_frame_view *v, double *mem, const double *e_new, const double *z_new, double t0,
-                    double d, double c0, double dc0, double c1, double dc1, double *work, double *tau_fail);
+VS_INTERNAL int vs_frame_commit(const vs_frame_view *v, double *mem, const double *e_new, const double *z_new, double t0,
+                                double d, double c0, double dc0, double c1, double dc1, double *work, double *tau_fail);
 
 /* -- diagnostics at a step boundary ------------------------------------------------------------ */
 /* int Phi dx (the stored energy of the law) and int s dx for strain e (P), blocks z. */
-double vs_frame_stored_energy(const vs_frame_view *v, const double *mem, const double *e, const double *z,
-                              double *work);
-double vs_frame_mean_stress(const vs_frame_view *v, const double *mem, const double *e, const double *z,
-                            double *work);
+VS_INTERNAL double vs_frame_stored_energy(const vs_frame_view *v, const double *mem, const double *e, const double *z,
+                                          double *work);
+VS_INTERNAL double vs_frame_mean_stress(const vs_frame_view *v, const double *mem, const double *e, const double *z,
+                                        double *work);
 
 #endif /* VS_FRAME_H */
