@@ -109,7 +109,7 @@ def test_compliance_checker_simulates_without_ld_preload(request, tmp_path, mode
 #: (pythonfmu fixture, native fixture, table, build options) of each model with both builds.
 BOTH_BUILDS = {
     "BeltDrive": ("drive_fmu", "native_drive_fmu", DRIVE_FMU, {}),
-    "ViscoelasticString": ("string_fmu", "native_string_fmu", STRING_FMU, {"n_modes": 4}),
+    "ViscoelasticString": ("kernel_string_fmu", "native_string_fmu", STRING_FMU, {"n_modes": 4}),
 }
 
 

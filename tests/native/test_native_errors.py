@@ -81,7 +81,7 @@ def in_error_state_until_reset(s: Session, outputs=OUTPUTS, h=H) -> None:
 #: Both native models: (pythonfmu fixture, native fixture, table, outputs, communication step).
 MODELS = {
     "BeltDrive": ("drive_fmu", "native_drive_fmu", DRIVE_FMU, OUTPUTS, H),
-    "ViscoelasticString": ("string_fmu", "native_string_fmu", STRING_FMU,
+    "ViscoelasticString": ("kernel_string_fmu", "native_string_fmu", STRING_FMU,
                            ("f[1]", "f[2]", "f[3]", "f[4]", "w_mid", "dynamic_tension",
                             "top_energy_fraction"), 1e-4),
 }

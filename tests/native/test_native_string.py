@@ -7,7 +7,6 @@ once per crossing."""
 from __future__ import annotations
 
 import itertools
-import zipfile
 
 import numpy as np
 import pytest
@@ -16,8 +15,10 @@ from fmpy import simulate_fmu
 from fmu_support import Session, check_fig4_against_reference, default_parameters
 from native_support import (OTHER_STRING_MODES, continues_to_the_bit_in_another_process,
                             equal_solo_runs_in_two_threads, replays_to_the_bit)
+from viscostring.core import kernel
 from viscostring.core.parameters import fig4_physical
 from viscostring.core.span import Span
+from viscostring.fmi.build import fmu_kernel
 
 #: The issue's bound on |native - pythonfmu| relative to each output's largest magnitude over the
 #: run. Both builds run the same kernel code from the same parameters (the native model repeats
@@ -65,11 +66,11 @@ def worst_relative(a: np.ndarray, b: np.ndarray) -> float:
     return float((np.abs(a - b) / scale).max())
 
 
-def test_the_pythonfmu_fmu_compared_against_runs_on_the_kernel(string_fmu):
+def test_the_pythonfmu_fmu_compared_against_runs_on_the_kernel(kernel_string_fmu):
     """The reference of these tests is the pythonfmu FMU on the compiled kernel: it carries the
     kernel library, and the package it carries picks the kernel for every law here."""
-    names = zipfile.ZipFile(string_fmu).namelist()
-    assert "resources/viscostring/core/kernel/_vs_kernel.so" in names
+    libraries = (fmu_kernel(kernel_string_fmu) or {}).get("libraries", {})
+    assert kernel.platform_folder() in libraries, f"the FMU carries no kernel for this platform: {libraries}"
     for material, strain in MATERIALS_STRAINS:
         p = default_parameters()
         p.update(material=material, strain=strain, f0=[0.01], df0=[0.0])
@@ -77,9 +78,9 @@ def test_the_pythonfmu_fmu_compared_against_runs_on_the_kernel(string_fmu):
 
 
 @pytest.mark.parametrize("material, strain", MATERIALS_STRAINS)
-def test_native_equals_pythonfmu(string_fmu, native_string_fmu, material, strain):
+def test_native_equals_pythonfmu(kernel_string_fmu, native_string_fmu, material, strain):
     params = {"material": material, "strain": strain, **SEEDED}
-    python = run(string_fmu, params, 300)
+    python = run(kernel_string_fmu, params, 300)
     native = run(native_string_fmu, params, 300)
     worst = worst_relative(native, python)
     assert worst <= REL_TOL, f"material={material} strain={strain}: differ by {worst:.3e}"
@@ -96,7 +97,7 @@ def test_native_equals_pythonfmu_with_more_modes(build_string_fmu, build_native_
     assert worst_relative(native, python) <= REL_TOL, f"N = {n}: {worst_relative(native, python):.3e}"
 
 
-def test_simulate_fmu_results_equal_between_the_builds(string_fmu, native_string_fmu):
+def test_simulate_fmu_results_equal_between_the_builds(kernel_string_fmu, native_string_fmu):
     """fmpy's own master loop (input signal interpolated, fixed output interval)."""
     t = np.linspace(0.0, 0.02, 21)
     signal = np.zeros(t.size, dtype=[("time", float), ("speed", float), ("acceleration", float),
@@ -107,7 +108,7 @@ def test_simulate_fmu_results_equal_between_the_builds(string_fmu, native_string
     signal["tension"] = 100.0 + 12.0 * np.sin(2 * np.pi * 85.0 * t)
     names = ["f[1]", "f[2]", "f[3]", "f[4]", "w_mid", "dynamic_tension", "top_energy_fraction"]
     kwargs = dict(stop_time=0.02, output_interval=H, input=signal, output=names)
-    python = simulate_fmu(str(string_fmu), **kwargs)
+    python = simulate_fmu(str(kernel_string_fmu), **kwargs)
     native = simulate_fmu(str(native_string_fmu), **kwargs)
     assert native.size == python.size == 201, "a run ended early"
     a, b = (np.column_stack([r[n] for n in names]) for r in (native, python))
@@ -120,10 +121,10 @@ def test_fig4_case_against_finite_difference_reference(build_native_string):
     check_fig4_against_reference(build_native_string(OTHER_STRING_MODES))
 
 
-def test_initial_unknowns_equal_between_the_builds(string_fmu, native_string_fmu):
+def test_initial_unknowns_equal_between_the_builds(kernel_string_fmu, native_string_fmu):
     """Outputs read in initialization mode, from the parameters set so far."""
     got = {}
-    for name, path in (("python", string_fmu), ("native", native_string_fmu)):
+    for name, path in (("python", kernel_string_fmu), ("native", native_string_fmu)):
         s = Session(path, initialize=False)
         try:
             s.fmu.setupExperiment(startTime=0.013)
@@ -207,9 +208,9 @@ def warnings_about(s: Session, words: str) -> list[str]:
     return [m for m in s.texts(WARNING) if words in m]
 
 
-def test_supercritical_speed_warns_once_per_crossing_in_the_pythonfmu_words(string_fmu,
+def test_supercritical_speed_warns_once_per_crossing_in_the_pythonfmu_words(kernel_string_fmu,
                                                                            native_string_fmu):
-    python = Session(string_fmu)
+    python = Session(kernel_string_fmu)
     try:
         python.set(speed=1.05 * CRITICAL)
         python.step(H)
@@ -235,9 +236,9 @@ def test_supercritical_speed_warns_once_per_crossing_in_the_pythonfmu_words(stri
         s.close()
 
 
-def test_max_step_above_the_automatic_step_warns_in_the_pythonfmu_words(string_fmu,
+def test_max_step_above_the_automatic_step_warns_in_the_pythonfmu_words(kernel_string_fmu,
                                                                         native_string_fmu):
-    python = Session(string_fmu, parameters={"max_step": 1e-4})
+    python = Session(kernel_string_fmu, parameters={"max_step": 1e-4})
     python_message = warnings_about(python, "automatic step")[-1]
     python.close()
     s = Session(native_string_fmu, initialize=False)

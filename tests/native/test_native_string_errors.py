@@ -89,13 +89,13 @@ def test_initial_unknowns_of_a_bad_combination_are_an_error(native_string_fmu):
 @pytest.mark.parametrize("name, value", [
     ("tension", 0.0), ("tension", -5.0), ("tension", math.nan), ("tension", math.inf),
     ("speed", math.nan), ("speed", -math.inf), ("acceleration", math.inf)])
-def test_bad_input_fails_the_setter_with_the_pythonfmu_wording(string_fmu, native_string_fmu,
+def test_bad_input_fails_the_setter_with_the_pythonfmu_wording(kernel_string_fmu, native_string_fmu,
                                                                name, value):
     def bad_input(python):
         python.set(**{name: value})
         raises(DISCARD, python.step, H)
 
-    python_message = pythonfmu_message(string_fmu, DISCARD, action=bad_input)
+    python_message = pythonfmu_message(kernel_string_fmu, DISCARD, action=bad_input)
     prefix = "doStep at t = 0.0 s rejected: "
     assert python_message == prefix + check_value(VARIABLES[name], value)
     s = Session(native_string_fmu)
@@ -107,14 +107,14 @@ def test_bad_input_fails_the_setter_with_the_pythonfmu_wording(string_fmu, nativ
         s.close()
 
 
-def test_inputs_overflowing_in_nondimensional_form_fail_the_step(string_fmu, native_string_fmu):
+def test_inputs_overflowing_in_nondimensional_form_fail_the_step(kernel_string_fmu, native_string_fmu):
     """a L / c2^2 overflows for a = 1e308 m/s2 on a 2 m span: Python rejects the step, the
     native FMU fails it with the same words (every later step would see the same inputs)."""
     def overflow(python):
         python.set(acceleration=1e308)
         raises(DISCARD, python.step, H)
 
-    python_message = pythonfmu_message(string_fmu, DISCARD, {"L": 2.0}, overflow)
+    python_message = pythonfmu_message(kernel_string_fmu, DISCARD, {"L": 2.0}, overflow)
     assert "overflow in nondimensional form" in python_message and "dc/dtau = inf" in python_message
     s = Session(native_string_fmu, parameters={"L": 2.0})
     try:
@@ -132,11 +132,11 @@ def test_inputs_overflowing_in_nondimensional_form_fail_the_step(string_fmu, nat
         s.close()
 
 
-def test_non_finite_state_is_an_error_until_a_state_is_restored(string_fmu, native_string_fmu):
+def test_non_finite_state_is_an_error_until_a_state_is_restored(kernel_string_fmu, native_string_fmu):
     """An elastic span 200x the Fig. 4 amplitude with a 1 ms internal step diverges; both builds
     fail at the same step with the same numbers."""
     params = {"material": 0, "f0[1]": 2.0, "max_step": 1e-3}
-    python = Session(string_fmu, parameters=params)
+    python = Session(kernel_string_fmu, parameters=params)
     try:
         with pytest.raises(FMICallException):
             for _ in range(50):
