@@ -18,7 +18,7 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 from viscostring.core import kernel
-from viscostring.core.kernel.extension import sources_digest
+from viscostring.core.kernel.extension import HEADERS, SOURCES, sources_digest
 from viscostring.fmi.build import check_fmu
 from viscostring.fmi.docs import markdown_table
 from viscostring.fmi.string_table import STRING_FMU
@@ -193,7 +193,7 @@ def test_archive_carries_the_kernel_built_from_its_own_sources(build_string_fmu,
     manifest = _manifest(path)
     with zipfile.ZipFile(path) as zf:
         names = zf.namelist()
-        for name in ("vs_kernel.c", "vs_kernel.h"):
+        for name in SOURCES + HEADERS:
             (tmp_path / name).write_bytes(zf.read(f"resources/viscostring/core/kernel/{name}"))
     assert not [n for n in names if "/_vs_kernel." in n and not n.startswith("resources/kernel/")], \
         "the package copy must not carry an in-place library of the editable install"

@@ -190,7 +190,8 @@ def test_sources_are_complete_listed_and_current(native_fmus, model):
     for path in TARGETS[model].extra_sources():
         assert sources[path.name] == path.read_bytes(), f"sources/{path.name} is not the package's"
     if model == "ViscoelasticString":
-        assert "vs_kernel.c" in listed and "vs_kernel.h" in sources, "the step kernel is compiled in"
+        assert {"vs_kernel.c", "vs_frame.c"} <= set(listed) and {"vs_kernel.h", "vs_frame.h"} <= set(sources), \
+            "the step kernel (vs_kernel.c, vs_frame.c) is compiled in"
     for header in ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h",
                    "model_variables.h"):
         assert header in sources, f"sources/ lacks {header}"

@@ -29,7 +29,7 @@ import numpy as np
 from .excitation import Held, Programme
 from .integrate import CONVERGENCE_THRESHOLD, Stepper, StepperState, default_max_step
 from .materials import make_material, material_kind
-from .model import StringModel, strain_kind
+from .model import StringModel, frame_kind, strain_kind
 from .parameters import PhysicalParameters, check_finite, check_nonnegative, check_positive
 
 #: Names of the physical parameters (SI) of a span, as PhysicalParameters fields.
@@ -54,6 +54,11 @@ class Span:
         Constitutive law by registry name or code (``core.materials.REGISTRY``).
     strain : str or int
         Strain measure by name or code (``core.model.STRAIN_REGISTRY``).
+    frame : str or int
+        Frame of the hereditary law by name or code (``core.model.FRAME_REGISTRY``): "spatial"
+        (0, the paper's) or "material" (1, the stress history travels with the material).
+    inflow_strain : float
+        Material frame: the strain at which the entering material is relaxed (nondimensional).
     f0, df0 : array_like, shape (<= N,), or float
         Initial nondimensional amplitudes f_n(0) and rates df_n/dtau (a scalar is mode 1; missing
         entries are zero).
@@ -71,7 +76,8 @@ class Span:
     """
 
     def __init__(self, physical: PhysicalParameters, n_modes: int, *, material="three-parameter",
-                 strain="local", f0=None, df0=None, max_step: float | None = 0.0,
+                 strain="local", frame="spatial", inflow_strain: float = 0.0, f0=None, df0=None,
+                 max_step: float | None = 0.0,
                  start_time: float = 0.0, programme: Callable[[float], tuple] | None = None,
                  scheme: str = "linear", **stepper_options):
         if not isinstance(physical, PhysicalParameters):
@@ -79,6 +85,7 @@ class Span:
         self.physical = physical
         self.material = material_kind(material)
         self.strain = strain_kind(strain)
+        self.frame = frame_kind(frame)
         max_step = check_nonnegative("max_step", 0.0 if max_step is None else max_step)
         start_time = check_finite("start_time", start_time)
         if programme is None:
@@ -88,7 +95,8 @@ class Span:
             excitation = Programme(physical, programme)
         self.programme = programme
         law = make_material(self.material.code, physical.to_nondimensional(), scheme)
-        model = StringModel(n_modes, law, strain=self.strain.name, excitation=excitation)
+        model = StringModel(n_modes, law, strain=self.strain.name, excitation=excitation,
+                            frame=self.frame.name, inflow_strain=inflow_strain)
         self.model = model
         self.stepper = Stepper(model, f0, df0, tau0=physical.tau(start_time),
                                max_step=None if max_step == 0.0 else physical.tau(max_step),

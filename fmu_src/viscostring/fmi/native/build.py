@@ -127,8 +127,8 @@ def _string_constants() -> dict:
 
 
 def _kernel_sources() -> tuple[Path, ...]:
-    from ...core.kernel import SOURCE_DIR
-    return (SOURCE_DIR / "vs_kernel.c", SOURCE_DIR / "vs_kernel.h")
+    from ...core.kernel.extension import HEADERS, SOURCE_DIR, SOURCES
+    return tuple(SOURCE_DIR / name for name in SOURCES + HEADERS)
 
 
 def _nothing_info() -> ModelInfo:
