@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from backends import needs_kernel
 from viscostring.app.case import Case, case_to_toml, load_case
 from viscostring.app.readme import render
 
@@ -63,6 +64,7 @@ def test_simulate_core_writes_csv_and_png(tmp_path):
 
 
 @pytest.mark.slow
+@needs_kernel
 def test_simulate_through_the_fmu_matches_the_core(tmp_path, kernel_string_fmu):
     """Constant speed and tension: the FMU's held inputs are exact, so both engines step the same
     equations on the same internal grid."""

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from fmpy import simulate_fmu
 
+from backends import needs_kernel
 from fmu_support import Session, check_fig4_against_reference, default_parameters
 from native_support import (OTHER_STRING_MODES, continues_to_the_bit_in_another_process,
                             equal_solo_runs_in_two_threads, replays_to_the_bit)
@@ -66,6 +67,7 @@ def worst_relative(a: np.ndarray, b: np.ndarray) -> float:
     return float((np.abs(a - b) / scale).max())
 
 
+@needs_kernel
 def test_the_pythonfmu_fmu_compared_against_runs_on_the_kernel(kernel_string_fmu):
     """The reference of these tests is the pythonfmu FMU on the compiled kernel: it carries the
     kernel library, and the package it carries picks the kernel for every law here."""
