@@ -1,6 +1,6 @@
 """Build the optional compiled step kernel; all project metadata lives in pyproject.toml.
 
-The kernel (fmu_src/viscostring/core/kernel/vs_kernel.c, pure C99) is built as a plain shared
+The kernel (fmu_src/viscostring/core/kernel/vs_kernel.c and vs_truncation.c, pure C99) is built as a plain shared
 library that viscostring.core.kernel loads with ctypes: no Python headers, no Python ABI tag in
 its name, so the same file serves any Python version and the same source links into a native
 FMU. It is an optional extension: without a working C compiler the install succeeds and the
@@ -43,8 +43,8 @@ class BuildPlainLibrary(build_ext):
 setup(
     ext_modules=[Extension(
         KERNEL,
-        sources=[f"{KERNEL_DIR}/vs_kernel.c"],
-        depends=[f"{KERNEL_DIR}/vs_kernel.h"],
+        sources=[f"{KERNEL_DIR}/vs_kernel.c", f"{KERNEL_DIR}/vs_truncation.c"],
+        depends=[f"{KERNEL_DIR}/vs_kernel.h", f"{KERNEL_DIR}/vs_truncation.h"],
         define_macros=[("VS_KERNEL_SHARED", "1")],
         libraries=[] if sys.platform == "win32" else ["m"],
         optional=True,

@@ -25,7 +25,7 @@ def test_one_case_row_and_its_files(tmp_path):
     assert row["domega_rel"] > 5e-4, f"frequency change {row['domega_rel']:.2e}"
     assert row["domega_rel_N"] < 1e-2 * row["domega_rel"], (
         f"frame change moves by {row['domega_rel_N']:.1e} with N, against {row['domega_rel']:.1e}")
-    assert row["converged"], f"top-mode fraction {row['top_fraction']:.1e}"
+    assert row["converged"], f"estimated truncation error {row['truncation_error']:.1e}"
     written = frame_study.write_outputs(rows, tmp_path)
     with written[0].open() as fh:
         table = list(csv.DictReader(fh))

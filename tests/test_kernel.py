@@ -78,7 +78,9 @@ class Trajectory:
                  "df": st.y[n:2 * n], "z": st.y[2 * n:2 * n + st.model.n_internal], "D": st.y[2 * n + st.model.n_internal:],
                  "e_ref": st.e_ref, "history": np.zeros(0) if st.history is None else st.history.ravel(),
                  "energy": [st.energy()], "mean_stress": [st.mean_stress()],
-                 "top_energy_fraction": [st.top_energy_fraction()]}
+                 "top_energy_fraction": [st.top_energy_fraction()],
+                 "truncation_error": [st.truncation.error], "peak_error": [st.truncation.peak_error],
+                 "drift": [st.truncation.drift], "truncation_memory": st.truncation_monitor.memory()}
         for key, value in parts.items():
             self.rows.setdefault(key, []).append(np.array(value, float))
 
@@ -161,9 +163,12 @@ def test_simulate_records_the_same_outputs_in_one_kernel_call(law, method, strai
                                 backend=backend)
     assert res["c"].backend == "c" and res["numpy"].backend == "numpy"
     assert res["c"].n_steps == res["numpy"].n_steps
-    for name in ("f", "df", "top_energy_fraction", "energy", "dissipated", "mean_stress"):
+    for name in ("f", "df", "truncation_error", "energy", "dissipated", "mean_stress"):
         gap = relative_gap(getattr(res["c"], name), getattr(res["numpy"], name))
         assert gap <= BACKEND_TOL, f"{law}/{strain}: {name} differs by {gap:.2e}"
+    for name in ("peak_error", "amplitude", "tail_boundary", "drift_absolute", "regime"):
+        gap = relative_gap(res["c"].truncation[name], res["numpy"].truncation[name])
+        assert gap <= BACKEND_TOL, f"{law}/{strain}: truncation {name} differs by {gap:.2e}"
 
 
 def test_kernel_computes_its_own_basis_to_the_same_accuracy():

@@ -88,7 +88,8 @@ def test_install_with_and_without_a_compiler(tmp_path):
     assert "available True" in out and "c c" in out and out.count("backend c") == 2, out
     installed = Path(out.split("source ", 1)[1].splitlines()[0])
     assert "site-packages" in str(installed) and (installed / "_vs_kernel.so").is_file(), installed
-    assert (installed / "vs_kernel.c").is_file() and (installed / "vs_kernel.h").is_file(), "C sources not shipped"
+    for name in ("vs_kernel.c", "vs_kernel.h", "vs_truncation.c", "vs_truncation.h"):
+        assert (installed / name).is_file(), f"C source {name} not shipped"
 
     # 2. editable install without a compiler: succeeds, runs on numpy, says so once
     pip = _pip_install(python, ["-e", str(src)], dict(env, CC="/nonexistent/cc"))

@@ -273,23 +273,29 @@ def test_free_vibration_decays_but_the_linear_part_is_undamped(backend):
     assert rates[-1] < 0.6 * rates[0], f"decay per window {rates}: exponential-like, not algebraic"
 
 
-# -- convergence indicator ---------------------------------------------------------------------
+# -- truncation-error warning ---------------------------------------------------------------------
 def _steepening_run(f1, backend):
     model = StringModel(16, ThreeParameter(20.0, 0.5, 1.0))
     return simulate(model, [f1], None, np.linspace(0, 1, 21), max_step=0.002, backend=backend)
 
 
 def test_convergence_warning_fires_in_the_steepening_regime(backend):
-    with pytest.warns(ConvergenceWarning, match="not converged"):
+    """k3 = 1, c = 0, f1(0) = 0.05: the slope steepens within tau ~ 0.5; the warning says that no
+    mode count converges (measured: flagged from tau = 0.5, top modes ~m^-1.9)."""
+    with pytest.warns(ConvergenceWarning, match="no mode count converges") as caught:
         res = _steepening_run(0.05, backend)
-    assert not res.converged and np.nanmax(res.top_energy_fraction) > 0.05
+    assert len(caught) == 1, [str(w.message) for w in caught]
+    assert not res.converged and np.max(res.truncation.peak_error) > 1e-2
+    assert all(r == "not converging" for r, t in zip(res.truncation.regime, res.tau) if t >= 0.6)
 
 
 def test_no_convergence_warning_at_small_amplitude(backend):
+    """f1(0) = 0.01 of the same case: no steepening by tau = 1 and no boundary tail at c = 0
+    (measured peak-relative error 8.6e-8)."""
     with warnings.catch_warnings():
         warnings.simplefilter("error", ConvergenceWarning)
         res = _steepening_run(0.01, backend)
-    assert res.converged and np.nanmax(res.top_energy_fraction) < 3e-4
+    assert res.converged and np.max(res.truncation.peak_error) < 1e-6
 
 
 @pytest.mark.slow

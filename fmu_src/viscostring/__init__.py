@@ -18,10 +18,11 @@ here: every FMU loads this package, and needs none of the rest. Case files and t
 __version__ = "0.1.0"
 
 from .core.excitation import Constant, Excitation, Function, Harmonic, Held, Programme
-from .core.integrate import (CONVERGENCE_THRESHOLD, ConvergenceWarning, NonFiniteStateError,
+from .core.integrate import (CONVERGENCE_THRESHOLD, CONVERGENCE_TOLERANCE, ConvergenceWarning, NonFiniteStateError,
                              SimulationResult, Stepper, StepperState, default_max_step,
                              default_method, simulate)
 from .core.kernel import KernelUnavailableError
+from .core.truncation import TruncationEstimate, TruncationMonitor, truncation_estimate
 from .core.materials import (MATERIALS, REGISTRY, Elastic, HereditaryKernel, Material, MaterialKind,
                              Prony, PronyDifferential, ThreeParameter, ThreeParameterDifferential,
                              make_material, material_kind, three_parameter_relaxation)
@@ -42,7 +43,8 @@ __all__ = [
     # model and time integration
     "STRAINS", "STRAIN_REGISTRY", "StrainKind", "strain_kind", "StringModel", "linear_frequencies",
     "Stepper", "StepperState", "simulate", "SimulationResult", "default_max_step", "default_method",
-    "CONVERGENCE_THRESHOLD", "ConvergenceWarning", "NonFiniteStateError", "KernelUnavailableError",
+    "CONVERGENCE_THRESHOLD", "CONVERGENCE_TOLERANCE", "ConvergenceWarning", "TruncationEstimate",
+    "TruncationMonitor", "truncation_estimate", "NonFiniteStateError", "KernelUnavailableError",
     # one span in SI units
     "Span",
 ]

@@ -23,9 +23,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import kernel
+from . import truncation as _truncation
 from .kernel import KernelUnavailableError
 from .model import StringModel
 from .parameters import check_finite, check_positive
+from .truncation import (ESTIMATE_SIZE, NOISE_FLOOR, TruncationEstimate, TruncationMonitor, estimate_from_array,
+                         estimate_to_array)
 
 METHODS = ("rk4", "adaptive", "etdrk4")
 #: ``backend`` values of Stepper and simulate.
@@ -102,11 +105,19 @@ LAYER_THRESHOLD = 0.5
 #: Relative slack when deciding how many fixed steps fit into an interval.
 _STEP_SLACK = 1e-9
 
-#: Top-mode energy fraction above which a run is reported as not converged in N (docs/model.md 6).
-#: Measured (k1 = 20): converged runs (f1(0) = 0.01, N >= 8 at c = 0, N >= 8 at c = 0.2, modal
-#: error <= 2e-4 f1) stay below 1.1e-3; the steepening runs (f1(0) = 0.05) reach 0.2-0.3 for every
-#: N up to 32; the paper's 4-mode Fig. 4 case (error ~1 % of f1 by tau = 3) reaches 5e-3.
+#: Deprecated (the FMUs' ``top_energy_fraction`` output until they carry ``truncation_error``):
+#: top-mode energy fraction above which the old indicator reported a run as not converged. It
+#: fires where the answer is converged (the m^-3 tail of a travelling string) and says nothing
+#: about the size of the error; the truncation-error estimate (``core.truncation``) replaces it.
 CONVERGENCE_THRESHOLD = 3e-3
+#: Default tolerance of the estimated truncation error (relative to the peak amplitude, step h of
+#: ``core.truncation``) above which ``simulate`` warns.
+CONVERGENCE_TOLERANCE = 1e-3
+#: The Stepper updates its truncation monitor after a step that ends at least this long (in tau)
+#: after the last update (the monitor integrates the drift by the trapezoid rule, its rate
+#: oscillates at twice the vibration frequency: 0.1 resolves periods down to ~1), and at the end
+#: of every advance_to. vs_truncation.h: VS_TRUNC_UPDATE_INTERVAL.
+TRUNCATION_INTERVAL = 0.1
 
 #: Adaptive controller: safety factor and bounds of the step-size change per step.
 _SAFETY, _MIN_FACTOR, _MAX_FACTOR = 0.9, 0.2, 5.0
@@ -117,7 +128,15 @@ class NonFiniteStateError(FloatingPointError):
 
 
 class ConvergenceWarning(UserWarning):
-    """The modal series is not converged: too much energy in the top modes (docs/model.md 6)."""
+    """The estimated truncation error in N exceeds the tolerance (docs/truncation.md)."""
+
+
+def check_tolerance(name: str, value) -> float:
+    """A convergence tolerance: finite, in (NOISE_FLOOR, 1]; ValueError naming ``name`` otherwise."""
+    value = check_finite(name, value)
+    if not (NOISE_FLOOR < value <= 1.0):
+        raise ValueError(f"{name} must be in ({NOISE_FLOOR:g}, 1] (a relative error), got {value!r}")
+    return value
 
 
 def _is_differential(model: StringModel) -> bool:
@@ -205,13 +224,16 @@ class StepperState:
     signature: dict = field(default_factory=dict)
     step_hint: float = 0.0
     layer_step: float = 0.0
+    #: The truncation monitor's memory (core.truncation.MEMORY_FIELDS), None when not monitored.
+    truncation: np.ndarray | None = None
 
     def copy(self) -> "StepperState":
         hist = self.history
         if hist is not None:
             hist = hist.copy()
         return StepperState(self.tau, self.y.copy(), self.e_ref.copy(), hist, self.excitation,
-                            dict(self.signature), self.step_hint, self.layer_step)
+                            dict(self.signature), self.step_hint, self.layer_step,
+                            None if self.truncation is None else self.truncation.copy())
 
     def to_bytes(self) -> bytes:
         """Binary encoding (numpy .npz): restores in another process with from_bytes."""
@@ -220,6 +242,8 @@ class StepperState:
                   "signature": np.array(repr(sorted(self.signature.items())))}
         if self.excitation is not None:
             arrays["excitation"] = np.asarray(self.excitation, float)
+        if self.truncation is not None:
+            arrays["truncation"] = np.asarray(self.truncation, float)
         hist = self.history
         if isinstance(hist, np.ndarray):
             arrays["history"] = hist
@@ -232,7 +256,8 @@ class StepperState:
 
     @classmethod
     def from_bytes(cls, blob: bytes) -> "StepperState":
-        """Inverse of to_bytes."""
+        """Inverse of to_bytes (blobs written before the truncation monitor existed restore with
+        ``truncation = None``: the stepper then starts a fresh monitor at the restored state)."""
         from .materials import _KernelHistory
         with np.load(io.BytesIO(bytes(blob)), allow_pickle=False) as data:
             hist = None
@@ -246,8 +271,9 @@ class StepperState:
                 hist.count = times.size
             exc = tuple(float(v) for v in data["excitation"]) if "excitation" in data else None
             sig = dict(ast.literal_eval(str(data["signature"])))
+            trunc = data["truncation"].copy() if "truncation" in data else None
             return cls(float(data["tau"]), data["y"].copy(), data["e_ref"].copy(), hist, exc, sig,
-                       float(data["step_hint"]), float(data["layer_step"]))
+                       float(data["step_hint"]), float(data["layer_step"]), trunc)
 
 
 def _as_modal(name: str, value, n: int) -> np.ndarray:
@@ -293,10 +319,17 @@ class Stepper:
         the kernel when it is available and covers the model and method (see
         ``resolve_backend``), numpy otherwise. Both use the same state arrays (``y``, ``e_ref``,
         ``history``) and the same step sequence; they agree to round-off.
+    truncation : bool
+        Keep a :class:`~viscostring.core.truncation.TruncationMonitor` of the truncation error in N
+        (default): updated at tau0, after every step that ends at least TRUNCATION_INTERVAL after
+        its last update (but the last step of a call) and at the end of every advance_to, on
+        both backends by the same rule; its memory is part of the state (get_state/set_state).
+        ``truncation`` (the property) is the estimate of the last update.
     """
 
     def __init__(self, model: StringModel, f0, df0=None, tau0: float = 0.0, max_step: float | None = None,
-                 method: str | None = None, rtol: float = 1e-8, atol: float = 1e-11, backend: str = "auto"):
+                 method: str | None = None, rtol: float = 1e-8, atol: float = 1e-11, backend: str = "auto",
+                 truncation: bool = True):
         if not isinstance(model, StringModel):
             raise ValueError(f"model must be a StringModel, got {model!r}")
         if method is None:
@@ -325,6 +358,12 @@ class Stepper:
         self._layer = self._initial_layer_step()
         self.backend = resolve_backend(backend, model, method)
         self._kernel = kernel.KernelStepper(model, method, self.max_step) if self.backend == "c" else None
+        self._monitor = TruncationMonitor(n) if truncation else None
+        self._estimate_row = np.full(ESTIMATE_SIZE, np.nan)   # the kernel's last estimate
+        self._estimate: TruncationEstimate | None = None
+        self._target = self.tau
+        if self._monitor is not None:
+            self._observe()
 
     # -- state access --------------------------------------------------------------------------
     @property
@@ -344,8 +383,40 @@ class Stepper:
             return float(self._kernel.diagnose(self, (kernel.DIAG_MEAN_STRESS,))[kernel.DIAG_MEAN_STRESS])
         return self.model.mean_stress(self.y, self.history)
 
+    @property
+    def truncation(self) -> TruncationEstimate | None:
+        """The truncation-error estimate of the last monitor update (docs/truncation.md); None
+        for a stepper built with ``truncation=False``."""
+        if self._monitor is None:
+            return None
+        if self._estimate is None:
+            if np.isnan(self._estimate_row[0]) or self._monitor.memory_view()[1] != self.tau:
+                self._observe()
+            else:
+                self._estimate = estimate_from_array(self._estimate_row)
+        return self._estimate
+
+    @property
+    def truncation_monitor(self) -> TruncationMonitor | None:
+        """The monitor itself (its memory, the crossing rule)."""
+        return self._monitor
+
+    def _observe(self) -> None:
+        """One monitor update at the current state (at the same time as the last update it leaves
+        the memory as it is)."""
+        if self._kernel is not None:
+            c, dc, tension = self.model.excitation.at(self.tau)
+            sigma = self._kernel.end_stress(self)
+            n = self.model.n_modes
+            self._kernel.truncation_update(self._monitor.memory_view(), self.tau, self.y[:n], self.y[n:2 * n],
+                                           c, dc, tension, sigma, self._estimate_row)
+            self._estimate = None
+        else:
+            self._estimate = self._monitor.observe(self)
+
     def top_energy_fraction(self) -> float:
-        """Energy fraction in the top modes (convergence indicator; nan for N < 4)."""
+        """Deprecated: energy fraction in the top modes (the old convergence indicator, still an
+        output of the FMUs; nan for N < 4). Use ``truncation`` (docs/truncation.md)."""
         if self._kernel is not None:
             return float(self._kernel.diagnose(self, (kernel.DIAG_TOP_FRACTION,))[kernel.DIAG_TOP_FRACTION])
         return self.model.top_energy_fraction(self.y)
@@ -362,7 +433,8 @@ class Stepper:
         exc_state = tuple(exc.get_state()) if hasattr(exc, "get_state") else None
         hist = self.model.material.copy_history(self.history)
         return StepperState(self.tau, self.y.copy(), self.e_ref.copy(), hist, exc_state,
-                            self.model.signature(), self._h, self._layer)
+                            self.model.signature(), self._h, self._layer,
+                            None if self._monitor is None else self._monitor.memory())
 
     def set_state(self, state: StepperState) -> None:
         """Restore a state from get_state or StepperState.from_bytes (deep-copied again)."""
@@ -380,6 +452,13 @@ class Stepper:
         exc = self.model.excitation
         if state.excitation is not None and hasattr(exc, "set_state"):
             exc.set_state(state.excitation)
+        self._target = self.tau
+        if self._monitor is not None:
+            self._estimate, self._estimate_row[:] = None, np.nan
+            if state.truncation is None:          # a state saved without a monitor: start one here
+                self._monitor.reset()
+            else:
+                self._monitor.set_memory(state.truncation)
 
     # -- stepping ------------------------------------------------------------------------------
     def advance_to(self, tau_target: float) -> None:
@@ -396,8 +475,14 @@ class Stepper:
             raise ValueError(f"tau_target must be >= the current time {self.tau!r}, got {tau_target!r}")
         if span == 0.0:
             return
+        self._target = tau_target
         if self._kernel is not None:
-            status, tau_fail = self._kernel.advance(self, tau_target)
+            if self._monitor is None:
+                status, tau_fail = self._kernel.advance(self, tau_target)
+            else:
+                status, tau_fail = self._kernel.advance_monitored(self, tau_target, self._monitor.memory_view(),
+                                                                  self._estimate_row)
+                self._estimate = None
             if status != kernel.OK:
                 self._kernel_failure(status, tau_fail)
             return
@@ -406,6 +491,8 @@ class Stepper:
         else:
             self._advance_fixed(tau_target, span)
         self.tau = tau_target
+        if self._monitor is not None and (not self._monitor.started or self._monitor.memory_view()[1] != self.tau):
+            self._observe()
 
     def _kernel_failure(self, status: int, tau_fail: float):
         """Raise what the numpy path raises for the kernel's status."""
@@ -455,6 +542,9 @@ class Stepper:
         self.e_ref = e_new
         self.tau = tau_new
         self.n_steps += 1
+        if (self._monitor is not None and tau_new - self._monitor.memory_view()[1] >= TRUNCATION_INTERVAL
+                and self._target - tau_new > 0.5 * d):
+            self._observe()
 
     def _rk4(self, tau, y, history, e_ref, d):
         model = self.model
@@ -560,32 +650,38 @@ class SimulationResult:
     tau : ndarray, shape (K,)
     f, df : ndarray, shape (K, N)
         Modal amplitudes and rates at tau.
-    top_energy_fraction : ndarray, shape (K,)
-        Convergence indicator at each output.
+    truncation_error : ndarray, shape (K,)
+        Estimated truncation error in N, max_x |w_N - w| / max_x |w_N| at each output
+        (docs/truncation.md; nan when the run was not monitored).
     energy : ndarray, shape (K,) or None
         W (H for elastic) at each output if requested.
     dissipated : ndarray, shape (K,) or None
         Accumulated dissipation if the model tracks it.
     converged : bool
-        False when the top-mode energy fraction exceeded CONVERGENCE_THRESHOLD.
+        False when the estimated error, relative to the peak amplitude, exceeded the
+        convergence tolerance at an output.
     n_steps : int
         Accepted steps.
     mean_stress : ndarray, shape (K,) or None
         Span-averaged perturbed stress s_bar (sigma A / T0) at each output if requested.
     backend : str
         "numpy" or "c": who stepped.
+    truncation : TruncationRecord or None
+        Every part of the estimate at each output (peak-relative error, tails, drift, decay
+        rate, regime), the tolerance, the crossings and the predicted mode count.
     """
 
     tau: np.ndarray
     f: np.ndarray
     df: np.ndarray
-    top_energy_fraction: np.ndarray
+    truncation_error: np.ndarray
     energy: np.ndarray | None
     dissipated: np.ndarray | None
     converged: bool
     n_steps: int
     mean_stress: np.ndarray | None = None
     backend: str = "numpy"
+    truncation: _truncation.TruncationRecord | None = None
 
 
 #: simulate on the kernel with a progress callback runs in about this many chunks of outputs
@@ -596,7 +692,8 @@ PROGRESS_CHUNKS = 100
 def simulate(model: StringModel, f0, df0=None, tau_eval=None, *, tau0: float = 0.0,
              max_step: float | None = None, method: str | None = None, rtol: float = 1e-8,
              atol: float = 1e-11, energy: bool = False, warn: bool = True,
-             progress=None, backend: str = "auto", mean_stress: bool = False) -> SimulationResult:
+             progress=None, backend: str = "auto", mean_stress: bool = False,
+             convergence_tolerance: float = CONVERGENCE_TOLERANCE) -> SimulationResult:
     """Integrate ``model`` from ``tau0`` and record the state at ``tau_eval``.
 
     Parameters
@@ -611,16 +708,22 @@ def simulate(model: StringModel, f0, df0=None, tau_eval=None, *, tau0: float = 0
     energy : bool
         Also record W (H) at each output.
     warn : bool
-        Emit ConvergenceWarning when the modal series is not converged.
+        Emit a ConvergenceWarning per crossing of ``convergence_tolerance`` by the estimated
+        truncation error (relative to the peak amplitude, docs/truncation.md): it states the
+        error, when, and the mode count predicted to meet the tolerance, or why no mode count
+        does and what helps.
     progress : callable, optional
         Called as progress(k, K) after output k (numpy: after each output; kernel: after each
         of about PROGRESS_CHUNKS chunks of outputs).
     backend : {"auto", "numpy", "c"}
-        See Stepper. The kernel runs all outputs and recorded diagnostics in one call (one per
-        chunk with a progress callback).
+        See Stepper. The kernel runs all outputs, the monitor and the recorded diagnostics in one
+        call (one per chunk with a progress callback).
     mean_stress : bool
         Also record the span-averaged perturbed stress s_bar.
+    convergence_tolerance : float
+        Tolerance of the estimated truncation error, in (1e-13, 1] (default CONVERGENCE_TOLERANCE).
     """
+    tol = check_tolerance("convergence_tolerance", convergence_tolerance)
     if tau_eval is None:
         raise ValueError("tau_eval must be given (increasing output times)")
     tau_eval = np.atleast_1d(np.asarray(tau_eval, float))
@@ -633,18 +736,18 @@ def simulate(model: StringModel, f0, df0=None, tau_eval=None, *, tau0: float = 0
     K, N = tau_eval.size, model.n_modes
     f = np.empty((K, N))
     df = np.empty((K, N))
-    frac = np.empty(K)
+    rows = np.empty((K, ESTIMATE_SIZE))
     en = np.empty(K) if energy else None
     dis = np.empty(K) if model.track_dissipation else None
     stress = np.empty(K) if mean_stress else None
     if st.backend == "c":
-        _run_kernel(st, tau_eval, f, df, frac, en, dis, stress, progress)
+        _run_kernel(st, tau_eval, f, df, rows, en, dis, stress, progress)
     else:
         for k, tk in enumerate(tau_eval):
             st.advance_to(tk)
             f[k] = st.y[:N]
             df[k] = st.y[N:2 * N]
-            frac[k] = st.top_energy_fraction()
+            rows[k] = estimate_to_array(st.truncation)
             if energy:
                 en[k] = st.energy()
             if dis is not None:
@@ -653,27 +756,29 @@ def simulate(model: StringModel, f0, df0=None, tau_eval=None, *, tau0: float = 0
                 stress[k] = st.mean_stress()
             if progress is not None:
                 progress(k + 1, K)
-    worst = float(np.nanmax(frac)) if np.any(np.isfinite(frac)) else float("nan")
-    converged = not (worst > CONVERGENCE_THRESHOLD)
-    if warn and not converged:
-        warnings.warn(f"modal series not converged: {worst:.3g} of the modal energy sits in the top "
-                      f"modes (threshold {CONVERGENCE_THRESHOLD:g}); increase n_modes or use the "
-                      f"span-averaged strain", ConvergenceWarning, stacklevel=2)
-    return SimulationResult(tau_eval, f, df, frac, en, dis, converged, st.n_steps, stress, st.backend)
+    record = _truncation.TruncationRecord(tau_eval, rows, tol)
+    if warn:
+        for text in record.messages(local_strain=model.local):
+            warnings.warn(text, ConvergenceWarning, stacklevel=2)
+    return SimulationResult(tau_eval, f, df, record.error.copy(), en, dis, record.converged, st.n_steps, stress,
+                            st.backend, record)
 
 
-def _run_kernel(st: Stepper, tau_eval, f, df, frac, en, dis, stress, progress) -> None:
-    """simulate's output loop on the compiled kernel: one vs_run per chunk of outputs."""
+def _run_kernel(st: Stepper, tau_eval, f, df, rows, en, dis, stress, progress) -> None:
+    """simulate's output loop on the compiled kernel: one vs_run_monitored per chunk of outputs."""
     K = tau_eval.size
     chunk = K if progress is None else max(1, -(-K // PROGRESS_CHUNKS))
     tau_eval = np.ascontiguousarray(tau_eval)
-    outputs = {kernel.DIAG_TOP_FRACTION: frac, kernel.DIAG_ENERGY: en, kernel.DIAG_DISSIPATED: dis,
-               kernel.DIAG_MEAN_STRESS: stress}
+    outputs = {kernel.DIAG_ENERGY: en, kernel.DIAG_DISSIPATED: dis, kernel.DIAG_MEAN_STRESS: stress}
+    memory = st.truncation_monitor.memory_view()
     for start in range(0, K, chunk):
         stop = min(K, start + chunk)
         diag = {code: arr[start:stop] for code, arr in outputs.items() if arr is not None}
-        status, done, tau_fail = st._kernel.run(st, tau_eval[start:stop], f[start:stop], df[start:stop], diag)
+        status, done, tau_fail = st._kernel.run_monitored(st, tau_eval[start:stop], f[start:stop], df[start:stop],
+                                                          diag, memory, rows[start:stop])
         if status != kernel.OK:
             st._kernel_failure(status, tau_fail)
         if progress is not None:
             progress(stop, K)
+    st._estimate_row[:] = rows[-1]
+    st._estimate = None

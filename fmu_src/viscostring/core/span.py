@@ -12,7 +12,8 @@ and steps the Galerkin model in one of two ways:
   any time.
 
 The outputs are SI (or the paper's nondimensional f_n): ``f``, ``w_mid``, ``dynamic_tension``,
-``top_energy_fraction`` (the convergence indicator) and ``time``. The state round-trips through
+``truncation`` (the estimated truncation error in N, docs/truncation.md; ``top_energy_fraction``,
+the old indicator, is deprecated) and ``time``. The state round-trips through
 bytes (:meth:`get_state` / :meth:`set_state`), also into another process.
 """
 
@@ -26,7 +27,8 @@ from typing import Callable, Mapping
 import numpy as np
 
 from .excitation import Held, Programme
-from .integrate import CONVERGENCE_THRESHOLD, Stepper, StepperState, default_max_step
+from .integrate import CONVERGENCE_TOLERANCE, Stepper, StepperState, default_max_step
+from .truncation import TruncationEstimate
 from .materials import make_material, material_kind
 from .model import StringModel, strain_kind
 from .parameters import PhysicalParameters, check_finite, check_nonnegative, check_positive
@@ -208,13 +210,22 @@ class Span:
 
     @property
     def top_energy_fraction(self) -> float:
-        """Convergence indicator: energy share of the top modes (NaN for N < 4 or no energy)."""
+        """Deprecated convergence indicator (energy share of the top modes; NaN for N < 4 or no
+        energy), still an output of the string FMU: use :attr:`truncation`."""
         return self.stepper.top_energy_fraction()
 
     @property
+    def truncation(self) -> TruncationEstimate:
+        """The estimated truncation error in N at the current time (docs/truncation.md):
+        ``error`` (relative to max_x |w_N|), ``peak_error`` (relative to the peak amplitude),
+        ``regime``, ``modes_needed(tol)``."""
+        return self.stepper.truncation
+
+    @property
     def converged(self) -> bool:
-        """False when the indicator exceeds integrate.CONVERGENCE_THRESHOLD (more modes needed)."""
-        return not self.top_energy_fraction > CONVERGENCE_THRESHOLD
+        """False when the estimated truncation error, relative to the peak amplitude, exceeds
+        integrate.CONVERGENCE_TOLERANCE now (more modes needed)."""
+        return not self.truncation.peak_error > CONVERGENCE_TOLERANCE
 
     # -- state -----------------------------------------------------------------------------------
     def get_state(self) -> bytes:

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.excitation import Constant
-from ..core.integrate import CONVERGENCE_THRESHOLD, simulate
+from ..core.integrate import simulate
 from ..core.material_frame import MaterialFrameModel
 from ..core.materials import ThreeParameterDifferential
 from ..core.model import StringModel
@@ -54,7 +54,8 @@ class Run:
 
     frequency: float
     decay: float
-    top_fraction: float
+    truncation_error: float
+    converged: bool
     f1: np.ndarray
 
 
@@ -71,7 +72,7 @@ def run_case(k3: float, c: float, frame: str, strain: str, n_modes: int, tau: np
                    method="etdrk4", energy=True, warn=False)
     f1 = res.f[:, 0]
     return Run(mean_frequency(tau, f1), decay_rate(tau, res.energy),
-               float(np.nanmax(res.top_energy_fraction)), f1)
+               float(np.max(res.truncation.peak_error)), res.converged, f1)
 
 
 def measure(quick: bool = False, progress=None, cases=CASES, strains=STRAINS) -> list[dict]:
@@ -106,8 +107,8 @@ def measure(quick: bool = False, progress=None, cases=CASES, strains=STRAINS) ->
             "ddecay_rel_N": abs(runs[("material", lo)].decay / runs[("spatial", lo)].decay
                                 - ma.decay / sp.decay),
             "omega_N_change": abs(sp.frequency - runs[("spatial", lo)].frequency) / sp.frequency,
-            "top_fraction": max(sp.top_fraction, ma.top_fraction),
-            "converged": max(sp.top_fraction, ma.top_fraction) <= CONVERGENCE_THRESHOLD,
+            "truncation_error": max(sp.truncation_error, ma.truncation_error),
+            "converged": sp.converged and ma.converged,
             "max_df1": float(np.abs(ma.f1 - sp.f1).max()),
             "tau": tau, "f1_spatial": sp.f1, "f1_material": ma.f1,
         })
@@ -118,19 +119,19 @@ def measure(quick: bool = False, progress=None, cases=CASES, strains=STRAINS) ->
 
 COLUMNS = ("case", "strain", "k3", "c", "N", "omega_spatial", "omega_material", "domega_rel",
            "domega_rel_N", "decay_spatial", "decay_material", "ddecay_rel", "ddecay_rel_N",
-           "omega_N_change", "top_fraction", "converged", "max_df1")
+           "omega_N_change", "truncation_error", "converged", "max_df1")
 
 
 def format_table(rows: list[dict]) -> str:
     head = (f"{'case':20s} {'strain':8s} {'omega sp':>9s} {'d omega/omega':>14s} {'(N chg)':>9s} "
             f"{'decay sp':>9s} {'d decay/decay':>14s} {'(N chg)':>9s} {'omega N chg':>11s} "
-            f"{'top frac':>9s} {'max|df1|':>9s}")
+            f"{'trunc err':>9s} {'max|df1|':>9s}")
     lines = [head]
     for r in rows:
         lines.append(f"{r['case']:20s} {r['strain']:8s} {r['omega_spatial']:9.5f} "
                      f"{r['domega_rel']:14.3e} {r['domega_rel_N']:9.1e} {r['decay_spatial']:9.2e} "
                      f"{r['ddecay_rel']:14.3e} {r['ddecay_rel_N']:9.1e} {r['omega_N_change']:11.1e} "
-                     f"{r['top_fraction']:9.1e} {r['max_df1']:9.2e}"
+                     f"{r['truncation_error']:9.1e} {r['max_df1']:9.2e}"
                      + ("" if r["converged"] else "  not converged in N"))
     return "\n".join(lines)
 

@@ -195,9 +195,10 @@ class SaturationResult:
     tau, amplitude, displacement : ndarray
         Output times, energy-like modal amplitude, max_x |V|.
     converged : bool
-        The solver's modal-convergence verdict (docs/model.md section 6).
-    top_energy_fraction : float
-        Worst share of modal energy in the top modes.
+        The solver's modal-convergence verdict (the truncation-error estimate within the
+        default tolerance, docs/truncation.md).
+    truncation_error : float
+        Largest estimated truncation error in N relative to the peak amplitude.
     saturated : bool
         The run reached its peak before its last third (otherwise still growing: extend tau_end).
     """
@@ -211,7 +212,7 @@ class SaturationResult:
     amplitude: np.ndarray
     displacement: np.ndarray
     converged: bool
-    top_energy_fraction: float
+    truncation_error: float
     saturated: bool
     wall_time: float = 0.0
 
@@ -294,12 +295,12 @@ def saturation_run(excitation: Harmonic, n_modes: int = 8, material: dict | None
                "nu": excitation.nu, "Omega_f": excitation.Omega_f},
         floquet_growth=fl.growth_rate, measured_growth=g, peak_displacement=float(disp.max()),
         saturated_displacement=float(np.mean(per_max)), tau=tau, amplitude=amp, displacement=disp,
-        converged=bool(res.converged), top_energy_fraction=float(np.nanmax(res.top_energy_fraction)),
+        converged=bool(res.converged), truncation_error=float(np.max(res.truncation.peak_error)),
         saturated=bool(tau[k_peak] < tau[-1] * 2.0 / 3.0), wall_time=wall)
 
 
 SATURATION_COLUMNS = ("floquet_growth", "measured_growth", "peak_displacement", "saturated_displacement",
-                      "saturated", "converged", "top_energy_fraction", "sim_wall_s")
+                      "saturated", "converged", "truncation_error", "sim_wall_s")
 
 
 def saturation_point(point: dict, n_modes: int, material: dict, strain: str, a0: float,
@@ -310,12 +311,12 @@ def saturation_point(point: dict, n_modes: int, material: dict, strain: str, a0:
     if not fl.unstable:
         return {"floquet_growth": fl.growth_rate, "measured_growth": float("nan"), "peak_displacement": 0.0,
                 "saturated_displacement": 0.0, "saturated": True, "converged": True,
-                "top_energy_fraction": 0.0, "sim_wall_s": 0.0}
+                "truncation_error": 0.0, "sim_wall_s": 0.0}
     r = saturation_run(ex, n_modes, material, strain, a0, tau_end, max_step, method)
     return {"floquet_growth": r.floquet_growth, "measured_growth": r.measured_growth,
             "peak_displacement": r.peak_displacement, "saturated_displacement": r.saturated_displacement,
             "saturated": r.saturated, "converged": r.converged,
-            "top_energy_fraction": r.top_energy_fraction, "sim_wall_s": r.wall_time}
+            "truncation_error": r.truncation_error, "sim_wall_s": r.wall_time}
 
 
 def saturation_map(spec: st.ChartSpec, path, *, material: dict | None = None, strain: str = "local",

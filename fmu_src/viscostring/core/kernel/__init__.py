@@ -1,4 +1,4 @@
-"""ctypes binding of the compiled step kernel (vs_kernel.c): loading, coverage rule, and the runner behind ``Stepper(backend="c")``.
+"""ctypes binding of the compiled step kernel (vs_kernel.c, vs_truncation.c): loading, coverage rule, and the runner behind ``Stepper(backend="c")``.
 
 The kernel is a plain C99 shared library (no Python headers, no Python ABI tag), built by the
 package install when a C compiler is present (setup.py) and loaded here with ctypes. Without it
@@ -19,12 +19,13 @@ import numpy as np
 from ..excitation import Constant, Harmonic, Held
 from ..materials import Elastic, Prony, PronyDifferential, ThreeParameter, ThreeParameterDifferential
 from ..model import StringModel
+from ..truncation import ESTIMATE_FIELDS, MEMORY_SIZE
 
 #: Environment variable naming the kernel library to load instead of the one beside this module.
 LIBRARY_ENV = "VISCOSTRING_KERNEL_LIBRARY"
 #: File name stem of the built library (setup.py builds ``_vs_kernel.so`` / ``_vs_kernel.dll``).
 LIBRARY_STEM = "_vs_kernel"
-#: The C sources (vs_kernel.h, vs_kernel.c) beside this module, for builds that link them.
+#: The C sources (vs_kernel.h/.c, vs_truncation.h/.c) beside this module, for builds that link them.
 SOURCE_DIR = Path(__file__).resolve().parent
 
 # -- constants of vs_kernel.h (checked against the library: ABI version and struct sizes) ------
@@ -40,6 +41,9 @@ STRAINS = {"local": 0, "averaged": 1}
 METHODS = {"rk4": 0, "etdrk4": 1}
 INPUT_CONSTANT, INPUT_HELD, INPUT_HARMONIC = 0, 1, 2
 DIAG_ENERGY, DIAG_TOP_FRACTION, DIAG_MEAN_STRESS, DIAG_DISSIPATED, DIAG_COUNT = 0, 1, 2, 3, 4
+# vs_truncation.h: the estimate and the monitor's memory are arrays of doubles of these lengths
+TRUNC_MEMORY_SIZE = MEMORY_SIZE
+TRUNC_ESTIMATE_SIZE = len(ESTIMATE_FIELDS)
 
 #: Laws the kernel implements, by exact type (a subclass may change the physics).
 COVERED_MATERIALS = {Elastic: LAW_ELASTIC, Prony: LAW_PRONY_INTEGRAL, ThreeParameter: LAW_PRONY_INTEGRAL,
@@ -104,6 +108,17 @@ class _Allocator(ctypes.Structure):
 _STRUCTS = (_Spec, _Dims, _State, _Inputs, _Report, _Record, _Allocator)   # VS_STRUCT_* order
 
 
+class _TruncBasis(ctypes.Structure):
+    _fields_ = [("n_modes", ctypes.c_int), ("pairs", ctypes.c_int), ("m0", ctypes.c_int),
+                ("edges", ctypes.c_int * 4), ("h", ctypes.c_double), ("band_x", ctypes.c_double * 3),
+                ("band_weight", ctypes.c_double * 3), ("band_mu_top", ctypes.c_double),
+                ("sines", ctypes.c_double * 16), ("law", ctypes.c_double * 256)]
+
+
+#: vs_trunc_struct_size codes: the basis struct, the memory and the estimate (double arrays).
+_TRUNC_SIZES = (ctypes.sizeof(_TruncBasis), 8 * TRUNC_MEMORY_SIZE, 8 * TRUNC_ESTIMATE_SIZE)
+
+
 # -- loading ----------------------------------------------------------------------------------------
 def _library_path() -> Path | None:
     override = os.environ.get(LIBRARY_ENV)
@@ -129,6 +144,17 @@ def _declare(lib) -> None:
         "vs_advance": (c_int, [_dp, _dp, _dp, c_double, _dp, c_size, _dp]),
         "vs_run": (c_int, [_dp, _dp, _dp, _dp, c_size, _dp, _dp, c_size, _dp]),
         "vs_diagnose": (c_int, [_dp, _dp, _dp, c_uint, _dp, c_size, _dp]),
+        "vs_trunc_struct_size": (c_size, [c_int]),
+        "vs_trunc_basis_init": (c_int, [_dp, c_int]),
+        "vs_trunc_memory_reset": (c_int, [_dp]),
+        "vs_trunc_estimate_state": (c_int, [_dp, _dp, _dp] + [c_double] * 5 + [_dp]),
+        "vs_trunc_update": (c_int, [_dp, _dp, c_double, _dp, _dp] + [c_double] * 5 + [_dp]),
+        "vs_trunc_extrapolated": (c_double, [_dp, c_int, c_double]),
+        "vs_trunc_modes_needed": (c_int, [_dp, c_double, c_double, _dp]),
+        "vs_trunc_crossing": (c_int, [_dp, _dp, c_double, _dp]),
+        "vs_end_stress": (c_int, [_dp, _dp, _dp]),
+        "vs_advance_monitored": (c_int, [_dp, _dp, _dp, _dp, _dp, c_double, _dp, c_size, _dp, _dp]),
+        "vs_run_monitored": (c_int, [_dp, _dp, _dp, _dp, _dp, _dp, c_size, _dp, _dp, _dp, c_size, _dp]),
     }
     for name, (restype, argtypes) in signatures.items():
         fn = getattr(lib, name)
@@ -154,6 +180,9 @@ def _load():
     for code, struct in enumerate(_STRUCTS):
         if lib.vs_struct_size(code) != ctypes.sizeof(struct):
             return None, f"{path}: struct {struct.__name__} layout differs from the binding's"
+    for code, size in enumerate(_TRUNC_SIZES):
+        if lib.vs_trunc_struct_size(code) != size:
+            return None, f"{path}: truncation struct {code} has another size than the binding's"
     return lib, None
 
 
@@ -300,6 +329,12 @@ class KernelStepper:
         self._diagnose = lib.vs_diagnose
         self._lib = lib
         self._bound = (None, None, None)
+        self._trunc_basis = _TruncBasis()
+        self._check(lib.vs_trunc_basis_init(ctypes.addressof(self._trunc_basis), model.n_modes),
+                    "vs_trunc_basis_init")
+        self._trunc_basis_address = ctypes.addressof(self._trunc_basis)
+        self._advance_monitored = lib.vs_advance_monitored
+        self._run_monitored = lib.vs_run_monitored
 
     @staticmethod
     def _check(status: int, where: str) -> None:
@@ -351,6 +386,55 @@ class KernelStepper:
         st.n_steps += self._report.n_steps
         return status, self._report.tau_fail
 
+    def advance_monitored(self, st, tau_target: float, memory: np.ndarray,
+                          estimate: np.ndarray) -> tuple[int, float]:
+        """vs_advance_monitored: as :meth:`advance`, with the truncation monitor's ``memory``
+        (float64, shape (TRUNC_MEMORY_SIZE,), updated in place) and the estimate of its last
+        update written to ``estimate`` (float64, shape (TRUNC_ESTIMATE_SIZE,))."""
+        self._sync_in(st)
+        status = self._advance_monitored(self._model, self._state_address, self._inputs_address,
+                                         self._trunc_basis_address, memory.ctypes.data, tau_target,
+                                         self._work_address, self._work_bytes, self._report_address,
+                                         estimate.ctypes.data)
+        s = self._state
+        st.tau, st._layer = s.tau, s.layer_step
+        st.n_steps += self._report.n_steps
+        return status, self._report.tau_fail
+
+    def run_monitored(self, st, tau_out: np.ndarray, f: np.ndarray, df: np.ndarray,
+                      diagnostics: dict[int, np.ndarray], memory: np.ndarray,
+                      estimates: np.ndarray) -> tuple[int, int, float]:
+        """vs_run_monitored: as :meth:`run`, with the monitor's ``memory`` and one estimate per
+        output in the rows of ``estimates`` (float64, shape (K, TRUNC_ESTIMATE_SIZE))."""
+        self._sync_in(st)
+        rec = _Record(f=f.ctypes.data, df=df.ctypes.data)
+        for code, arr in diagnostics.items():
+            rec.diag[code] = arr.ctypes.data
+        status = self._run_monitored(self._model, self._state_address, self._inputs_address,
+                                     self._trunc_basis_address, memory.ctypes.data, tau_out.ctypes.data,
+                                     tau_out.size, ctypes.addressof(rec), estimates.ctypes.data,
+                                     self._work_address, self._work_bytes, self._report_address)
+        s = self._state
+        st.tau, st._layer = s.tau, s.layer_step
+        st.n_steps += self._report.n_steps
+        return status, self._report.n_done, self._report.tau_fail
+
+    def truncation_update(self, memory: np.ndarray, tau: float, f: np.ndarray, df: np.ndarray, c: float,
+                          dc: float, tension: float, sigma: tuple[float, float], out: np.ndarray) -> None:
+        """vs_trunc_update with this model's basis: ``memory`` updated in place, the estimate
+        written to ``out`` (float64, shape (TRUNC_ESTIMATE_SIZE,))."""
+        f, df = (np.ascontiguousarray(a, dtype=float) for a in (f, df))
+        self._check(self._lib.vs_trunc_update(self._trunc_basis_address, memory.ctypes.data, tau, f.ctypes.data,
+                                              df.ctypes.data, c, dc, tension, sigma[0], sigma[1], out.ctypes.data),
+                    "vs_trunc_update")
+
+    def end_stress(self, st) -> tuple[float, float]:
+        """vs_end_stress at the stepper's current state."""
+        self._sync_in(st)
+        out = np.zeros(2)
+        self._check(self._lib.vs_end_stress(self._model, self._state_address, out.ctypes.data), "vs_end_stress")
+        return float(out[0]), float(out[1])
+
     def run(self, st, tau_out: np.ndarray, f: np.ndarray, df: np.ndarray,
             diagnostics: dict[int, np.ndarray]) -> tuple[int, int, float]:
         """vs_run through the output times ``tau_out`` (contiguous float64), writing rows of ``f``,
@@ -391,3 +475,69 @@ class KernelStepper:
         self._check(self._lib.vs_state_init(self._model, f0.ctypes.data, df0.ctypes.data, float(tau0),
                                             ctypes.addressof(s)), "vs_state_init")
         return y, e_ref, history, s.layer_step
+
+
+class TruncationKernel:
+    """The compiled truncation estimate (vs_truncation.c) for one mode count: the C counterpart
+    of ``truncation.truncation_estimate`` and ``TruncationMonitor.update`` on flat arrays (used
+    by the agreement tests and by anyone who wants the C arithmetic without a model).
+
+    Parameters
+    ----------
+    n_modes : int
+    """
+
+    def __init__(self, n_modes: int):
+        self._lib = library()
+        self._basis = _TruncBasis()
+        status = self._lib.vs_trunc_basis_init(ctypes.addressof(self._basis), int(n_modes))
+        if status != OK:
+            raise ValueError(f"n_modes must be in [1, 256], got {n_modes!r} ({status_message(status)})")
+        self.n_modes = int(n_modes)
+
+    @staticmethod
+    def _vector(name, value, n):
+        arr = np.ascontiguousarray(value, dtype=float)
+        if arr.shape != (n,):
+            raise ValueError(f"{name} must have shape ({n},), got {arr.shape}")
+        return arr
+
+    def estimate_state(self, f, df, c=0.0, dc=0.0, tension=1.0, sigma=(0.0, 0.0)) -> np.ndarray:
+        """vs_trunc_estimate_state: the estimate array (TRUNC_ESTIMATE_SIZE,) of one state."""
+        f, df = self._vector("f", f, self.n_modes), self._vector("df", df, self.n_modes)
+        out = np.full(TRUNC_ESTIMATE_SIZE, np.nan)
+        status = self._lib.vs_trunc_estimate_state(ctypes.addressof(self._basis), f.ctypes.data, df.ctypes.data,
+                                                   c, dc, tension, sigma[0], sigma[1], out.ctypes.data)
+        if status != OK:
+            raise ValueError(f"vs_trunc_estimate_state: {status_message(status)}")
+        return out
+
+    def update(self, memory: np.ndarray, tau, f, df, c=0.0, dc=0.0, tension=1.0, sigma=(0.0, 0.0)) -> np.ndarray:
+        """vs_trunc_update on ``memory`` (float64 (TRUNC_MEMORY_SIZE,), in place): the estimate array."""
+        f, df = self._vector("f", f, self.n_modes), self._vector("df", df, self.n_modes)
+        if memory.dtype != np.float64 or memory.shape != (TRUNC_MEMORY_SIZE,) or not memory.flags.c_contiguous:
+            raise ValueError(f"memory must be a contiguous float64 array of shape ({TRUNC_MEMORY_SIZE},)")
+        out = np.full(TRUNC_ESTIMATE_SIZE, np.nan)
+        status = self._lib.vs_trunc_update(ctypes.addressof(self._basis), memory.ctypes.data, tau, f.ctypes.data,
+                                           df.ctypes.data, c, dc, tension, sigma[0], sigma[1], out.ctypes.data)
+        if status != OK:
+            raise ValueError(f"vs_trunc_update: {status_message(status)}")
+        return out
+
+    def modes_needed(self, estimate: np.ndarray, tol: float, amplitude: float) -> int | None:
+        """vs_trunc_modes_needed (None for none)."""
+        est = np.ascontiguousarray(estimate, dtype=float)
+        modes = ctypes.c_int()
+        status = self._lib.vs_trunc_modes_needed(est.ctypes.data, tol, amplitude, ctypes.addressof(modes))
+        if status != OK:
+            raise ValueError(f"vs_trunc_modes_needed: {status_message(status)}")
+        return modes.value or None
+
+    def crossing(self, memory: np.ndarray, estimate: np.ndarray, tol: float) -> bool:
+        """vs_trunc_crossing on ``memory`` (in place)."""
+        est = np.ascontiguousarray(estimate, dtype=float)
+        crossed = ctypes.c_int()
+        status = self._lib.vs_trunc_crossing(memory.ctypes.data, est.ctypes.data, tol, ctypes.addressof(crossed))
+        if status != OK:
+            raise ValueError(f"vs_trunc_crossing: {status_message(status)}")
+        return bool(crossed.value)

@@ -12,6 +12,7 @@
  * change the last bits against numpy.
  */
 #include "vs_kernel.h"
+#include "vs_truncation.h"   /* hook: the truncation monitor inside the step loop */
 
 #include <math.h>
 #include <stdint.h>
@@ -796,8 +797,13 @@ static int take_step(const vs_model *m, vs_state *state, const vs_inputs *in, do
 
 /* integrate.Stepper.advance_to / _advance_fixed: graded initial-layer steps, then equal steps
    landing exactly on tau_target. */
+/* Hook of the truncation monitor (vs_truncation.h): NULL for the plain calls. */
+typedef struct monitor_hook monitor_hook;
+static int monitor_after_step(const vs_model *m, const vs_state *state, const vs_inputs *in, monitor_hook *hook,
+                              double tau_target, double d);
+
 static int advance_impl(const vs_model *m, vs_state *state, const vs_inputs *in, double tau_target,
-                        double *work, vs_report *report)
+                        double *work, vs_report *report, monitor_hook *hook)
 {
     double span = tau_target - state->tau, count, d, tau0;
     long long n, k;
@@ -809,6 +815,7 @@ static int advance_impl(const vs_model *m, vs_state *state, const vs_inputs *in,
         if (d >= span * (1.0 - STEP_SLACK)) d = span;
         status = take_step(m, state, in, state->tau, d, d == span ? tau_target : state->tau + d, work, report);
         if (status != VS_OK) return status;
+        if (hook != NULL && (status = monitor_after_step(m, state, in, hook, tau_target, d)) != VS_OK) return status;
         span = tau_target - state->tau;
         state->layer_step = 2.0 * state->layer_step >= m->max_step ? 0.0 : 2.0 * state->layer_step;
     }
@@ -825,6 +832,7 @@ static int advance_impl(const vs_model *m, vs_state *state, const vs_inputs *in,
         double tau = tau0 + (double)k * d;
         status = take_step(m, state, in, tau, d, tau + d, work, report);
         if (status != VS_OK) return status;
+        if (hook != NULL && (status = monitor_after_step(m, state, in, hook, tau_target, d)) != VS_OK) return status;
     }
     state->tau = tau_target;
     return VS_OK;
@@ -1120,7 +1128,7 @@ int vs_advance(const vs_model *model, vs_state *state, const vs_inputs *inputs, 
     if (report == NULL) return VS_ERR_NULL;
     if ((status = check_call(model, state, inputs, work, work_bytes, report)) != VS_OK) return status;
     if (!is_finite(tau_target)) return VS_ERR_ARGUMENT;
-    return advance_impl(model, state, inputs, tau_target, (double *)work, report);
+    return advance_impl(model, state, inputs, tau_target, (double *)work, report, NULL);
 }
 
 static void record_output(const vs_model *m, const vs_state *state, const vs_inputs *in, const vs_record *rec,
@@ -1147,7 +1155,7 @@ int vs_run(const vs_model *model, vs_state *state, const vs_inputs *inputs, cons
         if (tau_out[k] < (k == 0 ? state->tau : tau_out[k - 1])) return VS_ERR_TIME;
     }
     for (k = 0; k < n_out; ++k) {
-        status = advance_impl(model, state, inputs, tau_out[k], (double *)work, report);
+        status = advance_impl(model, state, inputs, tau_out[k], (double *)work, report, NULL);
         if (status != VS_OK) return status;
         record_output(model, state, inputs, record, k, (double *)work);
         report->n_done = k + 1;
@@ -1164,5 +1172,149 @@ int vs_diagnose(const vs_model *model, const vs_state *state, const vs_inputs *i
     if (which >= (1u << VS_DIAG_COUNT)) return VS_ERR_ARGUMENT;
     for (j = 0; j < VS_DIAG_COUNT; ++j)
         if (which & (1u << j)) out[j] = DIAGNOSTICS[j](model, state, inputs, (double *)work);
+    return VS_OK;
+}
+
+/* ============================================================================================
+ * Truncation monitor hooks (vs_truncation.h): the end stresses of the boundary law, and the
+ * monitored advance and run. Rule (= integrate.Stepper): after a step that ends at least
+ * VS_TRUNC_UPDATE_INTERVAL after the last update and is not the last step of the call, and at the
+ * end of every call that advanced (unless the last update is at that very time).
+ * ============================================================================================ */
+struct monitor_hook {
+    double *work;
+    const vs_trunc_basis *basis;
+    vs_trunc_memory *memory;
+    vs_trunc_estimate *estimate;
+    int updated;               /* an update happened in this call */
+};
+
+/* s = k1^2 e - sum_i k1^2 g_i q_i at strain point p, q the committed memory or internal variable */
+static double point_stress(const vs_model *m, const vs_state *state, double e, size_t p)
+{
+    const double *cg = MARR(m, off_cg), *q = NULL;
+    double sum;
+    size_t i, P = (size_t)m->P;
+    if (m->law == VS_LAW_PRONY_INTEGRAL) q = state->history + p;
+    else if (m->law == VS_LAW_PRONY_DIFFERENTIAL) q = state->y + 2 * (size_t)m->N + p;
+    if (q == NULL) return m->k1sq * e;
+    sum = cg[0] * q[0];
+    for (i = 1; i < (size_t)m->J; ++i) sum += cg[i] * q[i * P];
+    return m->k1sq * e - sum;
+}
+
+static void end_stress_of(const vs_model *m, const vs_state *state, double *out)
+{
+    if (m->strain == VS_STRAIN_LOCAL) {
+        const double *CT = MARR(m, off_C);
+        size_t n, P = (size_t)m->P;
+        double v0 = 0.0, v1 = 0.0;
+        for (n = 0; n < (size_t)m->N; ++n) {
+            v0 += CT[n * P] * state->y[n];
+            v1 += CT[n * P + P - 1] * state->y[n];
+        }
+        out[0] = 3.0 * point_stress(m, state, 0.5 * v0 * v0, 0);
+        out[1] = 3.0 * point_stress(m, state, 0.5 * v1 * v1, P - 1);
+    } else {
+        double e;
+        strain_of(m, state->y, &e, NULL);
+        out[0] = out[1] = point_stress(m, state, e, 0);
+    }
+}
+
+int vs_end_stress(const vs_model *model, const vs_state *state, double *out)
+{
+    int status = check_model(model);
+    if (status != VS_OK) return status;
+    if ((status = check_state(model, state)) != VS_OK) return status;
+    if (out == NULL) return VS_ERR_NULL;
+    end_stress_of(model, state, out);
+    return VS_OK;
+}
+
+static int monitor_observe(const vs_model *m, const vs_state *state, const vs_inputs *in, monitor_hook *hook)
+{
+    double c, dc, T, sigma[2];
+    excitation_at(in, state->tau, &c, &dc, &T);
+    end_stress_of(m, state, sigma);
+    hook->updated = 1;
+    return vs_trunc_update(hook->basis, hook->memory, state->tau, state->y, state->y + m->N, c, dc, T, sigma[0],
+                           sigma[1], hook->estimate);
+}
+
+static int monitor_after_step(const vs_model *m, const vs_state *state, const vs_inputs *in, monitor_hook *hook,
+                              double tau_target, double d)
+{
+    if (state->tau - hook->memory->tau >= VS_TRUNC_UPDATE_INTERVAL && tau_target - state->tau > 0.5 * d)
+        return monitor_observe(m, state, in, hook);
+    return VS_OK;
+}
+
+static int monitored_advance(const vs_model *m, vs_state *state, const vs_inputs *in, double tau_target,
+                             vs_report *report, monitor_hook *hook)
+{
+    double span = tau_target - state->tau;
+    int status = advance_impl(m, state, in, tau_target, hook->work, report, hook);
+    if (status != VS_OK || !(span > 0.0)) return status;
+    if (hook->memory->started == 0.0 || hook->memory->tau != state->tau) return monitor_observe(m, state, in, hook);
+    return VS_OK;
+}
+
+static int check_monitor(const vs_model *m, const vs_trunc_basis *basis, const vs_trunc_memory *memory)
+{
+    if (basis == NULL || memory == NULL) return VS_ERR_NULL;
+    return basis->n_modes == m->N ? VS_OK : VS_ERR_ARGUMENT;
+}
+
+int vs_advance_monitored(const vs_model *model, vs_state *state, const vs_inputs *inputs,
+                         const vs_trunc_basis *basis, vs_trunc_memory *memory, double tau_target,
+                         void *work, size_t work_bytes, vs_report *report, vs_trunc_estimate *estimate)
+{
+    vs_trunc_estimate local;
+    monitor_hook hook;
+    int status;
+    if (report == NULL) return VS_ERR_NULL;
+    if ((status = check_call(model, state, inputs, work, work_bytes, report)) != VS_OK) return status;
+    if ((status = check_monitor(model, basis, memory)) != VS_OK) return status;
+    if (!is_finite(tau_target)) return VS_ERR_ARGUMENT;
+    hook.work = (double *)work;
+    hook.basis = basis;
+    hook.memory = memory;
+    hook.estimate = estimate != NULL ? estimate : &local;
+    hook.updated = 0;
+    return monitored_advance(model, state, inputs, tau_target, report, &hook);
+}
+
+int vs_run_monitored(const vs_model *model, vs_state *state, const vs_inputs *inputs,
+                     const vs_trunc_basis *basis, vs_trunc_memory *memory, const double *tau_out, size_t n_out,
+                     const vs_record *record, vs_trunc_estimate *estimates, void *work, size_t work_bytes,
+                     vs_report *report)
+{
+    vs_trunc_estimate last;
+    monitor_hook hook;
+    size_t k;
+    int status;
+    if (report == NULL) return VS_ERR_NULL;
+    if ((status = check_call(model, state, inputs, work, work_bytes, report)) != VS_OK) return status;
+    if ((status = check_monitor(model, basis, memory)) != VS_OK) return status;
+    if (record == NULL || (tau_out == NULL && n_out > 0)) return VS_ERR_NULL;
+    for (k = 0; k < n_out; ++k) {
+        if (!is_finite(tau_out[k])) return VS_ERR_ARGUMENT;
+        if (tau_out[k] < (k == 0 ? state->tau : tau_out[k - 1])) return VS_ERR_TIME;
+    }
+    hook.work = (double *)work;
+    hook.basis = basis;
+    hook.memory = memory;
+    hook.estimate = &last;
+    hook.updated = 0;
+    for (k = 0; k < n_out; ++k) {
+        status = monitored_advance(model, state, inputs, tau_out[k], report, &hook);
+        /* an output at the starting time: an update at the same time (it leaves the memory as it is) */
+        if (status == VS_OK && !hook.updated) status = monitor_observe(model, state, inputs, &hook);
+        if (status != VS_OK) return status;
+        record_output(model, state, inputs, record, k, (double *)work);
+        if (estimates != NULL) estimates[k] = last;
+        report->n_done = k + 1;
+    }
     return VS_OK;
 }
