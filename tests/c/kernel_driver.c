@@ -11,9 +11,14 @@
  * 3. known answers: the linear string follows a cos(pi tau); the kernel's own basis agrees with
  *    a caller-given one; a diverging run stops with VS_NONFINITE_STATE and a finite state;
  *    two interleaved instances equal their solo runs.
+ * 4. the truncation estimate (vs_truncation.h): bad arguments; the boundary tail, the degenerate
+ *    states and the mode count against closed forms; the crossing rule's hysteresis; the monitored
+ *    advance and run leave the state bit for bit as the plain ones and keep the memory current;
+ *    two interleaved memories equal their solo runs.
  * Prints one line per failed check and "kernel driver: N checks, 0 failed"; exit 1 on failure.
  */
 #include "vs_kernel.h"
+#include "vs_truncation.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -455,6 +460,171 @@ static void check_instances_and_allocator(void)
     CHECK(counted_allocations == 0, "allocations after destroy %d", counted_allocations);
 }
 
+
+/* -- 4. the truncation estimate ----------------------------------------------------------------- */
+#define KAPPA 0.383924
+#define PI_ 3.14159265358979323846
+
+static void check_truncation_arguments(void)
+{
+    vs_trunc_basis b;
+    vs_trunc_memory mem;
+    vs_trunc_estimate e;
+    double f[16], g[16], nan_f[16];
+    int i, modes, crossed;
+    for (i = 0; i < 16; ++i) { f[i] = 0.01 / (double)((i + 1) * (i + 1) * (i + 1)); g[i] = 0.0; nan_f[i] = f[i]; }
+    nan_f[3] = NAN;
+    EXPECT_STATUS(vs_trunc_basis_init(NULL, 16), VS_ERR_NULL);
+    EXPECT_STATUS(vs_trunc_basis_init(&b, 0), VS_ERR_ARGUMENT);
+    EXPECT_STATUS(vs_trunc_basis_init(&b, VS_MAX_MODES + 1), VS_ERR_ARGUMENT);
+    EXPECT_STATUS(vs_trunc_basis_init(&b, 16), VS_OK);
+    EXPECT_STATUS(vs_trunc_memory_reset(NULL), VS_ERR_NULL);
+    EXPECT_STATUS(vs_trunc_memory_reset(&mem), VS_OK);
+    EXPECT_STATUS(vs_trunc_estimate_state(&b, NULL, g, 0.2, 0.0, 1.0, 0.0, 0.0, &e), VS_ERR_NULL);
+    EXPECT_STATUS(vs_trunc_estimate_state(&b, f, g, 0.2, 0.0, 1.0, 0.0, 0.0, NULL), VS_ERR_NULL);
+    EXPECT_STATUS(vs_trunc_estimate_state(&b, nan_f, g, 0.2, 0.0, 1.0, 0.0, 0.0, &e), VS_ERR_ARGUMENT);
+    EXPECT_STATUS(vs_trunc_estimate_state(&b, f, g, 0.2, 0.0, 0.0, 0.0, 0.0, &e), VS_ERR_ARGUMENT);
+    EXPECT_STATUS(vs_trunc_estimate_state(&b, f, g, NAN, 0.0, 1.0, 0.0, 0.0, &e), VS_ERR_ARGUMENT);
+    EXPECT_STATUS(vs_trunc_update(&b, NULL, 0.0, f, g, 0.2, 0.0, 1.0, 0.0, 0.0, &e), VS_ERR_NULL);
+    EXPECT_STATUS(vs_trunc_update(&b, &mem, 1.0, f, g, 0.2, 0.0, 1.0, 0.0, 0.0, &e), VS_OK);
+    EXPECT_STATUS(vs_trunc_update(&b, &mem, 0.5, f, g, 0.2, 0.0, 1.0, 0.0, 0.0, &e), VS_ERR_TIME);
+    EXPECT_STATUS(vs_trunc_update(&b, &mem, INFINITY, f, g, 0.2, 0.0, 1.0, 0.0, 0.0, &e), VS_ERR_ARGUMENT);
+    EXPECT_STATUS(vs_trunc_modes_needed(&e, 1e-13, 1.0, &modes), VS_ERR_ARGUMENT);
+    EXPECT_STATUS(vs_trunc_modes_needed(&e, 1e-3, 0.0, &modes), VS_ERR_ARGUMENT);
+    EXPECT_STATUS(vs_trunc_modes_needed(NULL, 1e-3, 1.0, &modes), VS_ERR_NULL);
+    EXPECT_STATUS(vs_trunc_crossing(&mem, &e, 0.0, &crossed), VS_ERR_ARGUMENT);
+    EXPECT_STATUS(vs_trunc_crossing(&mem, NULL, 1e-3, &crossed), VS_ERR_NULL);
+    CHECK(isnan(vs_trunc_extrapolated(&e, 0, 1.0)) && isnan(vs_trunc_extrapolated(&e, 16, -1.0)),
+          "extrapolated accepts bad arguments");
+    CHECK(vs_trunc_struct_size(VS_TRUNC_STRUCT_MEMORY) == VS_TRUNC_MEMORY_SIZE * sizeof(double)
+          && vs_trunc_struct_size(VS_TRUNC_STRUCT_ESTIMATE) == VS_TRUNC_ESTIMATE_SIZE * sizeof(double)
+          && vs_trunc_struct_size(99) == 0, "struct sizes");
+}
+
+static double rel(double a, double b) { return fabs(a - b) / fabs(b); }
+
+static void check_truncation_answers(void)
+{
+    vs_trunc_basis b8, b16;
+    vs_trunc_memory mem;
+    vs_trunc_estimate e;
+    double f[16] = {0.0}, g[16] = {0.0}, c = 0.2, s0 = 1.0 - 0.04, A, want, h, hn;
+    int modes, expected, crossed, k;
+    vs_trunc_basis_init(&b8, 8);
+    vs_trunc_basis_init(&b16, 16);
+    /* the zero state is exact */
+    EXPECT_STATUS(vs_trunc_estimate_state(&b16, f, g, 0.3, 0.0, 1.0, 0.0, 0.0, &e), VS_OK);
+    CHECK(e.error == 0.0 && e.regime == VS_TRUNC_CONVERGING, "zero state: error %g regime %g", e.error, e.regime);
+    vs_trunc_modes_needed(&e, 1e-3, 1.0, &modes);
+    CHECK(modes == VS_TRUNC_MIN_MODES, "zero state asks for %d modes", modes);
+    /* f = 0.01 sin(pi x), V_t = 0.1 sin(pi x): V_xt(0) = 0.1 pi, the boundary law A = 2 c V_xt(0) / s0 */
+    f[0] = 0.01;
+    g[0] = 0.1;
+    EXPECT_STATUS(vs_trunc_estimate_state(&b8, f, g, c, 0.0, 1.0, 0.0, 0.0, &e), VS_OK);
+    A = 2.0 * c * 0.1 * PI_ / s0;
+    h = 8.5;
+    want = 2.0 * KAPPA / (PI_ * PI_ * PI_) * A / (h * h);
+    CHECK(rel(e.tail_boundary, want) < 1e-14, "boundary tail %.17g, closed form %.17g", e.tail_boundary, want);
+    CHECK(e.regime == VS_TRUNC_UNDETERMINED && e.drift_absolute == 0.0, "N = 8: regime %g drift %g", e.regime,
+          e.drift_absolute);
+    CHECK(rel(e.amplitude, 0.01) < 1e-15, "amplitude %.17g (the sample at x = 1/2 is the maximum)", e.amplitude);
+    /* the tail alone scales like (N + 1/2)^-2: the smallest N' with t_b (h/h')^2 / amp <= 0.7 tol */
+    hn = h * sqrt(e.tail_boundary / (0.7 * 1e-4 * e.amplitude));
+    expected = (int)ceil(hn - 0.5);
+    vs_trunc_modes_needed(&e, 1e-4, e.amplitude, &modes);
+    CHECK(modes == expected && modes > VS_TRUNC_MIN_MODES, "modes needed %d, closed form %d", modes, expected);
+    /* no stiffness at a support: no estimate, no mode count */
+    EXPECT_STATUS(vs_trunc_estimate_state(&b16, f, g, 1.1, 0.0, 1.0, 0.0, 0.0, &e), VS_OK);
+    CHECK(e.error == INFINITY && e.regime == VS_TRUNC_NOT_CONVERGING && e.reason == VS_TRUNC_REASON_NO_STIFFNESS,
+          "supercritical: error %g regime %g", e.error, e.regime);
+    vs_trunc_modes_needed(&e, 1e-3, 1.0, &modes);
+    CHECK(modes == 0, "supercritical asks for %d modes", modes);
+    /* a flat string moving: infinite relative, finite absolute error */
+    f[0] = 0.0;
+    vs_trunc_estimate_state(&b16, f, g, 0.2, 0.0, 1.0, 0.0, 0.0, &e);
+    CHECK(e.error == INFINITY && e.absolute_error > 0.0 && isfinite(e.absolute_error), "flat string: %g %g",
+          e.error, e.absolute_error);
+    /* the crossing rule: once per excursion above tol, re-armed at REARM_FRACTION * tol */
+    vs_trunc_memory_reset(&mem);
+    {
+        const double errors[] = {0.5e-3, 2e-3, 0.8e-3, 1.5e-3, 0.4e-3, 2e-3};
+        const int wanted[] = {0, 1, 0, 0, 0, 1};
+        for (k = 0; k < 6; ++k) {
+            e.peak_error = errors[k];
+            vs_trunc_crossing(&mem, &e, 1e-3, &crossed);
+            CHECK(crossed == wanted[k], "crossing %d: got %d, expected %d", k, crossed, wanted[k]);
+        }
+    }
+}
+
+/* the monitored advance and run: the same state bits as the plain ones, the memory current */
+static void check_monitored_stepping(void)
+{
+    const double g[1] = {0.5}, lam[1] = {1000.0}, tau_out[4] = {0.0, 0.05, 0.6, 1.3};
+    vs_model_spec spec = make_spec(16, VS_STRAIN_LOCAL, VS_LAW_PRONY_INTEGRAL, VS_RULE_LINEAR, VS_METHOD_RK4, 0,
+                                   1, g, lam, 0.004);
+    double f0[16] = {0.01, 0.002}, f_rec[4 * 16], f_plain[4 * 16];
+    instance a, b;
+    vs_trunc_basis basis, basis4;
+    vs_trunc_memory mem, mem2, solo;
+    vs_trunc_estimate est, ests[4];
+    vs_inputs in;
+    vs_report rep;
+    vs_record rec, rec_plain;
+    int k;
+    memset(&in, 0, sizeof in);
+    in.kind = VS_INPUT_CONSTANT;
+    in.c = 0.2;
+    in.tension = 1.0;
+    open_instance(&a, &spec, 1);
+    open_instance(&b, &spec, 0);
+    vs_state_init(a.model, f0, NULL, 0.0, &a.state);
+    vs_state_init(b.model, f0, NULL, 0.0, &b.state);
+    vs_trunc_basis_init(&basis, 16);
+    vs_trunc_basis_init(&basis4, 4);
+    vs_trunc_memory_reset(&mem);
+    EXPECT_STATUS(vs_advance_monitored(a.model, &a.state, &in, &basis4, &mem, 1.0, a.work, a.dims.work_bytes, &rep,
+                                       &est), VS_ERR_ARGUMENT);
+    EXPECT_STATUS(vs_advance_monitored(a.model, &a.state, &in, &basis, NULL, 1.0, a.work, a.dims.work_bytes, &rep,
+                                       &est), VS_ERR_NULL);
+    EXPECT_STATUS(vs_end_stress(a.model, &a.state, NULL), VS_ERR_NULL);
+    EXPECT_STATUS(vs_advance_monitored(a.model, &a.state, &in, &basis, &mem, 1.0, a.work, a.dims.work_bytes, &rep,
+                                       &est), VS_OK);
+    EXPECT_STATUS(vs_advance(b.model, &b.state, &in, 1.0, b.work, b.dims.work_bytes, &rep), VS_OK);
+    CHECK(memcmp(a.state.y, b.state.y, a.dims.state_size * sizeof(double)) == 0, "the monitor changed the state");
+    CHECK(mem.started == 1.0 && mem.tau == 1.0 && isfinite(est.error) && est.error > 0.0 && mem.shift > 0.0,
+          "memory after the advance: started %g tau %g error %g shift %g", mem.started, mem.tau, est.error, mem.shift);
+    /* the run: estimates at every output, also at the starting time; records equal the plain run */
+    vs_state_init(a.model, f0, NULL, 0.0, &a.state);
+    vs_state_init(b.model, f0, NULL, 0.0, &b.state);
+    vs_trunc_memory_reset(&mem);
+    memset(&rec, 0, sizeof rec);
+    memset(&rec_plain, 0, sizeof rec_plain);
+    rec.f = f_rec;
+    rec_plain.f = f_plain;
+    EXPECT_STATUS(vs_run_monitored(a.model, &a.state, &in, &basis, &mem, tau_out, 4, &rec, ests, a.work,
+                                   a.dims.work_bytes, &rep), VS_OK);
+    EXPECT_STATUS(vs_run(b.model, &b.state, &in, tau_out, 4, &rec_plain, b.work, b.dims.work_bytes, &rep), VS_OK);
+    CHECK(memcmp(f_rec, f_plain, sizeof f_rec) == 0, "the monitored run records other f");
+    for (k = 0; k < 4; ++k) CHECK(isfinite(ests[k].error) && ests[k].n_modes == 16.0, "estimate %d: %g", k, ests[k].error);
+    CHECK(ests[0].drift_absolute == 0.0 && ests[3].drift_absolute > ests[2].drift_absolute,
+          "the drift grows: %g %g %g", ests[0].drift_absolute, ests[2].drift_absolute, ests[3].drift_absolute);
+    CHECK(mem.tau == 1.3, "memory tau %g", mem.tau);
+    /* reentrant: two memories on one basis, interleaved, equal the solo run */
+    vs_trunc_memory_reset(&mem);
+    vs_trunc_memory_reset(&mem2);
+    vs_trunc_memory_reset(&solo);
+    for (k = 0; k < 20; ++k) {
+        double ff[16] = {0.01 * cos(0.3 * k), 0.002 * sin(0.7 * k)}, gg[16] = {0.03 * sin(0.3 * k), 0.01};
+        vs_trunc_update(&basis, &solo, 0.05 * k, ff, gg, 0.2, 0.0, 1.0, 0.0, 0.0, &est);
+        vs_trunc_update(&basis, &mem, 0.05 * k, ff, gg, 0.2, 0.0, 1.0, 0.0, 0.0, &est);
+        vs_trunc_update(&basis, &mem2, 0.05 * k, gg, ff, 0.3, 0.1, 1.1, 0.0, 0.0, &est);
+    }
+    CHECK(memcmp(&solo, &mem, sizeof mem) == 0, "interleaved memory != solo");
+    close_instance(&a);
+    close_instance(&b);
+}
+
 int main(void)
 {
     check_bad_arguments();
@@ -463,6 +633,9 @@ int main(void)
     check_basis_override();
     check_nonfinite();
     check_instances_and_allocator();
+    check_truncation_arguments();
+    check_truncation_answers();
+    check_monitored_stepping();
     printf("kernel driver: %d checks, %d failed\n", n_checks, n_failed);
     return n_failed == 0 ? 0 : 1;
 }
