@@ -892,6 +892,37 @@ def series_difference(f, f_ref) -> np.ndarray:
 
 
 
+def peak_relative_difference(tau, f, f_ref) -> np.ndarray:
+    """Measured counterpart of the peak-relative error (step h): max_x |w_N - w_ref| divided by the
+    peak-hold of max_x |w_N| (hold time PEAK_MEMORY) at each time.
+
+    Parameters
+    ----------
+    tau : array_like, shape (K,)
+        Increasing times.
+    f, f_ref : array_like, shape (K, N), (K, N_ref)
+        As for :func:`series_difference`.
+
+    Returns
+    -------
+    ndarray, shape (K,)
+    """
+    tau = np.asarray(tau, dtype=float)
+    f = np.atleast_2d(np.asarray(f, dtype=float))
+    f_ref = np.atleast_2d(np.asarray(f_ref, dtype=float))
+    n, n_ref = f.shape[1], f_ref.shape[1]
+    x = np.linspace(0.0, 1.0, DIFFERENCE_POINTS_PER_MODE * n_ref + 1)
+    sines = np.sin(np.outer(np.arange(1, n_ref + 1) * math.pi, x))
+    diff = f_ref.copy()
+    diff[:, :n] -= f
+    amp = np.max(np.abs(f @ sines[:n]), axis=1)
+    peak = amp.copy()
+    for k in range(1, amp.size):
+        peak[k] = max(amp[k], peak[k - 1] * math.exp(-(tau[k] - tau[k - 1]) / PEAK_MEMORY))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(peak > 0.0, np.max(np.abs(diff @ sines), axis=1) / peak, np.nan)
+
+
 #: Cost of one call of exp, log or sqrt counted in flops (a typical libm cost).
 LIBM_FLOPS = 20
 
