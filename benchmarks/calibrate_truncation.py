@@ -1,17 +1,17 @@
 """Calibration of the truncation-error estimate against runs with many more modes (docs/truncation.md).
 
 For each case (the converged ones of the validation report's regime table, their elastic and
-span-averaged variants, and the steepening Fig. 8 cases) the N-mode run is compared with a run
-at 4N modes (at most 256): the measured error max_x |w_N - w_4N| / max_x |w_N| against the
+span-averaged variants, the belt drive's tight span in the drive's periodic steady state, and the
+steepening Fig. 8 cases) the N-mode run is compared with a run at 4N modes (at most 256): the measured error max_x |w_N - w_4N| / max_x |w_N| against the
 estimate of :class:`viscostring.core.truncation.TruncationMonitor`, at the output times (every
 0.02) where max_x |w_N| is at least half its peak over the window. Then the mode counts the
 estimate predicts for 1e-2, 1e-3, 1e-4 are rerun and measured, and the steepening cases are
 checked for the "not converging" flag. Prints Markdown tables (the ones in docs/truncation.md).
 
-Run:  python benchmarks/calibrate_truncation.py            (15-20 min of CPU)
+Run:  python benchmarks/calibrate_truncation.py            (about 25 min of CPU)
       python benchmarks/calibrate_truncation.py --quick    (N = 12, 16 only; about 4 min)
 Options: --csv PATH (the calibration table), --plot PATH (estimate and measurement in time),
---tables calibration,varying,predictions,steepening (a subset).
+--tables calibration,belt,varying,predictions,steepening (a subset).
 """
 
 from __future__ import annotations
@@ -26,8 +26,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from viscostring.core.belt_drive import PeriodicSteadyState
 from viscostring.core.excitation import Constant, Harmonic
 from viscostring.core.integrate import Stepper
+from viscostring.core.span import Span
+from viscostring.studies.belt import BeltStudyConfig
 from viscostring.core.materials import Elastic, ThreeParameter
 from viscostring.core.model import StringModel
 from viscostring.core.parameters import MAX_MODES
@@ -59,6 +62,50 @@ class Case:
         exc = self.speed if isinstance(self.speed, Harmonic) else Constant(self.speed)
         return StringModel(n, self.material(), strain=self.strain, excitation=exc)
 
+    def run(self, n: int, tau_end: float):
+        """(tau, f, estimates) from f1(0) at the automatic step, the monitor fed every output."""
+        tau = np.linspace(0.0, tau_end, int(round(tau_end / OUTPUT_STEP)) + 1)
+        f, _, est = run_with_estimates(Stepper(self.model(n), [self.f1]), tau)
+        return tau, f, est
+
+
+#: Communication step of the belt runs [s] (the belt study's default).
+BELT_STEP = 2.0e-4
+
+
+@dataclass(frozen=True)
+class BeltCase:
+    """A belt-drive span in the drive's periodic steady state (one-way, the study's defaults at
+    ``rpm``): speed, acceleration and tension held over each communication step BELT_STEP as the
+    co-simulation feeds them, the span's Stepper monitoring itself (the FMU's path). ``window``
+    is in seconds; the estimate is read at every communication point."""
+
+    label: str
+    rpm: float
+    window: tuple
+    span: str = "tight"
+    late: tuple | None = None
+
+    def run(self, n: int, tau_end: float):
+        cfg = BeltStudyConfig().at_rpm(self.rpm)
+        phys = cfg.span_parameters(self.span)
+        pss = PeriodicSteadyState(cfg.drive)
+        col = 2 if self.span == "tight" else 3
+        sp = Span(phys, n, material=cfg.span.material, strain=cfg.span.strain, f0=[cfg.seed])
+        steps = int(round(phys.t(tau_end) / BELT_STEP))
+        tau, f, est = np.empty(steps + 1), np.empty((steps + 1, n)), [sp.truncation]
+        tau[0], f[0] = sp.stepper.tau, sp.f
+        for k in range(steps):
+            signals = pss.at(k * BELT_STEP)
+            sp.step(k * BELT_STEP, BELT_STEP, signals[0], signals[1], signals[col])
+            tau[k + 1], f[k + 1] = sp.stepper.tau, sp.f
+            est.append(sp.truncation)
+        return tau, f, est
+
+    def tau_window(self, window):
+        phys = BeltStudyConfig().at_rpm(self.rpm).span_parameters(self.span)
+        return (phys.tau(window[0]), phys.tau(window[1]))
+
 
 # Local strain at f1(0) = 0.01: the boundary tail dominates until tau ~ 4; the slope then steepens
 # (N-independent: at N = 256 the spectrum is m^-2 by tau = 7), the "late" window.
@@ -86,6 +133,15 @@ STEEP = {
                      "local", 0.0, 0.05, (0.0, 3.0)),
 }
 
+# The belt drive's tight span (docs/belt_drive.md defaults): at 3000 rpm, the drive's default speed
+# and that of the shipped system, the seed vibrates freely (the drift grows linearly); at 4632 rpm,
+# the centre of the principal parametric resonance, it grows ~e^2.9 per second, locked to the
+# excitation. 1 s of physical time is 220 in tau.
+BELT = {
+    "belt-3000rpm": BeltCase("belt drive, tight span, 3000 rpm (free)", 3000.0, (0.0005, 1.0)),
+    "belt-4632rpm": BeltCase("belt drive, tight span, 4632 rpm (parametric resonance)", 4632.0, (0.0005, 1.0)),
+}
+
 # Outside the issue's calibration set: time-varying speed and tension, and higher constant speeds
 # (the linear string; the local strain at c = 0.5, 0.8 is not converged). At b0 = 0.2, Omega0 = 3 the
 # speed pumps the difference resonance of every pair of neighbouring modes (spacing
@@ -108,14 +164,12 @@ VARYING = {
 _RUNS: dict = {}
 
 
-def run(key: str, case: Case, n: int, tau_end: float, log):
-    """(tau, f, estimates) of an n-mode run from f1(0) at the automatic step, memoized."""
+def run(key: str, case, n: int, tau_end: float, log):
+    """(tau, f, estimates) of an n-mode run of the case, memoized."""
     memo = (key, n, tau_end)
     if memo not in _RUNS:
         start = time.perf_counter()
-        tau = np.linspace(0.0, tau_end, int(round(tau_end / OUTPUT_STEP)) + 1)
-        f, _, est = run_with_estimates(Stepper(case.model(n), [case.f1]), tau)
-        _RUNS[memo] = (tau, f, est)
+        _RUNS[memo] = case.run(n, tau_end)
         log(f"  ran {key} N={n} to tau={tau_end:g} in {time.perf_counter() - start:.1f} s")
     return _RUNS[memo]
 
@@ -133,7 +187,11 @@ def selected(tau, f, window):
 
 
 def calibration_row(key, case, n, window, log):
-    tau_end = case.late[1] if case.late else case.window[1]
+    if isinstance(case, BeltCase):
+        window = case.tau_window(window)
+        tau_end = window[1]
+    else:
+        tau_end = case.late[1] if case.late else case.window[1]
     tau, f, est = run(key, case, n, tau_end, log)
     n_ref = reference_modes(n)
     _, f_ref, _ = run(key, case, n_ref, tau_end, log)
@@ -149,7 +207,7 @@ def calibration_row(key, case, n, window, log):
         finer = series_difference(f, f_ref2)[sel]
         ref_check = float(np.max(np.abs(measured - finer) / finer))
     flagged = np.flatnonzero(~np.array([e.converging for e in est]) & (tau >= window[0]) & (tau <= window[1]))
-    return {"case": key, "N": n, "N_ref": n_ref, "window": f"{window[0]:g}-{window[1]:g}",
+    return {"case": key, "N": n, "N_ref": n_ref, "window": f"{window[0]:.3g}-{window[1]:.3g}",
             "times": int(sel.sum()), "measured_median": float(np.median(measured)),
             "measured_max": float(measured.max()), "estimate_median": float(np.median(estimate)),
             "estimate_max": float(estimate.max()), "factor_min": float(factor.min()),
@@ -223,8 +281,9 @@ def plot(path, log):
     import matplotlib.pyplot as plt
     panels = [("fig4", CASES["fig4"], (0.0, 10.0)),
               ("fig8-k1-20-averaged", CASES["fig8-k1-20-averaged"], (0.0, 10.0)),
-              ("fig8-k1-20", STEEP["fig8-k1-20"], (0.0, 3.0))]
-    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 9), sharex=False)
+              ("fig8-k1-20", STEEP["fig8-k1-20"], (0.0, 3.0)),
+              ("belt-3000rpm", BELT["belt-3000rpm"], BELT["belt-3000rpm"].tau_window((0.0, 1.0)))]
+    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 12), sharex=False)
     for ax, (key, case, window) in zip(axes, panels):
         tau, f, est = run(key, case, 16, window[1], log)
         _, f_ref, _ = run(key, case, 64, window[1], log)
@@ -296,7 +355,7 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="N = 12, 16 only")
     ap.add_argument("--csv", help="write the calibration table to this CSV file")
     ap.add_argument("--plot", help="write a PNG of estimate and measurement against tau")
-    ap.add_argument("--tables", default="calibration,predictions,steepening,varying",
+    ap.add_argument("--tables", default="calibration,belt,predictions,steepening,varying",
                     help="comma-separated subset of the tables to compute (default: all)")
     args = ap.parse_args(argv)
     tables = set(args.tables.split(","))
@@ -309,6 +368,9 @@ def main(argv=None):
     if "calibration" in tables:
         calibration_table(CASES, modes, args.csv, log,
                           "Calibration: estimate against the measured difference to 4N modes")
+    if "belt" in tables:
+        calibration_table(BELT, modes, None, log, "Belt drive: the tight span in the drive's periodic steady "
+                                                   "state (1 s), estimate against 4N modes")
     if "varying" in tables:
         calibration_table(VARYING, modes[:3], None, log,
                           "Outside the calibration set: time-varying speed and tension, higher speed")

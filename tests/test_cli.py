@@ -53,8 +53,8 @@ def test_simulate_core_writes_csv_and_png(tmp_path):
     proc = run_cli("simulate", "--engine", "core", "--modes", "3", *SMALL, "--out", tmp_path)
     assert proc.returncode == 0, proc.stderr
     header, data = read_csv(tmp_path / "simulate.csv")
-    assert header == ["t_s", "f1", "f2", "f3", "w_mid_m", "top_energy_fraction"]
-    assert data.shape == (11, 6) and data[0, 1] == pytest.approx(0.01)
+    assert header == ["t_s", "f1", "f2", "f3", "w_mid_m", "truncation_error", "truncation_error_peak"]
+    assert data.shape == (11, 7) and data[0, 1] == pytest.approx(0.01)
     assert data[-1, 0] == pytest.approx(0.005)
     import matplotlib.image
     img = matplotlib.image.imread(tmp_path / "simulate.png")
@@ -66,11 +66,31 @@ def test_simulate_through_the_fmu_matches_the_core(tmp_path, string_fmu):
     """Constant speed and tension: the FMU's held inputs are exact, so both engines step the same
     equations on the same internal grid."""
     fmu = run_cli("simulate", "--engine", "fmu", "--fmu", string_fmu, *SMALL, "--out", tmp_path, "--name", "fmu")
-    core = run_cli("simulate", "--engine", "core", *SMALL, "--out", tmp_path, "--name", "core")
+    core = run_cli("simulate", "--engine", "core", "--modes", "4", *SMALL, "--out", tmp_path, "--name", "core")
     assert fmu.returncode == 0 and core.returncode == 0, fmu.stderr + core.stderr
     _, a = read_csv(tmp_path / "fmu.csv")
     _, b = read_csv(tmp_path / "core.csv")
     assert np.abs(a[:, 1:6] - b[:, 1:6]).max() < 1e-12
+
+
+@pytest.mark.slow
+def test_the_readme_main_job_is_converged_and_quiet(tmp_path):
+    """`viscostring simulate --engine core` on its defaults (the Fig. 4 case, N = 24, tau <= 3.5):
+    no warning, the estimate within the default tolerance at every output (measured 2.8e-4 of the
+    peak amplitude), and the run within it against 96 modes (measured 2.7e-4)."""
+    from viscostring.core.truncation import peak_relative_difference
+    main = run_cli("simulate", "--engine", "core", "--quiet", "--out", tmp_path, "--name", "main")
+    assert main.returncode == 0 and "warning" not in main.stderr, main.stderr
+    header, data = read_csv(tmp_path / "main.csv")
+    assert header[25:] == ["w_mid_m", "truncation_error", "truncation_error_peak"], header
+    assert abs(data[-1, 0] - Case().duration) <= Case().output_interval and np.max(data[:, -1]) < 5e-4, data[-1]
+    fine = run_cli("simulate", "--engine", "core", "--quiet", "--modes", "96", "--out", tmp_path, "--name", "fine")
+    assert fine.returncode == 0, fine.stderr
+    _, ref = read_csv(tmp_path / "fine.csv")
+    phys = Case().physical()
+    measured = float(np.max(peak_relative_difference(phys.tau(data[:, 0]), data[:, 1:25], ref[:, 1:97])))
+    print(f"main job: estimate max {np.max(data[:, -1]):.2e}, measured against 96 modes {measured:.2e}")
+    assert measured < 1e-3, measured
 
 
 @pytest.mark.slow
@@ -330,5 +350,6 @@ def test_every_option_of_every_subcommand_shows_its_default():
                               ("viscostring belt run", "--t-end", "(default: 2)"),
                               ("viscostring belt sweep", "--step", "(default: 0.0002)"),
                               ("viscostring belt run", "--rpm", "(default: 4630)"),
-                              ("viscostring simulate", "--modes", "(default: 4)")):
+                              ("viscostring simulate", "--modes", "(default: 24)"),
+                              ("viscostring simulate", "--convergence-tolerance", "(default: 0.001)")):
         assert shown in seen[(path, flag)], f"{path} {flag}: {seen[(path, flag)]!r}"

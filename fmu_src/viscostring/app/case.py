@@ -21,12 +21,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.integrate import CONVERGENCE_TOLERANCE, check_tolerance
 from ..core.materials import MATERIALS, REGISTRY, material_kind
 from ..core.model import STRAIN_REGISTRY, STRAINS, strain_kind
 from ..core.parameters import (PhysicalParameters, check_finite, check_mode_count, check_nonnegative,
                                check_positive)
 from ..core.span import Span
-from ..fmi.string_table import DEFAULT_MODES, STRING_FMU
+from ..fmi.string_table import STRING_FMU
 
 _TABLE = {v.name: v for v in STRING_FMU.variables}
 
@@ -81,8 +82,16 @@ def _fmu_start(name: str):
 _C2 = math.sqrt(_fmu_start("T0") / (_fmu_start("rho") * _fmu_start("A")))
 #: The Fig. 4 transport speed c = 0.2 in m/s for the default string.
 FIG4_SPEED = 0.2 * _C2
-#: Default duration: tau = 10 (the span of the paper's figures) for the default string [s].
-DEFAULT_DURATION = 10.0 * _fmu_start("L") / _C2
+#: The main job (the defaults) is the paper's Fig. 4 case with its local strain, converged in N to
+#: the default tolerance: the local strain steepens slowly at f1(0) = 0.01, and no mode count
+#: converges it to 1e-3 over the paper's tau <= 10 (docs/truncation.md), so the run stops at
+#: tau = 3.5, about 1.7 periods of f1, where N = 24 has an estimated error of 2.8e-4 of the peak
+#: amplitude (measured against 96 modes: 2.7e-4). N = 16 would be 6.3e-4 (too close), tau = 4 at
+#: N = 16 is not converged (1.9e-3).
+DEFAULT_MODES = 24
+DEFAULT_TAU = 3.5
+#: Default duration: tau = DEFAULT_TAU for the default string [s].
+DEFAULT_DURATION = DEFAULT_TAU * _fmu_start("L") / _C2
 
 
 @dataclass
@@ -91,7 +100,8 @@ class Case:
     tension T(t) = tension + tension_amplitude cos(2 pi tension_frequency t) (the paper's forms).
 
     Every field is optional; the defaults are the paper's Fig. 4 case (the FMU's defaults plus
-    the speed c = 0.2). ``f0`` and ``df0`` accept one number (mode 1) or a list.
+    the speed c = 0.2) at N = 24 over tau <= 3.5, converged in N to the default tolerance.
+    ``f0`` and ``df0`` accept one number (mode 1) or a list.
     """
 
     # string (FMU parameters of the same names)
@@ -136,9 +146,15 @@ class Case:
         "excitation", "tension fluctuation frequency", "Hz", "Frequency of the tension fluctuation."))
     # run
     duration: float = field(default=DEFAULT_DURATION, metadata=_meta(
-        "run", "simulated time (tau = 10)", "s", "Simulated time (default: tau = 10 for the default string)."))
+        "run", f"simulated time (tau = {DEFAULT_TAU:g})", "s",
+        f"Simulated time (default: tau = {DEFAULT_TAU:g} for the default string, where the local strain is "
+        "still converged in N)."))
     output_interval: float = field(default=1e-4, metadata=_meta(
         "run", "output interval = FMU communication step", "s", "Output interval, also the FMU's communication step."))
+    convergence_tolerance: float = field(default=CONVERGENCE_TOLERANCE, metadata=_meta(
+        "run", "tolerance of the estimated truncation error", "1",
+        "Tolerance of the estimated truncation error in N, relative to the peak amplitude (core engine): a "
+        "warning per crossing, with the mode count predicted to meet it."))
 
     def __post_init__(self):
         for f in fields(self):
@@ -240,6 +256,7 @@ FIELD_CHECKS = {
     "speed_amplitude": check_finite,
     **{name: check_nonnegative for name in ("speed_frequency", "tension_amplitude", "tension_frequency")},
     **{name: check_positive for name in ("tension", "duration", "output_interval")},
+    "convergence_tolerance": check_tolerance,
 }
 
 

@@ -101,7 +101,7 @@ def _simulation_case(args):
 
 
 def cmd_simulate(args) -> None:
-    from .runner import plot_amplitudes, run_core, run_fmu, write_csv
+    from .runner import convergence_messages, plot_amplitudes, run_core, run_fmu, write_csv
     case = _simulation_case(args)
     prog = f"{PROG} simulate"
     if case.speed + abs(case.speed_amplitude) >= case.critical_speed():
@@ -124,9 +124,8 @@ def cmd_simulate(args) -> None:
     csv_path = write_csv(result, out / f"{args.name}.csv")
     png_path = plot_amplitudes(result, case, out / f"{args.name}.png")
     print(f"wrote {csv_path} and {png_path}")
-    if not result.converged:
-        warn(prog, "the modal series is not converged (top_energy_fraction above threshold): "
-                   "raise --modes or use --strain averaged")
+    for message in convergence_messages(result, case):
+        warn(prog, message)
 
 
 def _add_case_options(parser) -> None:

@@ -14,9 +14,12 @@ import numpy as np
 
 from .case import Case
 from ..core.integrate import CONVERGENCE_THRESHOLD
+from ..core.truncation import TruncationRecord, estimate_to_array
 from ..studies.plotting import subplots
 
 ENGINES = ("fmu", "core")
+#: The string FMU's output the fmu engine reads until the FMU carries ``truncation_error``.
+FMU_INDICATOR = "top_energy_fraction"
 
 
 @dataclass
@@ -31,22 +34,35 @@ class RunResult:
         Nondimensional modal amplitudes.
     w_mid : ndarray, shape (K,)
         Midspan displacement [m].
-    top_energy_fraction : ndarray, shape (K,)
-        Convergence indicator.
     engine : str
         "core" or "fmu".
+    truncation : TruncationRecord or None
+        The estimated truncation error in N at each output (core engine; docs/truncation.md).
+    indicator : ndarray, shape (K,) or None
+        The FMU's deprecated ``top_energy_fraction`` output (fmu engine).
     """
 
     t: np.ndarray
     f: np.ndarray
     w_mid: np.ndarray
-    top_energy_fraction: np.ndarray
     engine: str
+    truncation: TruncationRecord | None = None
+    indicator: np.ndarray | None = None
 
     @property
     def converged(self) -> bool:
-        frac = self.top_energy_fraction
+        """The estimate within the case's tolerance at every output (fmu engine: the FMU's old
+        indicator below its threshold)."""
+        if self.truncation is not None:
+            return self.truncation.converged
+        frac = self.indicator
         return not (np.any(np.isfinite(frac)) and np.nanmax(frac) > CONVERGENCE_THRESHOLD)
+
+    def exceeded(self) -> np.ndarray:
+        """Mask (K,) of the outputs where the estimate exceeds the tolerance."""
+        if self.truncation is not None:
+            return self.truncation.peak_error > self.truncation.tolerance
+        return np.nan_to_num(self.indicator, nan=0.0) > CONVERGENCE_THRESHOLD
 
 
 def run_core(case: Case, progress: Callable[[int, int], None] | None = None) -> RunResult:
@@ -55,13 +71,29 @@ def run_core(case: Case, progress: Callable[[int, int], None] | None = None) -> 
     t = case.times()
     f = np.empty((t.size, case.modes))
     w_mid = np.empty(t.size)
-    frac = np.empty(t.size)
+    tau = np.empty(t.size)
+    rows = None
     for k, tk in enumerate(t):
         span.advance_to(float(tk))
-        f[k], w_mid[k], frac[k] = span.f, span.w_mid, span.top_energy_fraction
+        f[k], w_mid[k], tau[k] = span.f, span.w_mid, span.stepper.tau
+        row = estimate_to_array(span.truncation)
+        rows = np.empty((t.size, row.size)) if rows is None else rows
+        rows[k] = row
         if progress is not None:
             progress(k + 1, t.size)
-    return RunResult(t, f, w_mid, frac, "core")
+    return RunResult(t, f, w_mid, "core", TruncationRecord(tau, rows, case.convergence_tolerance))
+
+
+def convergence_messages(result: RunResult, case: Case) -> list[str]:
+    """The warnings of a run (one per crossing of the tolerance), times in seconds."""
+    if result.truncation is None:
+        if result.converged:
+            return []
+        return [f"the modal series may not be converged: the FMU's {FMU_INDICATOR} exceeds "
+                f"{CONVERGENCE_THRESHOLD:g} (its old indicator; the core engine gives the estimated error)"]
+    phys = case.physical()
+    return result.truncation.messages(local_strain=case.strain == "local",
+                                      time_text=lambda tau: f"t = {phys.t(tau):.4g} s")
 
 
 def input_signals(case: Case) -> np.ndarray:
@@ -92,7 +124,7 @@ def run_fmu(case: Case, fmu_path, progress: Callable[[int, int], None] | None = 
         raise ValueError(f"modes = {case.modes} but the FMU {str(fmu_path)!r} was built with {n_fmu} modes "
                          f"(rebuild with: python build_fmu.py --modes {case.modes})")
     t = case.times()
-    names = [f"f[{i + 1}]" for i in range(case.modes)] + ["w_mid", "top_energy_fraction"]
+    names = [f"f[{i + 1}]" for i in range(case.modes)] + ["w_mid", FMU_INDICATOR]
     total = t.size
     def step_cb(time, recorder):
         progress(min(total, int(round(time / case.output_interval)) + 1), total)
@@ -107,40 +139,74 @@ def run_fmu(case: Case, fmu_path, progress: Callable[[int, int], None] | None = 
         raise RuntimeError(f"the FMU stopped early at t = {res['time'][-1]:.6g} s of {t[-1]:.6g} s "
                            f"(a step failed; run with the core engine or see the FMU log)")
     f = np.column_stack([res[n] for n in names[:case.modes]])
-    return RunResult(res["time"], f, res["w_mid"], res["top_energy_fraction"], "fmu")
+    return RunResult(res["time"], f, res["w_mid"], "fmu", indicator=res[FMU_INDICATOR])
 
 
 def write_csv(result: RunResult, path) -> Path:
-    """CSV with columns t_s, f1..fN, w_mid_m, top_energy_fraction."""
+    """CSV with columns t_s, f1..fN, w_mid_m and the convergence columns: truncation_error (the
+    estimated max_x |w_N - w| / max_x |w_N|) and truncation_error_peak (relative to the peak
+    amplitude, what the tolerance is compared with); the fmu engine writes the FMU's old
+    top_energy_fraction instead."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     N = result.f.shape[1]
+    if result.truncation is not None:
+        extra_names = ["truncation_error", "truncation_error_peak"]
+        extra = np.column_stack([result.truncation.error, result.truncation.peak_error])
+    else:
+        extra_names, extra = [FMU_INDICATOR], result.indicator[:, None]
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["t_s"] + [f"f{i + 1}" for i in range(N)] + ["w_mid_m", "top_energy_fraction"])
+        w.writerow(["t_s"] + [f"f{i + 1}" for i in range(N)] + ["w_mid_m"] + extra_names)
         for k in range(result.t.size):
             w.writerow([f"{result.t[k]:.9g}"] + [f"{v:.10g}" for v in result.f[k]]
-                       + [f"{result.w_mid[k]:.10g}", f"{result.top_energy_fraction[k]:.4g}"])
+                       + [f"{result.w_mid[k]:.10g}"] + [f"{v:.4g}" for v in extra[k]])
     return path
 
 
+def _shade(ax, t, mask) -> None:
+    """Shade the stretches of ``t`` where ``mask`` holds."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(int), [0]])))
+    for a, b in zip(edges[::2], edges[1::2]):
+        ax.axvspan(t[a], t[min(b, t.size - 1)], color="tab:red", alpha=0.15, lw=0)
+
+
 def plot_amplitudes(result: RunResult, case: Case, path) -> Path:
-    """PNG of the modal amplitudes against time, one panel per mode (up to 4) and midspan."""
+    """PNG of the modal amplitudes against time, one panel per mode (up to 4), midspan, and the
+    estimated truncation error with the tolerance; shaded where the estimate exceeds it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     n_panels = min(4, result.f.shape[1])
-    fig, axes = subplots(n_panels + 1, 1, figsize=(8, 1.8 * (n_panels + 1)), sharex=True)
+    fig, axes = subplots(n_panels + 2, 1, figsize=(8, 1.8 * (n_panels + 2)), sharex=True)
     t_ms = 1e3 * result.t
+    bad = result.exceeded()
     for i in range(n_panels):
         axes[i].plot(t_ms, result.f[:, i], lw=1)
         axes[i].set_ylabel(f"f{i + 1}")
-        axes[i].grid(alpha=0.3)
-    axes[-1].plot(t_ms, 1e3 * result.w_mid, lw=1, color="k")
-    axes[-1].set_ylabel("w(L/2) [mm]")
+    axes[n_panels].plot(t_ms, 1e3 * result.w_mid, lw=1, color="k")
+    axes[n_panels].set_ylabel("w(L/2) [mm]")
+    ax = axes[-1]
+    if result.truncation is not None:
+        ax.semilogy(t_ms, result.truncation.peak_error, lw=1, color="tab:blue", label="estimated error / peak amplitude")
+        ax.axhline(result.truncation.tolerance, color="tab:red", ls=":", lw=1, label="tolerance")
+        ax.set_ylabel("truncation error")
+    else:
+        ax.plot(t_ms, result.indicator, lw=1, color="tab:blue", label=f"FMU {FMU_INDICATOR} (old indicator)")
+        ax.axhline(CONVERGENCE_THRESHOLD, color="tab:red", ls=":", lw=1, label="its threshold")
+        ax.set_ylabel(FMU_INDICATOR)
+    ax.legend(fontsize=7, loc="upper left")
+    for a in axes:
+        a.grid(alpha=0.3)
+        if bad.any():
+            _shade(a, t_ms, bad)
     axes[-1].set_xlabel("t [ms]")
-    axes[-1].grid(alpha=0.3)
     p = case.physical().to_nondimensional()
-    status = "converged in N" if result.converged else "NOT converged in N (top-mode energy above threshold)"
+    if result.truncation is None:
+        status = "converged in N (old indicator)" if result.converged else "NOT converged in N (old indicator)"
+    elif result.converged:
+        status = f"converged in N to {result.truncation.tolerance:g}"
+    else:
+        status = f"NOT converged in N to {result.truncation.tolerance:g} (shaded)"
     axes[0].set_title(f"{case.material}, {case.strain} strain, N = {case.modes} ({result.engine} engine), "
                       f"k1 = {p.k1:.3g}, k2 = {p.k2:.3g}, k3 = {p.k3:.4g}\n"
                       f"speed {case.speed:.4g} m/s, tension {case.tension:.4g} N; {status}", fontsize=9)
