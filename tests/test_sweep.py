@@ -1,6 +1,7 @@
 """Belt-drive sweeps on Dask: a 2-worker local cluster gives the serial table, a worker killed
-mid-sweep loses no point, a resumed sweep computes only what is missing (or failed), and a failing
-point is retried, then reported with its error. Real FMUs, a real LocalCluster, no mocks."""
+mid-sweep loses no point, a resumed sweep computes only what is missing (or failed), a failing
+point is retried, then reported with its error, and a slack point is a regime, not a failure.
+Real FMUs, a real LocalCluster, no mocks."""
 
 from __future__ import annotations
 
@@ -16,9 +17,12 @@ from viscostring.studies.sweep import STATUS_FAILED, STATUS_OK
 
 pytestmark = pytest.mark.slow       # long runs: left out of the fast lane (-m 'not slow')
 
-#: 1700 rpm sits on the drive's rotational resonance: the belt goes slack and the point fails.
-RPMS = [1000.0, 1700.0, 2500.0, 4632.0, 5200.0, 5800.0]
+#: 1700 rpm sits on the drive's rotational resonance: the belt goes slack, a physical regime
+#: (recorded, not retried). 100 rpm is a real failure: the crank speed fluctuation
+#: eps_idle (rpm_idle / rpm)^2 = 1.92 is not < 1, the drive refuses the point.
+RPMS = [100.0, 1000.0, 1700.0, 2500.0, 4632.0, 5200.0, 5800.0]
 SLACK_RPM = 1700.0
+FAILING_RPM = 100.0
 CONFIG = BeltStudyConfig(t_end=0.1, block=0.01)
 IGNORED = ("wall_s", "worker")        # differ between runs by nature
 
@@ -37,14 +41,17 @@ def serial(belt_ssp, tmp_path_factory):
 def test_serial_sweep_reports_every_point_and_retries_the_failure(serial):
     rows = {r["rpm"]: r for r in serial.rows}
     assert sorted(rows) == sorted(RPMS), f"table rows {sorted(rows)}, expected every point {RPMS}"
-    bad = rows[SLACK_RPM]
+    bad = rows[FAILING_RPM]
     assert bad["status"] == STATUS_FAILED and bad["attempts"] == 2, \
-        f"the slack point should fail after 1 retry: status {bad['status']}, attempts {bad['attempts']}"
-    assert "tight span tension" in bad["error"] and "drive" in bad["error"], f"error text: {bad['error']!r}"
+        f"the failing point should fail after 1 retry: status {bad['status']}, attempts {bad['attempts']}"
+    assert "eps" in bad["error"] and "must be < 1" in bad["error"], f"error text: {bad['error']!r}"
+    slack = rows[SLACK_RPM]
+    assert slack["status"] == STATUS_OK and slack["attempts"] == 1 and slack["regime"] == "slack", slack
+    assert slack["regime_span"] == "tight" and slack["regime_value"] < -800.0, slack
     for rpm, r in rows.items():
-        if rpm != SLACK_RPM:
+        if rpm not in (SLACK_RPM, FAILING_RPM):
             assert r["status"] == STATUS_OK and r["attempts"] == 1, f"{rpm} rpm: {r['status']} {r['error']}"
-            assert r["tight_peak_1_m"] > 0.0, f"{rpm} rpm: no amplitude"
+            assert r["regime"] == "taut" and r["tight_peak_1_m"] > 0.0, f"{rpm} rpm: no amplitude"
     with open(serial.path, newline="") as fh:
         file_rows = list(csv.DictReader(fh))
     assert [float(r["rpm"]) for r in file_rows] == RPMS, "the CSV holds one row per point, in order"
@@ -108,10 +115,10 @@ def test_resume_computes_only_missing_and_failed_points(belt_ssp, serial, tmp_pa
         fh.write("5800.0,ok,1,,0.1")            # a row cut off by an interrupted write
     report = resonance_sweep(belt_ssp, CONFIG, RPMS, path, scheduler="serial", retries=0, progress=False)
     computed = sorted(p["rpm"] for p in report.computed)
-    assert computed == sorted(dropped + [SLACK_RPM]), \
-        f"resumed sweep computed {computed}; expected only the missing {dropped} and the failed {SLACK_RPM}"
-    assert sorted(p["rpm"] for p in report.reused) == [2500.0, 4632.0, 5800.0]
-    assert comparable(report.rows)[0] == comparable(serial.rows)[0]
+    assert computed == sorted(dropped + [FAILING_RPM]), \
+        f"resumed sweep computed {computed}; expected only the missing {dropped} and the failed {FAILING_RPM}"
+    assert sorted(p["rpm"] for p in report.reused) == [SLACK_RPM, 2500.0, 4632.0, 5800.0]
+    assert comparable(report.rows)[1] == comparable(serial.rows)[1]     # 1000 rpm, recomputed
     ok = [r for r in comparable(report.rows) if r["status"] == STATUS_OK]
     assert ok == [r for r in comparable(serial.rows) if r["status"] == STATUS_OK], \
         "the resumed table differs from the uninterrupted one"

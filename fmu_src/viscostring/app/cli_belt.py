@@ -142,8 +142,9 @@ def cmd_sweep(args) -> int:
     report = resonance_sweep(args.ssp, config, rpms, results, scheduler=args.scheduler,
                              n_workers=args.workers, overwrite=args.overwrite)
     png = plot_resonance_map(report.rows, config, results.with_suffix(".png"))
+    regimes = [r for r in report.rows if r["status"] == "ok" and r.get("regime", "taut") not in ("taut", "")]
     print(f"{len(report.computed)} points computed, {len(report.reused)} reused, "
-          f"{len(report.failed)} failed; wrote {results} and {png}")
+          f"{len(report.failed)} failed, {len(regimes)} in the slack or supercritical regime; wrote {results} and {png}")
     for r in report.failed:
         print(f"viscostring belt sweep: failed at {r['rpm']:g} rpm: {r['error']}", file=sys.stderr)
     return 1 if report.failed else 0

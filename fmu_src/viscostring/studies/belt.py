@@ -12,6 +12,12 @@ the study reports, per span and mode, the steady-state peak of the physical moda
 ln(block peak) over the growing part of the run). The linear prediction of the band (docs/model.md 7.5
 with the drive's mean tension and tension swing) comes from ``belt_drive.parametric_band``.
 
+A point where a span goes slack (tension <= 0: the taut Kelvin-belt drive does not apply) or
+supercritical (speed >= sqrt(T / (rho A)): the span has no restoring stiffness) is a physical
+result, its own regime (:func:`drive_regime`, from the drive's exact periodic steady state, which
+the drive FMU starts on): the sweep records it (regime, span, first time, minimum tension or
+largest speed ratio) instead of co-simulating, and ``run_belt`` raises :class:`DriveRegimeError`.
+
 On the command line: ``viscostring belt run | sweep`` (``app.cli_belt``); plots and tables:
 ``belt_output``.
 """
@@ -33,6 +39,7 @@ from ..core.excitation import Programme
 from ..core.parameters import PhysicalParameters, check_positive, check_range
 from ..core.span import Span
 from ..cosim import ComponentSpec, ConnectionSpec, CosimResult, SystemSpec, read_ssp, simulate, write_ssp
+from ..cosim.master import CosimError
 from ..stability import floquet
 
 SPANS = ("tight", "slack")
@@ -226,6 +233,130 @@ def configured_system(ssp: SystemSpec | str | os.PathLike, config: BeltStudyConf
     return spec, n
 
 
+# -- regimes --------------------------------------------------------------------------------------
+#: Regimes of a sweep point: the taut belt the study models, a span going slack, a span at or
+#: above its critical speed.
+REGIMES = ("taut", "slack", "supercritical")
+#: Samples per excitation period when locating the first slack or supercritical instant (then
+#: refined by bisection to TIME_TOLERANCE).
+REGIME_SAMPLES = 2000
+#: Time resolution [s] of the regime's first instant.
+TIME_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class DriveRegime:
+    """A physical regime outside the study's taut, subcritical spans.
+
+    Attributes
+    ----------
+    kind : {"slack", "supercritical"}
+    span : str
+    time : float
+        First instant [s] (nan when only known to lie within the run).
+    value : float
+        The minimum tension [N] (slack) or the largest speed ratio v / sqrt(T / (rho A)) over a
+        period (supercritical).
+    rpm : float
+    """
+
+    kind: str
+    span: str
+    time: float
+    value: float
+    rpm: float
+
+    def describe(self) -> str:
+        """One line saying what happens, when and why there is no result."""
+        when = "within the run" if math.isnan(self.time) else f"at t = {self.time:.4g} s"
+        if self.kind == "slack":
+            return (f"at {self.rpm:g} rpm the {self.span} span goes slack {when} (minimum tension "
+                    f"{self.value:.4g} N): the taut Kelvin-belt drive model does not apply, so there is no "
+                    f"span vibration to compute")
+        return (f"at {self.rpm:g} rpm the {self.span} span is supercritical {when} (speed up to "
+                f"{self.value:.3g} times sqrt(T / (rho A))): the span has no restoring stiffness, so there is "
+                f"no span vibration to compute")
+
+    def columns(self) -> dict:
+        """The regime columns of the results table."""
+        return {"regime": self.kind, "regime_span": self.span, "regime_time_s": self.time,
+                "regime_value": self.value}
+
+
+class DriveRegimeError(RuntimeError):
+    """The run is in a physical regime the study does not simulate (``regime``: DriveRegime)."""
+
+    def __init__(self, regime: DriveRegime):
+        self.regime = regime
+        super().__init__(regime.describe())
+
+
+def _first_instant(fn, t: np.ndarray, values: np.ndarray) -> float:
+    """First t where fn(t) >= 0 from samples ``values`` = fn(t), refined by bisection."""
+    k = int(np.argmax(values >= 0.0))
+    if k == 0:
+        return float(t[0])
+    lo, hi = float(t[k - 1]), float(t[k])
+    while hi - lo > TIME_TOLERANCE:
+        mid = 0.5 * (lo + hi)
+        if fn(mid) >= 0.0:
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+def drive_regime(config: BeltStudyConfig, rpm: float) -> DriveRegime | None:
+    """The regime at ``rpm`` from the drive's exact periodic steady state (the drive FMU starts on
+    it; without feedback it is the drive's motion): a slack span if a tension reaches <= 0, else
+    a supercritical span if v / sqrt(T / (rho A)) reaches >= 1, else None (taut). The earliest
+    instant wins; with two-way coupling the spans' feedback shifts the tensions slightly (a run
+    that still goes slack is caught by :func:`run_belt`)."""
+    cfg = config.at_rpm(rpm)
+    pss = PeriodicSteadyState(cfg.drive)
+    period = 2.0 * math.pi / cfg.drive.excitation_frequency
+    t = np.linspace(0.0, min(period, cfg.t_end), REGIME_SAMPLES + 1)
+    sig = pss.signals(t)
+    found = []
+    for span in SPANS:
+        col = 2 if span == "tight" else 3
+
+        def slack(x, col=col):
+            return -pss.at(x)[col]
+
+        def ratio(x, col=col):
+            v, _, *T = pss.at(x)
+            return v / math.sqrt(max(T[col - 2], 0.0) / cfg.span.rho_A) - 1.0 if T[col - 2] > 0.0 else 1.0
+
+        tension = sig[f"tension_{span}"]
+        if np.min(tension) <= 0.0:
+            found.append(DriveRegime("slack", span, _first_instant(slack, t, -tension),
+                                     float(pss.min_tension(span)), float(rpm)))
+            continue
+        r = sig["speed"] / np.sqrt(tension / cfg.span.rho_A)
+        if np.max(r) >= 1.0:
+            found.append(DriveRegime("supercritical", span, _first_instant(ratio, t, r - 1.0), float(np.max(r)),
+                                     float(rpm)))
+    if not found:
+        return None
+    found.sort(key=lambda g: (g.kind != "slack", g.time))
+    return found[0]
+
+
+#: The drive's slack message (core.belt_drive.BeltSlackError) as its FMU logs it.
+_SLACK_MESSAGE = "goes slack"
+
+
+def _regime_of_failure(err: CosimError, rpm: float) -> DriveRegime | None:
+    """A drive FMU that stopped because a span went slack (a two-way run the steady state did not
+    predict) is that regime; any other failure is a failure."""
+    if err.component != DRIVE or not any(_SLACK_MESSAGE in m for m in err.messages):
+        return None
+    text = next(m for m in err.messages if _SLACK_MESSAGE in m)
+    span = next((s for s in SPANS if f"{s} span" in text), SPANS[0])
+    return DriveRegime("slack", span, float(err.time), math.nan, float(rpm))
+
+
 # -- one run ---------------------------------------------------------------------------------------
 @dataclass
 class BeltRun:
@@ -253,11 +384,27 @@ def record_names(n_modes: int) -> list[str]:
 
 
 def run_belt(ssp, config: BeltStudyConfig, rpm: float, progress: bool = False) -> BeltRun:
-    """Co-simulate the belt drive at ``rpm`` with ``config`` (``ssp``: path or SystemSpec)."""
+    """Co-simulate the belt drive at ``rpm`` with ``config`` (``ssp``: path or SystemSpec).
+
+    Raises
+    ------
+    DriveRegimeError
+        A span goes slack or supercritical at this speed (:func:`drive_regime`, or the drive FMU
+        stopped on a slack span during the run).
+    """
+    regime = drive_regime(config, rpm)
+    if regime is not None:
+        raise DriveRegimeError(regime)
     config = config.at_rpm(rpm)
     spec, n = configured_system(ssp, config)
-    res = simulate(spec, stop_time=config.t_end, step=config.step, record=record_names(n),
-                   progress=progress)
+    try:
+        res = simulate(spec, stop_time=config.t_end, step=config.step, record=record_names(n),
+                       progress=progress)
+    except CosimError as err:
+        regime = _regime_of_failure(err, rpm)
+        if regime is None:
+            raise
+        raise DriveRegimeError(regime) from err
     return _belt_run(res, config, n)
 
 
@@ -318,7 +465,7 @@ def point_metrics(run: BeltRun) -> dict:
     cfg = run.config
     t = run.time
     k0 = int(np.searchsorted(t, t[-1] - cfg.window * (t[-1] - t[0])))
-    out = {}
+    out = {"regime": "taut", "regime_span": "", "regime_time_s": "", "regime_value": ""}   # empty: no regime
     for span in SPANS:
         s = run.signals[span]
         amp = s["amplitude"]
@@ -336,8 +483,9 @@ def point_metrics(run: BeltRun) -> dict:
 def metric_columns(n_modes: int) -> list[str]:
     """Result columns of a sweep point, SI units in the names: per span and mode the steady-state
     peak of L f_n [m] and its envelope growth rate [1/s]; per span the midspan peak [m], the
-    tension range [N] and the largest v / sqrt(T / (rho A))."""
-    cols = []
+    tension range [N] and the largest v / sqrt(T / (rho A)); first the regime (REGIMES), its span,
+    first instant [s] and value (minimum tension [N] or largest speed ratio)."""
+    cols = ["regime", "regime_span", "regime_time_s", "regime_value"]
     for span in SPANS:
         cols += [f"{span}_peak_{i}_m" for i in range(1, n_modes + 1)]
         cols += [f"{span}_growth_{i}_per_s" for i in range(1, n_modes + 1)]
@@ -362,7 +510,10 @@ def sweep_point(point: dict, ssp: bytes, config: dict) -> dict:
     """One sweep point (module level, so Dask workers import it): co-simulate at point["rpm"]
     and return its metrics. ``ssp`` is the archive's bytes, ``config`` a BeltStudyConfig dict."""
     cfg = BeltStudyConfig.from_dict(config)
-    run = run_belt(_ssp_path_from_bytes(ssp), cfg, float(point["rpm"]))
+    try:
+        run = run_belt(_ssp_path_from_bytes(ssp), cfg, float(point["rpm"]))
+    except DriveRegimeError as regime:      # a physical result, not a failure: recorded, not retried
+        return regime.regime.columns()
     return point_metrics(run)
 
 

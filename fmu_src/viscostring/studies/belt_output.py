@@ -60,11 +60,38 @@ def write_run_csv(run: BeltRun, path) -> Path:
     return path
 
 
+#: Colours of the regime bands on the resonance map.
+REGIME_COLOURS = {"slack": "tab:purple", "supercritical": "tab:brown"}
+
+
+def regime_bands(rows: Sequence[dict]) -> list[tuple[float, float, str, str]]:
+    """(rpm_low, rpm_high, regime, span) of each run of neighbouring sweep points in the same
+    non-taut regime; the band reaches halfway to the neighbouring points."""
+    done = sorted((r for r in rows if r["status"] == "ok"), key=lambda r: float(r["rpm"]))
+    rpm = [float(r["rpm"]) for r in done]
+    bands, k = [], 0
+    while k < len(done):
+        kind = done[k].get("regime", "taut")
+        if kind in ("taut", ""):
+            k += 1
+            continue
+        j = k
+        while j + 1 < len(done) and done[j + 1].get("regime") == kind:
+            j += 1
+        lo = rpm[k] if k == 0 else 0.5 * (rpm[k - 1] + rpm[k])
+        hi = rpm[j] if j == len(done) - 1 else 0.5 * (rpm[j] + rpm[j + 1])
+        bands.append((lo, hi, kind, str(done[k].get("regime_span", ""))))
+        k = j + 1
+    return bands
+
+
 def plot_resonance_map(rows: Sequence[dict], config: BeltStudyConfig, path, modes: Sequence[int] = (1, 2)) -> Path:
     """PNG of the resonance map: steady-state peak amplitude and growth rate against rpm per span
-    and mode, with the linear-theory bands shaded and failed points marked."""
-    ok = [r for r in rows if r["status"] == "ok"]
+    and mode, with the linear-theory bands shaded, the slack and supercritical regimes shaded and
+    labelled, and failed points marked."""
+    ok = [r for r in rows if r["status"] == "ok" and r.get("regime", "taut") == "taut"]
     bad = [r for r in rows if r["status"] != "ok"]
+    regimes = regime_bands(rows)
     bands = predicted_bands(config, modes)
     fig, axes = subplots(2, 2, figsize=(12, 8), sharex=True)
     rpm = np.array([r["rpm"] for r in ok], float)
@@ -83,6 +110,11 @@ def plot_resonance_map(rows: Sequence[dict], config: BeltStudyConfig, path, mode
                 ax.axvline(c, color="orange", lw=0.8, ls="--")
             ax_a.annotate(f"2 f{m}(1-c²)", (c, 1.0), xycoords=("data", "axes fraction"),
                           ha="center", va="top", fontsize=8, color="darkorange")
+        for lo, hi, kind, where in regimes:
+            for ax in (ax_a, ax_g):
+                ax.axvspan(lo, hi, color=REGIME_COLOURS[kind], alpha=0.25, lw=0)
+            ax_g.annotate(f"{kind}\n({where} span)", (0.5 * (lo + hi), 0.02), xycoords=("data", "axes fraction"),
+                          ha="center", va="bottom", fontsize=7, color=REGIME_COLOURS[kind])
         for r in bad:
             for ax in (ax_a, ax_g):
                 ax.axvline(r["rpm"], color="red", lw=0.5, alpha=0.5)
@@ -95,7 +127,8 @@ def plot_resonance_map(rows: Sequence[dict], config: BeltStudyConfig, path, mode
         fig.text(0.01, 0.005, f"red lines: {len(bad)} failed point(s), e.g. {bad[0]['error'][:140]}",
                  fontsize=7, color="red")
     fig.suptitle(f"Resonance map: order {config.drive.order:g}, eps_idle = {config.drive.eps_idle:g}, "
-                 f"seed f1(0) = {config.seed:g}, {config.t_end:g} s per point; shaded: linear theory")
+                 f"seed f1(0) = {config.seed:g}, {config.t_end:g} s per point; orange: linear theory, "
+                 f"purple / brown: slack / supercritical span (no taut-belt result)")
     fig.tight_layout(rect=(0, 0.02, 1, 1))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
