@@ -102,11 +102,15 @@ def test_converged_variants_mark_the_steepening_runs(data):
     conv = data["fig8_converged"]
     k1_20 = [s for s in conv.series if s.case == "k1 = 20"]
     linear = [s for s in conv.series if s.case.startswith("linear")]
+    # quick settings stop at N = 8, below the 12 modes the steepening check needs: the estimate
+    # still ranks them (measured 7.1e-3 for k1 = 20 against 2.5e-3 for the linear string at N = 8,
+    # whose predicted count is 15 modes)
     assert k1_20[-1].info["converged"] is False and "NOT converged" in k1_20[-1].label, k1_20[-1].label
-    assert linear[-1].info["converged"] is True and "[converged]" in linear[-1].label, linear[-1].label
+    assert k1_20[-1].info["truncation_max"] > 2.0 * linear[-1].info["truncation_max"], (k1_20[-1].info, linear[-1].info)
+    assert linear[-1].info["truncation_max"] < 3e-3 and linear[-1].info["modes_needed"] <= 16, linear[-1].info
     assert k1_20[0].info["diff_to_finest"] > 0.05, "four modes at f1(0) = 0.05 must differ visibly from the finest N"
     two_mode = data["fig9_converged"].series[0]
-    assert two_mode.n_modes == 2 and "no indicator" in two_mode.label, two_mode.label
+    assert two_mode.n_modes == 2 and "steepening unchecked at N < 12" in two_mode.label, two_mode.label
 
 
 def test_mean_frequency_of_a_sine():

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.integrate import CONVERGENCE_THRESHOLD
+from ..core.integrate import CONVERGENCE_TOLERANCE
 from .figures import FigureData, compute_figure, select_figures
 from .plotting import new_figure
 
@@ -47,7 +47,7 @@ def write_csv(data: FigureData, path) -> Path:
     return path
 
 
-_PANEL_LABELS = {"f1": "f1", "f2": "f2", "f3": "f3", "f4": "f4", "top": "top-mode energy fraction",
+_PANEL_LABELS = {"f1": "f1", "f2": "f2", "f3": "f3", "f4": "f4", "truncation": "estimated truncation error / peak amplitude",
                  "err1": "|f1 - f1 differential|", "err2": "|f2 - f2 differential|", "E_over_E0": "E(t) / E(0)"}
 
 
@@ -169,12 +169,12 @@ def _plot_converged(data):
                     continue
                 style = "--" if s.info.get("converged") is False else "-"
                 kw = dict(color=colors[j % len(colors)], lw=1.0 if j else 1.4, ls=style, label=s.label)
-                if p == "top":
+                if p == "truncation":
                     ax.semilogy(data.x, np.maximum(s.values[p], 1e-16), **kw)
                 else:
                     ax.plot(data.x, s.values[p], **kw)
-            if p == "top":
-                ax.axhline(CONVERGENCE_THRESHOLD, color="k", ls=":", lw=0.8)
+            if p == "truncation":
+                ax.axhline(CONVERGENCE_TOLERANCE, color="k", ls=":", lw=0.8)
                 ax.set_ylim(1e-8, 1.0)
             _shade_supercritical(ax, data, case_key)
             ax.set_title(f"{case}: {_PANEL_LABELS.get(p, p)}", fontsize=9)
@@ -183,8 +183,8 @@ def _plot_converged(data):
                 ax.set_xlabel("tau")
             if c == 0:
                 ax.legend(fontsize=6.5, loc="upper right")
-    fig.suptitle(data.title + "  (dashed: indicator above threshold; dotted line: threshold "
-                 f"{CONVERGENCE_THRESHOLD:g})", fontsize=10)
+    fig.suptitle(data.title + "  (dashed: estimated truncation error above the tolerance; dotted line: "
+                 f"tolerance {CONVERGENCE_TOLERANCE:g})", fontsize=10)
     _add_notes(fig, data)
     fig.subplots_adjust(hspace=0.5, wspace=0.25, top=1.0 - 0.75 / (2.9 * len(cases) + 1.6))
     return fig

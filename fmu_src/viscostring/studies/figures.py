@@ -13,8 +13,9 @@ limit (eta2 -> 0, its eq. 17), i.e. the elastic string with the relaxed modulus 
 Numerics: the integral law with the linear product-integration rule (``scheme="linear"``) in RK4,
 except Fig. 5, which is about the paper's Lee-Rogers rule and its step. The "converged" variant of
 a figure repeats each case with N = 16, 32, 64 modes (8 when quick) at the automatic step and
-marks every run with the solver's convergence indicator (energy share of the top modes, docs/model.md
-section 6; threshold ``integrate.CONVERGENCE_THRESHOLD``) and with its difference to the finest N.
+marks every run with the solver's estimated truncation error in N (docs/truncation.md; relative to
+the peak amplitude, tolerance ``integrate.CONVERGENCE_TOLERANCE``) and with its difference to the
+finest N.
 """
 
 from __future__ import annotations
@@ -27,10 +28,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core.excitation import Constant, Harmonic
-from ..core.integrate import CONVERGENCE_THRESHOLD, default_max_step, simulate
+from ..core.integrate import CONVERGENCE_TOLERANCE, default_max_step, simulate
 from ..core.materials import Elastic, make_material, three_parameter_relaxation
 from ..core.model import StringModel
 from ..core.parameters import NondimensionalParameters as ND
+from ..core.truncation import MIN_MODES
 
 # -- the paper's parameters (section 6) ------------------------------------------------------
 K1, K2, K3 = 20.0, 0.5, 1000.0
@@ -116,16 +118,18 @@ class Series:
     label : str
         Legend text.
     values : dict of str to ndarray, each shape (K,)
-        ``"f1"``, ``"f2"``, ... modal amplitudes; ``"top"`` the top-mode energy fraction
-        (runs with N >= 4); other names for analytic curves.
+        ``"f1"``, ``"f2"``, ... modal amplitudes; ``"truncation"`` the estimated truncation error
+        relative to the peak amplitude; other names for analytic curves.
     case : str
         The physical case the run belongs to (rows of a converged figure).
     n_modes : int or None
         Galerkin modes (None for analytic curves).
     info : dict
         Measured numbers: ``frequency`` (mean angular frequency of f1 from its zero crossings),
-        ``top_max``, ``converged`` (indicator below threshold throughout; None for N < 4),
-        ``unconverged_from`` (first tau above the threshold), ``diff_to_finest`` (max |f1 - f1 of
+        ``truncation_max`` (largest estimated error), ``converged`` (within CONVERGENCE_TOLERANCE
+        throughout), ``unconverged_from`` (first tau above it, or None), ``not_converging_from``
+        (first tau flagged "not converging", or None), ``modes_needed`` (the mode count predicted
+        to meet the tolerance, None where no N converges), ``diff_to_finest`` (max |f1 - f1 of
         the finest N| / max |f1 of the finest N|), ``wall_time`` [s], and figure-specific items.
     """
 
@@ -232,11 +236,6 @@ def supercritical_intervals(excitation, tau_end: float, samples: int = 20001) ->
     return out
 
 
-def _first_above(tau, values, threshold):
-    idx = np.flatnonzero(np.asarray(values) > threshold)
-    return float(tau[idx[0]]) if idx.size else None
-
-
 #: Runs already computed in this process, by physical case and numerics (see :func:`run_case`).
 _RUN_CACHE: dict = {}
 
@@ -294,15 +293,17 @@ def run_case(key, label, case, model, f1_0, settings, max_step=None, method="rk4
     res = simulate(model, f0, None, settings.tau, max_step=max_step, method=method, warn=False)
     wall, cpu = time.perf_counter() - start, time.process_time() - cpu
     values = {f"f{m + 1}": res.f[:, m].copy() for m in range(min(n_show, n))}
-    top = res.top_energy_fraction
-    has_top = bool(np.any(np.isfinite(top)))
-    if has_top:
-        values["top"] = top.copy()
+    record = res.truncation
+    values["truncation"] = record.peak_error.copy()
+    excursions = record.excursions()
+    flagged = [k for k, r in enumerate(record.regime) if r == "not converging"]
     info = {
         "frequency": mean_frequency(res.tau, res.f[:, 0]),
-        "top_max": float(np.nanmax(top)) if has_top else float("nan"),
-        "converged": bool(res.converged) if has_top else None,
-        "unconverged_from": _first_above(res.tau, top, CONVERGENCE_THRESHOLD) if has_top else None,
+        "truncation_max": float(np.max(record.peak_error)),
+        "converged": bool(res.converged),
+        "unconverged_from": float(res.tau[excursions[0][0]]) if excursions else None,
+        "not_converging_from": float(res.tau[flagged[0]]) if flagged else None,
+        "modes_needed": record.modes_needed(),
         "max_abs_f1": float(np.abs(res.f[:, 0]).max()),
         "wall_time": wall,
         "cpu_time": cpu,
@@ -406,12 +407,12 @@ def _mode_study(case_key, case, make_model, f1_0, settings, paper_n):
 
 def _convergence_label(r: Series) -> str:
     base = r.label.split(" [")[0]
-    conv = r.info.get("converged")
-    if conv is None:
-        return base + " [no indicator, N < 4]"
-    if conv:
-        return base + " [converged]"
-    return base + f" [NOT converged from tau = {r.info['unconverged_from']:.2f}]"
+    few = f", steepening unchecked at N < {MIN_MODES}" if r.n_modes < MIN_MODES else ""
+    if r.info.get("converged"):
+        return base + f" [converged to {CONVERGENCE_TOLERANCE:g}{few}]"
+    if r.info.get("not_converging_from") is not None:
+        return base + f" [NOT converged: no N converges from tau = {r.info['not_converging_from']:.2f}]"
+    return base + f" [NOT converged: above {CONVERGENCE_TOLERANCE:g} from tau = {r.info['unconverged_from']:.2f}{few}]"
 
 
 def _converged_figure(name, title, settings, cases, f1_0, paper_n, notes=()):
@@ -419,7 +420,7 @@ def _converged_figure(name, title, settings, cases, f1_0, paper_n, notes=()):
     series = []
     for key, label, make in cases:
         series += _mode_study(key, label, make, f1_0, settings, paper_n)
-    data = FigureData(name, title, "tau", settings.tau, series, panels=("f1", "f2", "top"),
+    data = FigureData(name, title, "tau", settings.tau, series, panels=("f1", "f2", "truncation"),
                       notes=list(notes), converged_variant=True)
     data.notes += _convergence_notes(data)
     return data
@@ -431,13 +432,22 @@ def _convergence_notes(data):
         runs = [s for s in data.series if s.case == case]
         fin = runs[-1]
         paper = runs[0]
-        verdict = "converged" if fin.info["converged"] else (
-            f"NOT converged (top-mode energy {fin.info['top_max']:.2g} > {CONVERGENCE_THRESHOLD:g} "
-            f"from tau = {fin.info['unconverged_from']:.2f})")
+        verdict = _verdict(fin)
         notes.append(f"{case}: finest N = {fin.n_modes} {verdict}; |N={fin.n_modes} - N={runs[-2].n_modes}| = "
                      f"{fin.info['diff_to_next_finest']:.2g} of max|f1|; the paper's N = {paper.n_modes} "
                      f"differs from N = {fin.n_modes} by {paper.info['diff_to_finest']:.2g} of max|f1|.")
     return notes
+
+
+def _verdict(r: Series) -> str:
+    """The estimate's verdict on one run, in words."""
+    if r.info["converged"]:
+        return f"converged (estimated truncation error <= {r.info['truncation_max']:.2g} of the peak amplitude)"
+    text = (f"NOT converged to {CONVERGENCE_TOLERANCE:g} (estimated error above it from tau = "
+            f"{r.info['unconverged_from']:.2f}, largest {r.info['truncation_max']:.2g}")
+    if r.info["not_converging_from"] is not None:
+        return text + f"; no N converges from tau = {r.info['not_converging_from']:.2f})"
+    return text + f"; N = {r.info['modes_needed']} predicted to meet it)"
 
 
 def fig4_converged(settings: Settings = FULL) -> FigureData:

@@ -18,7 +18,7 @@ from . import figures as F
 from . import markdown as md
 from .. import stability as st
 from ..core.excitation import Constant, Harmonic
-from ..core.integrate import CONVERGENCE_THRESHOLD, Stepper, simulate
+from ..core.integrate import CONVERGENCE_TOLERANCE, Stepper, simulate
 from ..core.materials import (Elastic, HereditaryKernel, Prony, PronyDifferential, ThreeParameter,
                         ThreeParameterDifferential, make_material, three_parameter_relaxation)
 from ..core.model import StringModel, linear_frequencies
@@ -513,10 +513,13 @@ def trend_modes(figs, settings: ReportSettings) -> Item:
     text = ("Max |f1 - f1(finest N)| over the span, relative to f1(0) = 0.01:\n\n" + md.table(["N", "error"], rows))
     if fin is not None:
         text += (f"\n\nThe finest run (N = {fin.n_modes}) is "
-                 + ("converged by the indicator over the whole span." if fin.info["converged"] else
-                    f"flagged by the indicator from tau = {fin.info['unconverged_from']:.2f} (top-mode energy "
-                    f"{md.fmt(fin.info['top_max'], 2)} > {CONVERGENCE_THRESHOLD:g}): the local-strain solution steepens "
-                    "slowly even at f1(0) = 0.01 (docs/model.md 6)."))
+                 + (f"converged to {CONVERGENCE_TOLERANCE:g} by the truncation-error estimate over the whole span."
+                    if fin.info["converged"] else
+                    f"above the tolerance {CONVERGENCE_TOLERANCE:g} by the truncation-error estimate from tau = "
+                    f"{fin.info['unconverged_from']:.2f} (largest {md.fmt(fin.info['truncation_max'], 2)}"
+                    + (f"; no N converges from tau = {fin.info['not_converging_from']:.2f}"
+                       if fin.info["not_converging_from"] is not None else "")
+                    + "): the local-strain solution steepens slowly even at f1(0) = 0.01 (docs/model.md 6)."))
     if settings.reference_check and fin is not None:
         from ..reference.solver import solve_reference_extrapolated
         import warnings
@@ -919,7 +922,8 @@ def erratum_tension() -> Item:
 # =============================================================================================
 
 def case_status(fin) -> str:
-    """'converged', 'plot-accurate' (indicator flags late, N-difference <= PLOT_ACCURACY) or 'not converged'."""
+    """'converged' (the truncation-error estimate within the tolerance throughout), 'plot-accurate'
+    (the estimate exceeds it late, N-difference <= PLOT_ACCURACY) or 'not converged'."""
     if fin.info["converged"]:
         return "converged"
     if fin.info["diff_to_next_finest"] <= PLOT_ACCURACY:
@@ -927,10 +931,20 @@ def case_status(fin) -> str:
     return "not converged"
 
 
+def _estimate_text(fin) -> str:
+    """When the finest run's estimate leaves the tolerance, and whether no N converges."""
+    text = f"estimate above {CONVERGENCE_TOLERANCE:g} from tau = {md.fmt(fin.info['unconverged_from'], 3)}"
+    if fin.info["not_converging_from"] is not None:
+        text += f", no N converges from tau = {md.fmt(fin.info['not_converging_from'], 3)}"
+    elif fin.info["modes_needed"] is not None:
+        text += f", N = {fin.info['modes_needed']} predicted to meet it"
+    return text
+
+
 def regime_table(figs) -> tuple:
     """Rows per case of every converged figure (paper N, its difference to the finest N, the finest
-    N's own estimate, indicator, status) and the cases outside the converged regime as
-    (figure, case, finest N-difference, indicator max)."""
+    N's own N-difference, the finest N's estimated truncation error, status) and the cases outside
+    the converged regime as (figure, case, finest N-difference, estimated error max)."""
     rows, outside = [], []
     for name, data in figs.items():
         if not data.converged_variant:
@@ -940,15 +954,14 @@ def regime_table(figs) -> tuple:
             paper, fin = runs[0], runs[-1]
             kind = case_status(fin)
             within = fin.info["diff_to_next_finest"]
-            status = {"converged": "converged",
-                      "plot-accurate": (f"converged to {md.fmt(within, 1)}; indicator flags slow steepening from "
-                                        f"tau = {md.fmt(fin.info['unconverged_from'], 3)}"),
+            status = {"converged": f"converged to {CONVERGENCE_TOLERANCE:g} (estimate)",
+                      "plot-accurate": f"converged to {md.fmt(within, 1)} (N difference); {_estimate_text(fin)}",
                       "not converged": (f"NOT converged (N = {fin.n_modes} vs {runs[-2].n_modes} differ by "
-                                        f"{md.fmt(within, 2)}; indicator from tau = {md.fmt(fin.info['unconverged_from'], 3)})")}[kind]
+                                        f"{md.fmt(within, 2)}; {_estimate_text(fin)})")}[kind]
             rows.append([name.replace("_converged", ""), case, paper.n_modes, md.fmt(paper.info["diff_to_finest"], 2),
-                         fin.n_modes, md.fmt(within, 2), md.fmt(fin.info["top_max"], 2), status])
+                         fin.n_modes, md.fmt(within, 2), md.fmt(fin.info["truncation_max"], 2), status])
             if kind == "not converged":
-                outside.append((name, case, within, fin.info["top_max"]))
+                outside.append((name, case, within, fin.info["truncation_max"]))
     return rows, outside
 
 

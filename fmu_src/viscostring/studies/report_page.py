@@ -15,7 +15,7 @@ import numpy as np
 
 from . import figure_output, markdown as md
 from . import figures as F
-from ..core.integrate import CONVERGENCE_THRESHOLD
+from ..core.integrate import CONVERGENCE_TOLERANCE
 from .report import PLOT_ACCURACY, Item, case_runs, case_status, cases, measure
 
 #: Folder of the figures, relative to the report, when ``figures_dir`` is not given.
@@ -48,15 +48,15 @@ def _regime_text(figs, rows, outside) -> str:
             f"{len(outside)} of {len(rows)} cases.\n\n"
             f"- f1(0) = 0.05 (Figs. 8-10): {len(bad_l)} of {len(groups['large'])} cases outside "
             f"({'; '.join(bad_l) if bad_l else 'none'}). This is the wave-steepening regime of the local-strain "
-            f"model (docs/model.md 6): the top-mode energy does not fall below the threshold at any N <= {n_max} and the "
-            "answer keeps changing with N, so neither the paper's curves nor ours are converged solutions there; "
+            f"model (docs/model.md 6): the truncation-error estimate flags it as a regime where no N converges, at every "
+            f"N <= {n_max}, and the answer keeps changing with N, so neither the paper's curves nor ours are converged solutions there; "
             f"the paper's 2-4 modes differ from N = {n_max} by {md.fmt(err_l[0], 2)}-{md.fmt(err_l[1], 2)} of max|f1| "
             "(the small value is the linear string).\n"
             f"- f1(0) = 0.01 (Figs. 4-7): {len(bad_s)} of {len(groups['small'])} cases outside "
-            f"({'; '.join(bad_s) if bad_s else 'none'}); {len(late_s)} converged to plotting accuracy but flagged "
-            f"by the indicator late in the span ({'; '.join(late_s) if late_s else 'none'}). The indicator flags "
-            "earlier at higher speed (the linear stiffness 1 - c^2 shrinks against the nonlinear one) and with the "
-            f"stiffer glassy modulus (small k3). The paper's four modes differ from N = {n_max} by "
+            f"({'; '.join(bad_s) if bad_s else 'none'}); {len(late_s)} converged to plotting accuracy but above the "
+            f"tolerance of the estimate late in the span ({'; '.join(late_s) if late_s else 'none'}): the slow "
+            "steepening of the local strain. It comes earlier at higher speed (the linear stiffness 1 - c^2 shrinks "
+            f"against the nonlinear one) and with the stiffer glassy modulus (small k3). The paper's four modes differ from N = {n_max} by "
             f"{md.fmt(err_s[0], 2)}-{md.fmt(err_s[1], 2)} of max|f1|.\n\n"
             "The span-averaged strain (`StringModel(strain=\"averaged\")`) has no steepening and is the "
             "converged alternative at large amplitude (a different model: uniform stress along the span).")
@@ -146,8 +146,9 @@ def render(results: dict, fig_rel: Path = DEFAULT_FIGURES_DIR) -> str:
         f"mode counts (2/3/4 in Fig. 4, {fs.paper_modes} in Figs. 5-8, {fs.harmonic_modes} in Figs. 9-10) and the "
         f"converged variants at N = {', '.join(str(n) for n in fs.converged_modes)}; integral three-parameter law "
         "with the linear product-integration rule in RK4 unless stated; Fig. 5 uses the paper's Lee-Rogers rule. "
-        f"Convergence indicator: energy share of the top quarter of the modes, threshold {CONVERGENCE_THRESHOLD:g} "
-        "(`integrate.CONVERGENCE_THRESHOLD`).",
+        "Convergence in N: the solver's a-posteriori truncation-error estimate (max_x |w_N - w| relative to "
+        f"the peak amplitude, docs/truncation.md), tolerance {CONVERGENCE_TOLERANCE:g} "
+        "(`integrate.CONVERGENCE_TOLERANCE`).",
         "",
         f"Runtime: figures {t['figures_wall']:.0f} s wall / {t['figures_cpu']:.0f} s CPU, whole report "
         f"{t['total_wall']:.0f} s wall / {t['total_cpu']:.0f} s CPU (2-core machine shared with other jobs; "
@@ -169,9 +170,11 @@ def render(results: dict, fig_rel: Path = DEFAULT_FIGURES_DIR) -> str:
         "",
         "Each case at the paper's N and at increasing N (the converged variants of the figures). "
         "'paper N error' = max |f1(paper N) - f1(finest N)| / max |f1(finest N)|; 'finest N estimate' = the "
-        "same between the two finest N; 'top energy' = max of the indicator over the span for the finest N.",
+        "same between the two finest N; 'estimated error' = the largest truncation-error estimate over the span for "
+        "the finest N (relative to the peak amplitude).",
         "",
-        md.table(["figure", "case", "paper N", "paper N error", "finest N", "finest N estimate", "top energy", "status"], rows),
+        md.table(["figure", "case", "paper N", "paper N error", "finest N", "finest N difference", "estimated error",
+                  "status"], rows),
         "",
         _regime_text(results["figures"], rows, outside),
         "",
