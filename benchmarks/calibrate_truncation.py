@@ -26,11 +26,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from viscostring.core.belt_drive import PeriodicSteadyState
 from viscostring.core.excitation import Constant, Harmonic
 from viscostring.core.integrate import Stepper
-from viscostring.core.span import Span
-from viscostring.studies.belt import BeltStudyConfig
+from viscostring.studies.belt import BeltStudyConfig, held_input_run
 from viscostring.core.materials import Elastic, ThreeParameter
 from viscostring.core.model import StringModel
 from viscostring.core.parameters import MAX_MODES
@@ -87,20 +85,8 @@ class BeltCase:
     late: tuple | None = None
 
     def run(self, n: int, tau_end: float):
-        cfg = BeltStudyConfig().at_rpm(self.rpm)
-        phys = cfg.span_parameters(self.span)
-        pss = PeriodicSteadyState(cfg.drive)
-        col = 2 if self.span == "tight" else 3
-        sp = Span(phys, n, material=cfg.span.material, strain=cfg.span.strain, f0=[cfg.seed])
-        steps = int(round(phys.t(tau_end) / BELT_STEP))
-        tau, f, est = np.empty(steps + 1), np.empty((steps + 1, n)), [sp.truncation]
-        tau[0], f[0] = sp.stepper.tau, sp.f
-        for k in range(steps):
-            signals = pss.at(k * BELT_STEP)
-            sp.step(k * BELT_STEP, BELT_STEP, signals[0], signals[1], signals[col])
-            tau[k + 1], f[k + 1] = sp.stepper.tau, sp.f
-            est.append(sp.truncation)
-        return tau, f, est
+        phys = BeltStudyConfig().at_rpm(self.rpm).span_parameters(self.span)
+        return held_input_run(BeltStudyConfig(step=BELT_STEP), self.rpm, self.span, n, phys.t(tau_end))
 
     def tau_window(self, window):
         phys = BeltStudyConfig().at_rpm(self.rpm).span_parameters(self.span)

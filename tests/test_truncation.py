@@ -13,6 +13,7 @@ from viscostring.core.integrate import Stepper
 from viscostring.core.materials import (Elastic, HereditaryKernel, ThreeParameter, ThreeParameterDifferential,
                                         three_parameter_relaxation)
 from viscostring.core.model import StringModel, linear_frequencies, linear_system_matrix
+from viscostring.studies.belt import BeltStudyConfig, held_input_run
 from viscostring.core.truncation import (KAPPA_BOUNDARY, MIN_MODES, NOISE_FLOOR, TruncationMonitor, end_stress,
                                          estimate_flops, run_with_estimates, series_difference,
                                          truncation_estimate)
@@ -286,6 +287,7 @@ CALIBRATION = [
     ("fig7-k3-10", viscoelastic(10.0), "local", 0.01, (0.1, 3.5)),
     ("fig8-linear", linear_string, "local", 0.05, (0.1, 5.0)),
     ("fig4-averaged", viscoelastic(1000.0), "averaged", 0.01, (0.1, 10.0)),
+    ("fig7-elastic-averaged", relaxed_elastic, "averaged", 0.01, (0.1, 10.0)),
     ("fig8-k1-20-averaged", viscoelastic(1000.0), "averaged", 0.05, (0.1, 10.0)),
 ]
 
@@ -305,6 +307,35 @@ def test_estimate_is_within_a_factor_3_of_the_difference_to_4n_modes(case, mater
           f"(median {np.median(factor):.2f})")
     assert np.all((factor >= 1 / FACTOR) & (factor <= FACTOR)), factor
     assert all(e.converging for e, s in zip(est, sel) if s)
+
+
+BELT_RUN_S = 1.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rpm, drift_share", [(3000.0, 0.5), (4632.0, 0.5)], ids=["free-3000rpm", "resonant-4632rpm"])
+def test_belt_span_estimate_stays_within_a_factor_3_over_a_long_forced_run(rpm, drift_share):
+    """The belt drive's tight span, fed the drive's periodic steady state held over each 2e-4 s
+    communication step (the co-simulation's one-way path), 1 s = 220 in tau: at 3000 rpm (the
+    shipped system's speed) the seed vibrates freely and the time-shift (drift) part dominates; at
+    4632 rpm (the parametric resonance) the motion is locked to the excitation and grows. N = 16
+    against 64 modes, the peak-relative error (what the tolerance is held against) at the times
+    the amplitude is within half its peak."""
+    config = BeltStudyConfig()
+    tau, f, est = held_input_run(config, rpm, "tight", 16, BELT_RUN_S)
+    _, f_ref, _ = held_input_run(config, rpm, "tight", 64, BELT_RUN_S)
+    window = (tau[1], tau[-1])
+    sel = selected(tau, f, window)
+    measured = series_difference(f, f_ref)[sel]
+    estimate = np.array([e.error for e in est])[sel]
+    factor = estimate / measured
+    drift = np.array([e.drift / e.error for e in est])[sel]
+    print(f"belt tight span {rpm:g} rpm, N = 16 vs 64, tau in [{window[0]:.2f}, {window[1]:.1f}], {sel.sum()} times: "
+          f"measured {np.median(measured):.2e} (max {measured.max():.2e}), factor estimate/measured "
+          f"{factor.min():.2f} - {factor.max():.2f} (median {np.median(factor):.2f}); drift share of the "
+          f"estimate at the end {drift[-1]:.2f}")
+    assert np.all((factor >= 1 / FACTOR) & (factor <= FACTOR)), (factor.min(), factor.max())
+    assert drift[-1] > drift_share, drift[-1]
 
 
 @pytest.mark.slow

@@ -614,6 +614,48 @@ def monolithic_run(config: BeltStudyConfig, rpm: float, span: str, t_eval: np.nd
     return out
 
 
+def held_input_run(config: BeltStudyConfig, rpm: float, span: str, n_modes: int, t_end: float,
+                   step: float | None = None) -> tuple[np.ndarray, np.ndarray, list]:
+    """The one-way co-simulation of ``span`` in one process: the drive's exact periodic speed,
+    acceleration and tension sampled at each communication point and held over the step, as the
+    master feeds the string FMU, the span's Stepper at its automatic step monitoring itself.
+
+    Parameters
+    ----------
+    config : BeltStudyConfig
+    rpm : float
+        Engine speed [rpm].
+    span : {"tight", "slack"}
+    n_modes : int
+    t_end : float
+        Simulated time [s].
+    step : float, optional
+        Communication step [s] (default ``config.step``).
+
+    Returns
+    -------
+    tau : ndarray, shape (K + 1,)
+        Nondimensional time at the communication points.
+    f : ndarray, shape (K + 1, n_modes)
+        Nondimensional modal amplitudes there.
+    estimates : list of TruncationEstimate, length K + 1
+        The span's truncation estimate there.
+    """
+    cfg = config.at_rpm(rpm)
+    h = float(step if step is not None else cfg.step)
+    phys = cfg.span_parameters(span)
+    programme = span_programme(cfg, span)
+    sp = Span(phys, n_modes, material=cfg.span.material, strain=cfg.span.strain, f0=[cfg.seed])
+    steps = int(round(t_end / h))
+    tau, f, est = np.empty(steps + 1), np.empty((steps + 1, n_modes)), [sp.truncation]
+    tau[0], f[0] = sp.stepper.tau, sp.f
+    for k in range(steps):
+        sp.step(k * h, h, *programme(k * h))
+        tau[k + 1], f[k + 1] = sp.stepper.tau, sp.f
+        est.append(sp.truncation)
+    return tau, f, est
+
+
 def floquet_growth(config: BeltStudyConfig, rpm: float, span: str = "tight", n_modes: int = 4) -> float:
     """Largest Floquet growth rate [1/s] of the linearized span under the drive's exact periodic
     speed, acceleration and tension (one-way), from ``stability.floquet`` over one drive period.
