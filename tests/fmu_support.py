@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import shutil
 import tempfile
+import zipfile
 
 import numpy as np
 from fmpy import extract, read_model_description
@@ -16,8 +17,11 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
 
+from viscostring.core.excitation import Constant
+from viscostring.core.parameters import fig4_physical
 from viscostring.core.span import Span
 from viscostring.fmi.string_table import STRING_FMU
+from viscostring.reference.solver import solve_reference_extrapolated
 
 DISCARD, ERROR, FATAL = 2, 3, 4
 OUTPUT_SCALARS = ("w_mid", "dynamic_tension", "top_energy_fraction")
@@ -79,6 +83,15 @@ class Session:
         names = [f"f[{i}]" for i in range(1, self.n_modes + 1)] + list(OUTPUT_SCALARS)
         return np.array(self.fmu.getReal([self.vr[n] for n in names]))
 
+    def reinitialize(self, parameters=None, start_time=0.0):
+        """fmi2Reset, then set up and initialize again with ``parameters`` (as a fresh session)."""
+        self.fmu.reset()
+        self.fmu.setupExperiment(startTime=start_time)
+        self.fmu.enterInitializationMode()
+        self.set(**(parameters or {}))
+        self.fmu.exitInitializationMode()
+        self.time = start_time
+
     def step(self, h, t=None):
         """doStep from the current time (or ``t``); advances ``self.time`` on success."""
         t = self.time if t is None else t
@@ -109,13 +122,14 @@ def default_parameters() -> dict:
 
 class CoreDriver:
     """The core span (``core.span.Span``) driven directly, with the FMU's default parameters:
-    what the FMU must reproduce bit for bit when given the same inputs."""
+    what the FMU must reproduce bit for bit when given the same inputs. ``backend``: the core's
+    stepping backend, "c" or "numpy" as the FMU build compared with ("auto": the kernel if built)."""
 
-    def __init__(self, n_modes, start_time=0.0, **overrides):
+    def __init__(self, n_modes, start_time=0.0, backend="auto", **overrides):
         p = default_parameters()
         p.update(overrides)
         p["f0"], p["df0"] = _modal(p["f0"], n_modes), _modal(p["df0"], n_modes)
-        self.span = Span.from_parameters(p, n_modes, start_time)
+        self.span = Span.from_parameters(p, n_modes, start_time, backend=backend)
 
     @property
     def time(self) -> float:
@@ -148,3 +162,35 @@ def array_parameters(prefix, values) -> dict:
 def temporary_copy(path) -> str:
     """A private unzip directory of the FMU (for instances that must not share one)."""
     return extract(str(path), unzipdir=tempfile.mkdtemp(prefix="fmu_"))
+
+
+def check_fig4_against_reference(path, steps: int = 150, h: float = 1e-4) -> None:
+    """The paper's Fig. 4 case through a string FMU of 16 modes (k1 = 20, k2 = 0.5, k3 = 1000,
+    c = 0.2, f1(0) = 0.01: the defaults plus the speed), tau in [0, 1.5], for the integral and
+    the differential law: f_1..f_4 within twice the extrapolated finite-difference reference's
+    own (Richardson) error estimate, and f1 within 1e-4 of its amplitude."""
+    from fmpy import simulate_fmu
+    fig4 = fig4_physical()
+    tau = np.arange(1, steps + 1) * h / fig4.time_scale
+    ref = solve_reference_extrapolated(20.0, 0.5, 1000.0, [0.01], [0.0], tau,
+                                       excitation=Constant(c=0.2), n_intervals=64, n_out=4)
+    for material in (1, 2):
+        res = simulate_fmu(str(path), stop_time=steps * h, output_interval=h,
+                           start_values={"speed": 0.2 * fig4.wave_speed, "material": material})
+        assert res["time"].size == steps + 1, f"material={material}: the run ended early"
+        f = np.column_stack([res[f"f[{i}]"] for i in range(1, 5)])[1:]
+        err = np.abs(f - ref.f).max(axis=0)
+        bound = 2.0 * ref.error_estimate + 1e-9
+        assert np.all(err <= bound), (f"material={material}: |FMU - reference| = {err} exceeds "
+                                      f"twice the reference error estimate {ref.error_estimate}")
+        assert err[0] < 1e-4 * np.abs(ref.f[:, 0]).max(), f"material={material}: f1 error {err[0]:.2e}"
+
+
+def rewrite_fmu(src, dst, change) -> None:
+    """Copy the FMU archive src to dst with each member rewritten by change(name, data) -> data,
+    or dropped when it returns None (for FMUs with a broken or missing part)."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = change(item.filename, zin.read(item.filename))
+            if data is not None:
+                zout.writestr(item, data)

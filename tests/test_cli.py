@@ -1,6 +1,7 @@
 """The command-line tool as a user runs it: subcommands on small cases, exit codes, messages, files."""
 
 import csv
+import os
 import re
 import subprocess
 import sys
@@ -62,12 +63,14 @@ def test_simulate_core_writes_csv_and_png(tmp_path):
 
 
 @pytest.mark.slow
-def test_simulate_through_the_fmu_matches_the_core(tmp_path, string_fmu):
+def test_simulate_through_the_fmu_matches_the_core(tmp_path, kernel_string_fmu):
     """Constant speed and tension: the FMU's held inputs are exact, so both engines step the same
     equations on the same internal grid."""
-    fmu = run_cli("simulate", "--engine", "fmu", "--fmu", string_fmu, *SMALL, "--out", tmp_path, "--name", "fmu")
+    fmu = run_cli("simulate", "--engine", "fmu", "--fmu", kernel_string_fmu, *SMALL, "--out", tmp_path,
+                  "--name", "fmu")
     core = run_cli("simulate", "--engine", "core", "--modes", "4", *SMALL, "--out", tmp_path, "--name", "core")
     assert fmu.returncode == 0 and core.returncode == 0, fmu.stderr + core.stderr
+    assert "ViscoelasticString steps on the compiled kernel" in fmu.stdout, fmu.stdout + fmu.stderr
     _, a = read_csv(tmp_path / "fmu.csv")
     _, b = read_csv(tmp_path / "core.csv")
     assert np.abs(a[:, 1:6] - b[:, 1:6]).max() < 1e-12
@@ -317,7 +320,32 @@ def test_build_subcommand_builds_a_valid_fmu(tmp_path):
     bad = run_cli("build", "--model", "ViscoelasticString", "--modes", "0", "--output", out)
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
     plain = run_cli("build", "--modes", "3", "--output", tmp_path / "plain.fmu")   # no --model
-    assert plain.returncode == 0 and "(ViscoelasticString, 3 modes)" in plain.stdout, plain.stdout
+    from viscostring.core.kernel import platform_folder
+    said = f"(ViscoelasticString, 3 modes; carries the compiled kernel for {platform_folder()})"
+    assert plain.returncode == 0 and said in plain.stdout, plain.stdout
+
+
+@pytest.mark.slow
+def test_build_subcommand_builds_a_native_fmu_and_says_so_without_a_compiler(tmp_path):
+    import zipfile
+    from xml.etree import ElementTree
+    out = tmp_path / "String3.fmu"
+    proc = run_cli("build", "--backend", "native", "--modes", "3", "--output", out)
+    assert proc.returncode == 0 and "(ViscoelasticString, 3 modes, native)" in proc.stdout, \
+        proc.stdout + proc.stderr
+    root = ElementTree.fromstring(zipfile.ZipFile(out).read("modelDescription.xml"))
+    assert "native" in root.get("generationTool")
+    assert [v.get("name") for v in root.iter("ScalarVariable") if v.get("name").startswith("f[")] \
+        == ["f[1]", "f[2]", "f[3]"]
+    env = dict(os.environ, CC=str(tmp_path / "no-such-cc"))
+    missing = subprocess.run([sys.executable, "-m", "viscostring.app.cli", "build", "--backend",
+                              "native", "--dir", str(tmp_path / "models")], capture_output=True,
+                             text=True, env=env, timeout=300)
+    lines = missing.stderr.strip().splitlines()
+    assert missing.returncode == 1 and len(lines) == 1, missing.stderr
+    assert lines[0].startswith("viscostring build: error: FMU build failed: ") \
+        and "no C compiler found" in lines[0], lines
+    assert not (tmp_path / "models").exists()
 
 
 @pytest.mark.slow

@@ -13,6 +13,7 @@ from typing import Callable
 import numpy as np
 
 from .case import Case
+from ..fmi.carried_kernel import backend_of_message
 from ..core.integrate import CONVERGENCE_THRESHOLD
 from ..core.truncation import TruncationRecord, estimate_to_array
 from ..studies.plotting import subplots
@@ -40,6 +41,10 @@ class RunResult:
         The estimated truncation error in N at each output (core engine; docs/truncation.md).
     indicator : ndarray, shape (K,) or None
         The FMU's deprecated ``top_energy_fraction`` output (fmu engine).
+    backend : str
+        What stepped: "c" (the compiled kernel) or "numpy"; for the FMU as its instance said.
+    backend_note : str
+        The FMU's message about it (empty for the core).
     """
 
     t: np.ndarray
@@ -48,6 +53,8 @@ class RunResult:
     engine: str
     truncation: TruncationRecord | None = None
     indicator: np.ndarray | None = None
+    backend: str = ""
+    backend_note: str = ""
 
     @property
     def converged(self) -> bool:
@@ -81,7 +88,8 @@ def run_core(case: Case, progress: Callable[[int, int], None] | None = None) -> 
         rows[k] = row
         if progress is not None:
             progress(k + 1, t.size)
-    return RunResult(t, f, w_mid, "core", TruncationRecord(tau, rows, case.convergence_tolerance))
+    return RunResult(t, f, w_mid, "core", TruncationRecord(tau, rows, case.convergence_tolerance),
+                     backend=span.stepper.backend)
 
 
 def convergence_messages(result: RunResult, case: Case) -> list[str]:
@@ -130,16 +138,27 @@ def run_fmu(case: Case, fmu_path, progress: Callable[[int, int], None] | None = 
         progress(min(total, int(round(time / case.output_interval)) + 1), total)
         return True
 
+    said: list[tuple[str, str]] = []        # (backend, message) of the instance's backend message
+
+    def logger(env, instance, status, category, message):
+        text = message.decode(errors="replace")
+        backend = backend_of_message(text)
+        if backend is not None:
+            said.append((backend, text))
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         res = simulate_fmu(str(fmu_path), start_values=case.fmu_start_values(), input=input_signals(case),
                            output=names, stop_time=float(t[-1]), output_interval=case.output_interval,
-                           step_finished=None if progress is None else step_cb)
+                           step_finished=None if progress is None else step_cb,
+                           debug_logging=True, logger=logger)
     if res["time"].size < t.size or not math.isclose(res["time"][-1], t[-1], rel_tol=1e-9, abs_tol=1e-12):
         raise RuntimeError(f"the FMU stopped early at t = {res['time'][-1]:.6g} s of {t[-1]:.6g} s "
                            f"(a step failed; run with the core engine or see the FMU log)")
     f = np.column_stack([res[n] for n in names[:case.modes]])
-    return RunResult(res["time"], f, res["w_mid"], "fmu", indicator=res[FMU_INDICATOR])
+    backend, note = said[0] if said else ("", "the FMU did not say what steps it (built before it carried the kernel?)")
+    return RunResult(res["time"], f, res["w_mid"], "fmu", indicator=res[FMU_INDICATOR], backend=backend,
+                     backend_note=note)
 
 
 def write_csv(result: RunResult, path) -> Path:

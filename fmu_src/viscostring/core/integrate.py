@@ -33,6 +33,7 @@ from .truncation import (ESTIMATE_SIZE, NOISE_FLOOR, TruncationEstimate, Truncat
 METHODS = ("rk4", "adaptive", "etdrk4")
 #: ``backend`` values of Stepper and simulate.
 BACKENDS = ("auto", "numpy", "c")
+_KERNEL_OK = kernel.OK
 
 #: ETDRK4 coefficients phi(z), z = d L (real, <= 0): Taylor series (Horner, fixed terms) for
 #: |z| <= _ETD_SERIES_RADIUS, closed forms beyond. 30 terms truncate below 1e-24 at |z| = 2; the
@@ -184,21 +185,23 @@ def _notice_kernel_missing() -> None:
                      kernel.unavailable_reason())
 
 
-def resolve_backend(backend: str, model: StringModel, method: str) -> str:
+def resolve_backend(backend: str, model: StringModel, method: str, library=None) -> str:
     """The backend that runs ``model`` with ``method``: "numpy" or "c".
 
     "numpy" is always numpy. "c" is the compiled kernel, or an error: KernelUnavailableError
     when the kernel is not built or cannot load (with the reason), ValueError when it does not
     cover the model (see ``viscostring.core.kernel.coverage_gap``). "auto" takes the kernel when
     it is available and covers the model and method, numpy otherwise; a missing kernel is
-    reported once per process by a one-line log notice."""
+    reported once per process by a one-line log notice. ``library``: a library from
+    ``kernel.load_library`` that replaces the package's own (it is available by construction)."""
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     if backend == "numpy":
         return "numpy"
     gap = kernel.coverage_gap(model, method)
+    available = library is not None or kernel.available()
     if backend == "c":
-        if not kernel.available():
+        if not available:
             raise KernelUnavailableError(f"backend='c' needs the compiled kernel, which is not available: "
                                          f"{kernel.unavailable_reason()}")
         if gap is not None:
@@ -206,7 +209,7 @@ def resolve_backend(backend: str, model: StringModel, method: str) -> str:
         return "c"
     if gap is not None:
         return "numpy"
-    if not kernel.available():
+    if not available:
         _notice_kernel_missing()
         return "numpy"
     return "c"
@@ -325,11 +328,14 @@ class Stepper:
         its last update (but the last step of a call) and at the end of every advance_to, on
         both backends by the same rule; its memory is part of the state (get_state/set_state).
         ``truncation`` (the property) is the estimate of the last update.
+    library : ctypes library, optional
+        The kernel library to use instead of the package's own (``kernel.load_library(path)``;
+        the pythonfmu FMU passes the one it carries).
     """
 
     def __init__(self, model: StringModel, f0, df0=None, tau0: float = 0.0, max_step: float | None = None,
                  method: str | None = None, rtol: float = 1e-8, atol: float = 1e-11, backend: str = "auto",
-                 truncation: bool = True):
+                 truncation: bool = True, library=None):
         if not isinstance(model, StringModel):
             raise ValueError(f"model must be a StringModel, got {model!r}")
         if method is None:
@@ -356,8 +362,9 @@ class Stepper:
         self._etd_cache = {}
         self._h = self.max_step   # adaptive step proposal
         self._layer = self._initial_layer_step()
-        self.backend = resolve_backend(backend, model, method)
-        self._kernel = kernel.KernelStepper(model, method, self.max_step) if self.backend == "c" else None
+        self.backend = resolve_backend(backend, model, method, library)
+        self._kernel = (kernel.KernelStepper(model, method, self.max_step, lib=library)
+                        if self.backend == "c" else None)
         self._monitor = TruncationMonitor(n) if truncation else None
         self._estimate_row = np.full(ESTIMATE_SIZE, np.nan)   # the kernel's last estimate
         self._estimate: TruncationEstimate | None = None
@@ -380,7 +387,7 @@ class Stepper:
     def mean_stress(self) -> float:
         """Span-averaged perturbed stress s_bar (nondimensional sigma A / T0)."""
         if self._kernel is not None:
-            return float(self._kernel.diagnose(self, (kernel.DIAG_MEAN_STRESS,))[kernel.DIAG_MEAN_STRESS])
+            return self._kernel.diagnostic(self, kernel.DIAG_MEAN_STRESS)
         return self.model.mean_stress(self.y, self.history)
 
     @property
@@ -418,13 +425,19 @@ class Stepper:
         """Deprecated: energy fraction in the top modes (the old convergence indicator, still an
         output of the FMUs; nan for N < 4). Use ``truncation`` (docs/truncation.md)."""
         if self._kernel is not None:
-            return float(self._kernel.diagnose(self, (kernel.DIAG_TOP_FRACTION,))[kernel.DIAG_TOP_FRACTION])
+            return self._kernel.diagnostic(self, kernel.DIAG_TOP_FRACTION)
         return self.model.top_energy_fraction(self.y)
+
+    def stress_and_fraction(self) -> tuple[float, float]:
+        """(mean_stress(), top_energy_fraction()) together (one look-up after a kernel step)."""
+        if self._kernel is not None:
+            return self._kernel.recorded(self)
+        return self.model.mean_stress(self.y, self.history), self.model.top_energy_fraction(self.y)
 
     def energy(self) -> float:
         """W (H for the elastic law) at the current time."""
         if self._kernel is not None:
-            return float(self._kernel.diagnose(self, (kernel.DIAG_ENERGY,))[kernel.DIAG_ENERGY])
+            return self._kernel.diagnostic(self, kernel.DIAG_ENERGY)
         return self.model.energy(self.tau, self.y, self.history)
 
     def get_state(self) -> StepperState:
@@ -469,7 +482,8 @@ class Stepper:
         NonFiniteStateError
             If the state becomes NaN or infinite; the stepper keeps the last finite state.
         """
-        tau_target = check_finite("tau_target", tau_target)
+        if not (type(tau_target) is float and math.isfinite(tau_target)):   # fast path: per-step calls
+            tau_target = check_finite("tau_target", tau_target)
         span = tau_target - self.tau
         if span < 0.0:
             raise ValueError(f"tau_target must be >= the current time {self.tau!r}, got {tau_target!r}")
@@ -483,7 +497,7 @@ class Stepper:
                 status, tau_fail = self._kernel.advance_monitored(self, tau_target, self._monitor.memory_view(),
                                                                   self._estimate_row)
                 self._estimate = None
-            if status != kernel.OK:
+            if status != _KERNEL_OK:
                 self._kernel_failure(status, tau_fail)
             return
         if self.method == "adaptive":
