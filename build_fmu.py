@@ -9,7 +9,8 @@
 
 Building all models (the default) also writes belt_drive.ssp beside the FMUs (models/ or
 models/native/), the belt-drive system (BeltDrive + two ViscoelasticString spans) as an SSP
-archive (viscostring.studies.belt) that holds the FMUs of that backend.
+archive (viscostring.studies.belt) that holds the FMUs of that backend; its spans have
+studies.belt.BELT_SPAN_MODES modes (a string FMU built for it), whatever --modes says.
 
 Each pythonfmu FMU is a slave script in fmu_src/ plus its variable table; the generic machinery
 (vendoring the package, configuration, documentation, checks) is viscostring.fmi.build. The
@@ -166,12 +167,34 @@ def main(argv=None) -> int:
         else:
             print(built_line(name, path, options[name]))
     if status == 0 and args.output is None and {"ViscoelasticString", "BeltDrive"} <= set(names):
-        from viscostring.studies.belt import write_belt_ssp
-        ssp = write_belt_ssp(folder / "belt_drive.ssp", folder / "ViscoelasticString.fmu",
-                             folder / "BeltDrive.fmu")
+        try:
+            ssp = _write_belt_system(args, builder, folder, options["ViscoelasticString"])
+        except (BuildError, ValueError) as exc:
+            print(f"build_fmu: belt_drive.ssp: {exc}", file=sys.stderr)
+            return 1
         print(f"wrote {ssp} (the belt-drive system on the {args.backend} FMUs: BeltDrive and "
-              f"two ViscoelasticString spans)")
+              f"two ViscoelasticString spans with {_belt_span_modes()} modes)")
     return status
+
+
+def _belt_span_modes() -> int:
+    from viscostring.studies.belt import BELT_SPAN_MODES as modes
+    return modes
+
+
+def _write_belt_system(args, builder, folder: Path, string_options: dict) -> Path:
+    """belt_drive.ssp beside the FMUs; its spans have studies.belt.BELT_SPAN_MODES modes (the
+    count that converges them), built for it unless the string FMU just built has that many."""
+    import tempfile
+    from viscostring.studies.belt import write_belt_ssp
+    modes = _belt_span_modes()
+    if string_options.get("n_modes") == modes:
+        return write_belt_ssp(folder / "belt_drive.ssp", folder / "ViscoelasticString.fmu", folder / "BeltDrive.fmu")
+    with tempfile.TemporaryDirectory() as tmp:
+        extra = {"kernel": args.kernel} if args.backend == "pythonfmu" else {}
+        span = builder("ViscoelasticString", Path(tmp) / "ViscoelasticString.fmu", Path(tmp), **extra,
+                       **{**string_options, "n_modes": modes})
+        return write_belt_ssp(folder / "belt_drive.ssp", span, folder / "BeltDrive.fmu")
 
 
 if __name__ == "__main__":

@@ -54,12 +54,17 @@ DEFAULT_STEP = 2.0e-4
 #: Default simulated time per sweep point [s]: in the default band the linear growth rate is
 #: ~2.9 1/s (docs/model.md 7.5 with nu = 0.03), so 2 s grow the seed ~300-fold, past saturation.
 DEFAULT_T_END = 2.0
-#: Default internal step bound of the span FMUs [s]. Their automatic step (~2.4e-5 s here) is
-#: sized for large-amplitude local-strain runs; at the default band centre (4632 rpm, 2 s, grown
-#: and saturated) 1e-4 s changes the modal amplitudes by <= 2e-5 (mode 1) ... 9e-4 (mode 4)
-#: relative to the automatic step and runs 3.2x faster (2e-4 s: 3e-4 ... 1.3e-2). The FMUs log
-#: a warning that the step exceeds their automatic one.
-DEFAULT_SPAN_MAX_STEP = 1.0e-4
+#: Default internal step bound of the span FMUs [s]: 0, their automatic step (the largest they
+#: accept without warning that it exceeds the automatic one; on the compiled kernel it is cheap).
+DEFAULT_SPAN_MAX_STEP = 0.0
+#: Modes of the spans in the shipped belt-drive system (build_fmu.py builds the SSP's string FMU
+#: with this many). Chosen so that both spans at the drive's default speed (3000 rpm) over the
+#: default 2 s are converged in N to 1e-3 of the peak amplitude with the automatic step and the
+#: 2e-4 s communication step: measured max |w_N - w_2N| / peak |w_N| (held_input_run, the core
+#: Span): N = 64: tight 5.9e-4, slack 1.3e-3 (too large); N = 72: tight 4.1e-4, slack 9.3e-4;
+#: the truncation estimate stays below the tolerance at N = 72 (max 3.9e-4 tight, 5.4e-4 slack;
+#: tests/test_belt_shipped.py, docs/belt_drive.md).
+BELT_SPAN_MODES = 72
 #: Default sweep: docs/belt_drive.md's engine-speed range.
 DEFAULT_RPM = (600.0, 6000.0)
 #: Default rpm spacing of the uniform grid; around every band that linear theory predicts in the
