@@ -69,10 +69,14 @@ def test_native_ssp_under_libcosim_equals_the_pythonfmu_ssp(belt_ssp, native_bel
 
 @pytest.mark.slow
 def test_a_sweep_point_gives_the_same_metrics_on_native_fmus(belt_ssp, native_belt_ssp):
-    """The study's run (span internal step 1e-4 s, 0.1 s) and its table columns."""
+    """The study's run (spans at their automatic step, 0.1 s) and its table columns (the regime
+    columns are words and equal)."""
     config = BeltStudyConfig(t_end=0.1, block=0.02)
     native, python = (point_metrics(run_belt(ssp, config, RPM)) for ssp in (native_belt_ssp, belt_ssp))
     assert native.keys() == python.keys()
     for key in native:
+        if isinstance(python[key], str):
+            assert native[key] == python[key], (key, native[key], python[key])
+            continue
         scale = max(abs(python[key]), 1e-300)
         assert abs(native[key] - python[key]) <= AGREEMENT * scale, (key, native[key], python[key])

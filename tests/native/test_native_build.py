@@ -300,6 +300,7 @@ def test_one_string_fmu_with_its_mode_count(tmp_path):
 @pytest.mark.slow
 def test_building_all_writes_both_fmus_and_the_belt_ssp_under_native(tmp_path):
     from viscostring.cosim import read_ssp
+    from viscostring.studies.belt import BELT_SPAN_MODES, string_mode_count
     proc = _build_cmd("--backend", "native", "--dir", str(tmp_path))
     assert proc.returncode == 0, proc.stdout + proc.stderr
     folder = tmp_path / "native"
@@ -308,9 +309,13 @@ def test_building_all_writes_both_fmus_and_the_belt_ssp_under_native(tmp_path):
     spec = read_ssp(folder / "belt_drive.ssp")
     assert [c.name for c in spec.components] == ["tight", "slack", "drive"]
     with zipfile.ZipFile(folder / "belt_drive.ssp") as zf:
-        for source, fmu in (("resources/ViscoelasticString.fmu", "ViscoelasticString.fmu"),
-                            ("resources/BeltDrive.fmu", "BeltDrive.fmu")):
-            assert zf.read(source) == (folder / fmu).read_bytes(), f"the SSP holds {fmu}"
+        assert zf.read("resources/BeltDrive.fmu") == (folder / "BeltDrive.fmu").read_bytes(), "the SSP holds BeltDrive.fmu"
+        span_fmu = tmp_path / "span.fmu"
+        span_fmu.write_bytes(zf.read("resources/ViscoelasticString.fmu"))
+    # the SSP's spans are a string FMU built with the converged mode count, the standalone one has --modes
+    assert string_mode_count(span_fmu) == BELT_SPAN_MODES and string_mode_count(folder / "ViscoelasticString.fmu") == 4
+    assert all(len([k for k in spec.component(span).parameters if k.startswith("f0[")]) == BELT_SPAN_MODES
+               for span in ("tight", "slack"))
 
 
 @pytest.mark.parametrize("args", [("--model", "BeltDrive", "--output", "BeltDrive.fmu"),

@@ -494,8 +494,8 @@ class Stepper:
             if self._monitor is None:
                 status, tau_fail = self._kernel.advance(self, tau_target)
             else:
-                status, tau_fail = self._kernel.advance_monitored(self, tau_target, self._monitor.memory_view(),
-                                                                  self._estimate_row)
+                status, tau_fail = self._kernel.advance(self, tau_target, self._monitor.memory_view(),
+                                                        self._estimate_row)
                 self._estimate = None
             if status != _KERNEL_OK:
                 self._kernel_failure(status, tau_fail)

@@ -432,36 +432,26 @@ class KernelStepper:
             self._fill_inputs()
 
     # -- calls -------------------------------------------------------------------------------------
-    def advance(self, st, tau_target: float) -> tuple[int, float]:
+    def advance(self, st, tau_target: float, memory: np.ndarray | None = None,
+                estimate: np.ndarray | None = None) -> tuple[int, float]:
         """Advance the stepper's state to ``tau_target`` (vs_run with that one output time,
         recording RECORDED): (status, tau of the failing step). Updates the stepper's tau,
-        layer step and step count."""
-        self._sync_in(st)
-        self._target[0] = tau_target
-        self._recorded_for = None
-        status = self._advance_call(*self._advance_args)
-        s = self._state
-        st.tau, st._layer = tau, layer = s.tau, s.layer_step
-        self._synced = (tau, layer, st._h)
-        st.n_steps += self._report.n_steps
-        if status == OK:
-            self._recorded_for = (tau, st.y, st.e_ref, st.history)
-            return OK, math.nan
-        return status, self._report.tau_fail
+        layer step and step count.
 
-    def advance_monitored(self, st, tau_target: float, memory: np.ndarray,
-                          estimate: np.ndarray) -> tuple[int, float]:
-        """As :meth:`advance` (one call, recording RECORDED), with the truncation monitor's
-        ``memory`` (float64, shape (TRUNC_MEMORY_SIZE,), updated in place) and the estimate of its
-        last update written to ``estimate`` (float64, shape (TRUNC_ESTIMATE_SIZE,)): vs_run_monitored
-        with the one output time ``tau_target``, which updates the monitor as vs_advance_monitored."""
+        With the truncation monitor's ``memory`` (float64, shape (TRUNC_MEMORY_SIZE,), updated in
+        place) the call is vs_run_monitored, which updates the monitor by the Stepper's rule and
+        writes the estimate of its last update to ``estimate`` (float64, (TRUNC_ESTIMATE_SIZE,))."""
         self._sync_in(st)
         self._target[0] = tau_target
         self._recorded_for = None
-        status = self._run_monitored(self._model, self._state_address, self._inputs_address,
-                                     self._trunc_basis_address, memory.ctypes.data, ctypes.addressof(self._target),
-                                     1, ctypes.addressof(self._step_record), estimate.ctypes.data,
-                                     self._work_address, self._work_bytes, self._report_address)
+        if memory is None:
+            status = self._advance_call(*self._advance_args)
+        else:
+            status = self._run_monitored(self._model, self._state_address, self._inputs_address,
+                                         self._trunc_basis_address, memory.ctypes.data,
+                                         ctypes.addressof(self._target), 1, ctypes.addressof(self._step_record),
+                                         estimate.ctypes.data, self._work_address, self._work_bytes,
+                                         self._report_address)
         s = self._state
         st.tau, st._layer = tau, layer = s.tau, s.layer_step
         self._synced = (tau, layer, st._h)

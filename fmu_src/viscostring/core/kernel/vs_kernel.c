@@ -1274,10 +1274,22 @@ static int monitored_advance(const vs_model *m, vs_state *state, const vs_inputs
     return VS_OK;
 }
 
-static int check_monitor(const vs_model *m, const vs_trunc_basis *basis, const vs_trunc_memory *memory)
+/* The checks of a monitored call and its hook (the estimate of each update written to estimate). */
+static int monitor_begin(const vs_model *model, const vs_state *state, const vs_inputs *inputs,
+                         const vs_trunc_basis *basis, vs_trunc_memory *memory, void *work, size_t work_bytes,
+                         vs_report *report, vs_trunc_estimate *estimate, monitor_hook *hook)
 {
+    int status;
+    if (report == NULL) return VS_ERR_NULL;
+    if ((status = check_call(model, state, inputs, work, work_bytes, report)) != VS_OK) return status;
     if (basis == NULL || memory == NULL) return VS_ERR_NULL;
-    return basis->n_modes == m->N ? VS_OK : VS_ERR_ARGUMENT;
+    if (basis->n_modes != model->N) return VS_ERR_ARGUMENT;
+    hook->work = (double *)work;
+    hook->basis = basis;
+    hook->memory = memory;
+    hook->estimate = estimate;
+    hook->updated = 0;
+    return VS_OK;
 }
 
 int vs_advance_monitored(const vs_model *model, vs_state *state, const vs_inputs *inputs,
@@ -1286,16 +1298,10 @@ int vs_advance_monitored(const vs_model *model, vs_state *state, const vs_inputs
 {
     vs_trunc_estimate local;
     monitor_hook hook;
-    int status;
-    if (report == NULL) return VS_ERR_NULL;
-    if ((status = check_call(model, state, inputs, work, work_bytes, report)) != VS_OK) return status;
-    if ((status = check_monitor(model, basis, memory)) != VS_OK) return status;
+    int status = monitor_begin(model, state, inputs, basis, memory, work, work_bytes, report,
+                               estimate != NULL ? estimate : &local, &hook);
+    if (status != VS_OK) return status;
     if (!is_finite(tau_target)) return VS_ERR_ARGUMENT;
-    hook.work = (double *)work;
-    hook.basis = basis;
-    hook.memory = memory;
-    hook.estimate = estimate != NULL ? estimate : &local;
-    hook.updated = 0;
     return monitored_advance(model, state, inputs, tau_target, report, &hook);
 }
 
@@ -1307,20 +1313,13 @@ int vs_run_monitored(const vs_model *model, vs_state *state, const vs_inputs *in
     vs_trunc_estimate last;
     monitor_hook hook;
     size_t k;
-    int status;
-    if (report == NULL) return VS_ERR_NULL;
-    if ((status = check_call(model, state, inputs, work, work_bytes, report)) != VS_OK) return status;
-    if ((status = check_monitor(model, basis, memory)) != VS_OK) return status;
+    int status = monitor_begin(model, state, inputs, basis, memory, work, work_bytes, report, &last, &hook);
+    if (status != VS_OK) return status;
     if (record == NULL || (tau_out == NULL && n_out > 0)) return VS_ERR_NULL;
     for (k = 0; k < n_out; ++k) {
         if (!is_finite(tau_out[k])) return VS_ERR_ARGUMENT;
         if (tau_out[k] < (k == 0 ? state->tau : tau_out[k - 1])) return VS_ERR_TIME;
     }
-    hook.work = (double *)work;
-    hook.basis = basis;
-    hook.memory = memory;
-    hook.estimate = &last;
-    hook.updated = 0;
     for (k = 0; k < n_out; ++k) {
         status = monitored_advance(model, state, inputs, tau_out[k], report, &hook);
         /* an output at the starting time: an update at the same time (it leaves the memory as it is) */

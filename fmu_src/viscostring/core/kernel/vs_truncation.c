@@ -14,7 +14,8 @@
 #define PI 3.14159265358979323846
 #define N_SAMPLES (VS_TRUNC_AMPLITUDE_INTERVALS / 2)
 
-static int finite(double x) { return isfinite(x) != 0; }
+/* not finite(): glibc declares one without strict C99 (fmpy's default build of an FMU's sources) */
+static int trunc_finite(double x) { return isfinite(x) != 0; }
 static double max2(double a, double b) { return a > b ? a : b; }
 
 size_t vs_trunc_struct_size(int which)
@@ -153,10 +154,11 @@ static int check_inputs(const vs_trunc_basis *b, const double *f, const double *
     int n;
     if (b == NULL || f == NULL || df == NULL || out == NULL) return VS_ERR_NULL;
     if (b->n_modes < 1 || b->n_modes > VS_MAX_MODES) return VS_ERR_ARGUMENT;
-    if (!finite(c) || !finite(dc) || !finite(tension) || !(tension > 0.0) || !finite(sigma0) || !finite(sigma1))
+    if (!trunc_finite(c) || !trunc_finite(dc) || !trunc_finite(tension) || !(tension > 0.0)
+        || !trunc_finite(sigma0) || !trunc_finite(sigma1))
         return VS_ERR_ARGUMENT;
     for (n = 0; n < b->n_modes; ++n)
-        if (!finite(f[n]) || !finite(df[n])) return VS_ERR_ARGUMENT;
+        if (!trunc_finite(f[n]) || !trunc_finite(df[n])) return VS_ERR_ARGUMENT;
     return VS_OK;
 }
 
@@ -274,7 +276,7 @@ int vs_trunc_update(const vs_trunc_basis *basis, vs_trunc_memory *memory, double
     int status = check_inputs(basis, f, df, c, dc, tension, sigma0, sigma1, out);
     if (status != VS_OK) return status;
     if (memory == NULL) return VS_ERR_NULL;
-    if (!finite(tau)) return VS_ERR_ARGUMENT;
+    if (!trunc_finite(tau)) return VS_ERR_ARGUMENT;
     if (memory->started != 0.0 && tau < memory->tau) return VS_ERR_TIME;
     estimate(basis, memory, tau, f, df, c, dc, tension, sigma0, sigma1, out);
     return VS_OK;
@@ -283,11 +285,11 @@ int vs_trunc_update(const vs_trunc_basis *basis, vs_trunc_memory *memory, double
 double vs_trunc_extrapolated(const vs_trunc_estimate *e, int n_modes, double amplitude)
 {
     double h, h2, tb, ti = 0.0;
-    if (e == NULL || n_modes < 1 || !(amplitude > 0.0) || !finite(amplitude)) return NAN;
+    if (e == NULL || n_modes < 1 || !(amplitude > 0.0) || !trunc_finite(amplitude)) return NAN;
     h = e->n_modes + 0.5;
     h2 = (double)n_modes + 0.5;
     tb = e->tail_boundary * pow(h / h2, 2.0);
-    if (finite(e->decay_rate)) ti = e->tail_interior * pow(h2 / h, 1.0 - e->decay_rate);
+    if (trunc_finite(e->decay_rate)) ti = e->tail_interior * pow(h2 / h, 1.0 - e->decay_rate);
     return (hypot(tb, ti) + e->drift_absolute * pow(h / h2, 3.0)) / amplitude;
 }
 
@@ -297,9 +299,9 @@ int vs_trunc_modes_needed(const vs_trunc_estimate *e, double tol, double amplitu
     int lo, hi;
     if (e == NULL || modes == NULL) return VS_ERR_NULL;
     *modes = 0;
-    if (!finite(tol) || !(tol > VS_TRUNC_NOISE_FLOOR) || !finite(amplitude) || !(amplitude > 0.0))
+    if (!trunc_finite(tol) || !(tol > VS_TRUNC_NOISE_FLOOR) || !trunc_finite(amplitude) || !(amplitude > 0.0))
         return VS_ERR_ARGUMENT;
-    if (e->regime == (double)VS_TRUNC_NOT_CONVERGING || !finite(e->error)) return VS_OK;
+    if (e->regime == (double)VS_TRUNC_NOT_CONVERGING || !trunc_finite(e->error)) return VS_OK;
     if (e->error == 0.0) {
         *modes = VS_TRUNC_MIN_MODES;
         return VS_OK;
@@ -328,7 +330,7 @@ int vs_trunc_crossing(vs_trunc_memory *memory, const vs_trunc_estimate *e, doubl
 {
     int above;
     if (memory == NULL || e == NULL || crossed == NULL) return VS_ERR_NULL;
-    if (!finite(tol) || !(tol > 0.0)) return VS_ERR_ARGUMENT;
+    if (!trunc_finite(tol) || !(tol > 0.0)) return VS_ERR_ARGUMENT;
     above = e->peak_error > (memory->above != 0.0 ? VS_TRUNC_REARM_FRACTION * tol : tol);
     *crossed = above && memory->above == 0.0;
     memory->above = above ? 1.0 : 0.0;
