@@ -83,7 +83,13 @@ class Trajectory:
         parts = {"tau": [st.tau], "n_steps": [st.n_steps], "layer": [st._layer], "f": st.y[:n],
                  "df": st.y[n:2 * n], "z": st.y[2 * n:2 * n + st.model.n_internal], "D": st.y[2 * n + st.model.n_internal:],
                  "e_ref": st.e_ref, "energy": [st.energy()], "mean_stress": [st.mean_stress()],
-                 "top_energy_fraction": [st.top_energy_fraction()]}
+                 "top_energy_fraction": [st.top_energy_fraction()],
+                 # the estimate's absolute parts and its ratio to the peak-hold amplitude: the ratios
+                 # to the current amplitude (error, drift) divide by a near-zero amplitude when f
+                 # passes through zero (N = 1: 33x the usual value), which amplifies rounding
+                 "absolute_error": [st.truncation.absolute_error], "peak_error": [st.truncation.peak_error],
+                 "drift_absolute": [st.truncation.drift * st.truncation.amplitude],
+                 "truncation_memory": st.truncation_monitor.memory()}
         frame = st.model.frame_law
         if frame is None:
             parts["history"] = np.zeros(0) if st.history is None else st.history.ravel()
@@ -191,9 +197,12 @@ def test_simulate_records_the_same_outputs_in_one_kernel_call(law, method, strai
                                 backend=backend)
     assert res["c"].backend == "c" and res["numpy"].backend == "numpy"
     assert res["c"].n_steps == res["numpy"].n_steps
-    for name in ("f", "df", "top_energy_fraction", "energy", "dissipated", "mean_stress"):
+    for name in ("f", "df", "truncation_error", "energy", "dissipated", "mean_stress"):
         gap = relative_gap(getattr(res["c"], name), getattr(res["numpy"], name))
         assert gap <= BACKEND_TOL, f"{law}/{strain}: {name} differs by {gap:.2e}"
+    for name in ("peak_error", "amplitude", "tail_boundary", "drift_absolute", "regime"):
+        gap = relative_gap(res["c"].truncation[name], res["numpy"].truncation[name])
+        assert gap <= BACKEND_TOL, f"{law}/{strain}: truncation {name} differs by {gap:.2e}"
 
 
 def test_kernel_computes_its_own_basis_to_the_same_accuracy():
@@ -650,13 +659,13 @@ def test_steppers_in_parallel_threads_equal_their_serial_runs():
 @pytest.mark.skipif(sys.platform != "linux", reason="reads the ELF dynamic symbols with nm")
 def test_library_exports_only_the_public_api():
     """The library (and so the native FMU that links the same sources) exports exactly the
-    functions vs_kernel.h declares VS_API; vs_frame.c's functions shared with vs_kernel.c stay
-    hidden (VS_INTERNAL)."""
+    functions the public headers (vs_kernel.h, vs_truncation.h) declare VS_API; vs_frame.c's
+    functions shared with vs_kernel.c stay hidden (VS_INTERNAL)."""
     import re
-    header = (kernel.SOURCE_DIR / "vs_kernel.h").read_text()
+    header = "".join((kernel.SOURCE_DIR / name).read_text() for name in ("vs_kernel.h", "vs_truncation.h"))
     declared = set(re.findall(r"^VS_API\s+[\w\s\*]*?\b(vs_\w+)\s*\(", header, flags=re.M))
     path = kernel.library()._name
     out = subprocess.run(["nm", "-D", "--defined-only", path], capture_output=True, text=True, check=True).stdout
     exported = {line.split()[-1] for line in out.splitlines() if line.strip()}
-    assert "vs_run" in declared and "vs_frame_record_capacity" in declared, declared
+    assert {"vs_run", "vs_frame_record_capacity", "vs_run_monitored"} <= declared, declared
     assert exported == declared, f"exported but not API: {exported - declared}; API not exported: {declared - exported}"

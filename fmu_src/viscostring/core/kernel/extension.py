@@ -27,8 +27,8 @@ KERNEL = "viscostring.core.kernel._vs_kernel"
 #: The library's file name stem (no Python ABI tag: it is a plain C library loaded by ctypes).
 LIBRARY_STEM = KERNEL.rsplit(".", 1)[1]
 #: The C sources beside this file: compiled (.c) and depended on (.h).
-SOURCES = ("vs_kernel.c", "vs_frame.c")
-HEADERS = ("vs_kernel.h", "vs_frame.h")
+SOURCES = ("vs_kernel.c", "vs_frame.c", "vs_truncation.c")
+HEADERS = ("vs_kernel.h", "vs_frame.h", "vs_truncation.h")
 SOURCE_DIR = Path(__file__).resolve().parent
 #: Seconds a build may take before it counts as failed.
 BUILD_TIMEOUT = 300

@@ -697,6 +697,18 @@ double vs_frame_stored_energy(const vs_frame_view *v, const double *mem, const d
     return 0.5 * v->k1sq * (v->g_inf * ee + sum);
 }
 
+void vs_frame_end_stress(const vs_frame_view *v, const double *mem, const double *e, const double *z,
+                         double *s, double *work, double *out)
+{
+    const vs_frame *fr = v->fr;
+    size_t stride;
+    const double *Mz = moments_at_boundary(fr, mem, z, &stride);
+    scratch_t sc = scratch_of(fr, work);
+    stress_from_moments(v, e, Mz, stride, sc.zhat, s);
+    out[0] = s[0];
+    out[1] = fr->local ? s[fr->P - 1] : s[0];
+}
+
 double vs_frame_mean_stress(const vs_frame_view *v, const double *mem, const double *e, const double *z,
                             double *work)
 {

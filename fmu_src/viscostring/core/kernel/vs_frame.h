@@ -116,6 +116,10 @@ VS_INTERNAL int vs_frame_commit(const vs_frame_view *v, double *mem, const doubl
 /* int Phi dx (the stored energy of the law) and int s dx for strain e (P), blocks z. */
 VS_INTERNAL double vs_frame_stored_energy(const vs_frame_view *v, const double *mem, const double *e, const double *z,
                                           double *work);
+/* (s(0), s(1)) at the boundary for strain e (P), blocks z: the local strain's stress at the ends
+   (s: P doubles of scratch), the span mean twice for the averaged strain. */
+VS_INTERNAL void vs_frame_end_stress(const vs_frame_view *v, const double *mem, const double *e, const double *z,
+                                     double *s, double *work, double *out);
 VS_INTERNAL double vs_frame_mean_stress(const vs_frame_view *v, const double *mem, const double *e, const double *z,
                                         double *work);
 

@@ -85,7 +85,7 @@ extern "C" {
 #define VS_KERNEL_VERSION_MAJOR 1
 #define VS_KERNEL_VERSION_MINOR 1
 /* Layout version of the public structs below; bumped whenever one of them changes. */
-#define VS_KERNEL_ABI_VERSION 2
+#define VS_KERNEL_ABI_VERSION 3
 
 #define VS_MAX_MODES 256              /* = viscostring.core.parameters.MAX_MODES */
 #define VS_MAX_TERMS 64               /* Prony terms of one law */
