@@ -10,3 +10,13 @@ needs_kernel = pytest.mark.skipif(not kernel.available(),
 
 #: Parameters of the ``backend`` fixture.
 BACKENDS = ["numpy", pytest.param("c", marks=needs_kernel)]
+
+
+def lane(values, fast):
+    """Parameters of a matrix test's axis: the values in ``fast`` run in the fast lane
+    (``-m "not slow"``), the others only in the full suite (marked slow). A test case runs in the
+    fast lane when every axis value it takes does. A tuple value fills several parameter names
+    (``parametrize("law, method", ...)``)."""
+    def slow(value):
+        return pytest.param(*(value if isinstance(value, tuple) else (value,)), marks=pytest.mark.slow)
+    return [value if value in fast else slow(value) for value in values]

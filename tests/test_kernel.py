@@ -10,7 +10,7 @@ import sys
 
 import numpy as np
 import pytest
-from backends import needs_kernel
+from backends import lane, needs_kernel
 
 from viscostring.core import kernel
 from viscostring.core.excitation import Constant, Function, Harmonic, Held
@@ -166,8 +166,8 @@ def paired_run(law, method, strain, n, excitation, track=False, n_outputs=100, s
     return runs
 
 
-@pytest.mark.parametrize("excitation", ["constant", "harmonic", "held"])
-@pytest.mark.parametrize("n", MODES)
+@pytest.mark.parametrize("excitation", lane(["constant", "harmonic", "held"], fast=("held",)))
+@pytest.mark.parametrize("n", lane(MODES, fast=(1, 4)))
 @pytest.mark.parametrize("strain", STRAINS)
 @pytest.mark.parametrize("law, method", LAW_METHODS)
 def test_kernel_equals_numpy_step_by_step(law, method, strain, n, excitation):
@@ -177,7 +177,7 @@ def test_kernel_equals_numpy_step_by_step(law, method, strain, n, excitation):
     compare(paired_run(law, method, strain, n, excitation), f"{law}/{method}/{strain}/N={n}/{excitation}")
 
 
-@pytest.mark.parametrize("n", (2, 16))
+@pytest.mark.parametrize("n", lane((2, 16), fast=(2,)))
 @pytest.mark.parametrize("strain", STRAINS)
 @pytest.mark.parametrize("law, method", LAW_METHODS)
 def test_kernel_equals_numpy_with_the_dissipation_tally(law, method, strain, n):
@@ -263,6 +263,8 @@ F0_FRAME, DF0_FRAME = [0.002, 0.0006], [0.0, 0.004]
 FRAME_LAWS = _laws(FRAME_ND, fast_rate=200.0, memoryless=False)
 FRAME_LAW_METHODS = [(law, None) for law in FRAME_LAWS] + [
     (law, "rk4") for law, make in FRAME_LAWS.items() if default_method(StringModel(1, make())) == "etdrk4"]
+#: The frame laws of the fast lane: one integral and one differential law.
+FRAME_FAST_LAWS = (("three-parameter/linear", None), ("three-parameter-differential", None))
 #: N = 2, 16 and 64 run in the slow lane (the fast lane keeps N = 1 and 4).
 FRAME_MODES = (1, pytest.param(2, marks=pytest.mark.slow), 4, pytest.param(16, marks=pytest.mark.slow),
                pytest.param(64, marks=pytest.mark.slow))
@@ -302,7 +304,7 @@ def frame_paired_run(law, method, strain, n, excitation, inflow_strain=0.0):
     return runs
 
 
-@pytest.mark.parametrize("excitation", ["constant", "harmonic", "held"])
+@pytest.mark.parametrize("excitation", lane(["constant", "harmonic", "held"], fast=("held",)))
 @pytest.mark.parametrize("n", FRAME_MODES)
 @pytest.mark.parametrize("strain", STRAINS)
 @pytest.mark.parametrize("law, method", FRAME_LAW_METHODS)
@@ -321,8 +323,8 @@ def test_kernel_equals_numpy_with_an_inflow_strain(law, method, strain):
             f"frame/{law}/{strain}/inflow strain")
 
 
-@pytest.mark.parametrize("strain", STRAINS)
-@pytest.mark.parametrize("law, method", FRAME_LAW_METHODS)
+@pytest.mark.parametrize("strain", lane(STRAINS, fast=("local",)))
+@pytest.mark.parametrize("law, method", lane(FRAME_LAW_METHODS, fast=FRAME_FAST_LAWS))
 def test_material_frame_state_continues_under_either_backend(law, method, strain):
     """A material-frame state saved (to_bytes) under one backend with the record in use restores
     in the other and continues to BACKEND_TOL (bit for bit in the same backend)."""

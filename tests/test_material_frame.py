@@ -16,7 +16,7 @@ from numpy.polynomial.legendre import leggauss
 from scipy.integrate import simpson
 from scipy.optimize import brentq
 
-from backends import BACKENDS, needs_kernel
+from backends import BACKENDS, lane, needs_kernel
 
 from viscostring.core.excitation import Constant, Harmonic
 from viscostring.core.integrate import Stepper, StepperState, simulate
@@ -210,7 +210,7 @@ def travelling_case():
 
 
 @pytest.mark.parametrize("label, make, band", ORDERS, ids=[o[0] for o in ORDERS])
-@pytest.mark.parametrize("shape", ["stationary", "travelling"])
+@pytest.mark.parametrize("shape", lane(["stationary", "travelling"], fast=("stationary",)))
 def test_prescribed_strain_field_equals_its_characteristic_integral(label, make, band, shape,
                                                                    stationary_case, travelling_case):
     exc, tau, exact = stationary_case if shape == "stationary" else travelling_case
@@ -376,11 +376,11 @@ BUDGET = [
 ]
 
 
-#: The Prony differential law with the local strain on numpy takes ~2.4 s: slow lane (the other
-#: seven cases, each law and strain on some backend, stay fast).
+#: Each law with the local strain on the kernel in the fast lane (about 1 s each); the numpy and
+#: averaged-strain cases (up to 2.4 s) in the full suite.
 BUDGET_CASES = [pytest.param(*law, strain, backend, id=f"{law[0]}-{strain}-{backend}",
-                             marks=([pytest.mark.slow] if (law[0], strain, backend) == ("prony-differential", "local", "numpy")
-                                    else []) + ([needs_kernel] if backend == "c" else []))
+                             marks=([] if (strain, backend) == ("local", "c") else [pytest.mark.slow])
+                             + ([needs_kernel] if backend == "c" else []))
                 for law in BUDGET for strain in ("local", "averaged") for backend in ("numpy", "c")]
 
 

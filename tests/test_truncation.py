@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from backends import lane
 from viscostring.core.excitation import Constant
 from viscostring.core.integrate import Stepper
 from viscostring.core.materials import (Elastic, HereditaryKernel, ThreeParameter, ThreeParameterDifferential,
@@ -71,7 +72,7 @@ def linear_string():
 
 # -- the derivation ------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("n", [12, 16, 32, 64])
+@pytest.mark.parametrize("n", lane([12, 16, 32, 64], fast=(12, 16)))
 def test_kappa_is_the_peak_of_the_cubic_sine_tail(n):
     """max_x sum_{m>N} sin(m pi x) / m^3 = KAPPA_BOUNDARY / (N + 1/2)^2 (within 0.3 % for N >= 8)."""
     m = np.arange(n + 1, 40001)
@@ -81,6 +82,7 @@ def test_kappa_is_the_peak_of_the_cubic_sine_tail(n):
     assert abs(peak / KAPPA_BOUNDARY - 1.0) < 3e-3, peak
 
 
+@pytest.mark.slow
 def test_travelling_string_coefficients_fall_like_m3_and_the_max_norm_tail_like_N2():
     """Linear string, c = 0.2, from sin(pi x): the exact solution's sine coefficients scale like
     m^-3 (m^3 |f_m| of each parity roughly constant), so the max-norm tail beyond N falls like
@@ -293,7 +295,7 @@ CALIBRATION = [
 
 
 @pytest.mark.parametrize("case, material, strain, f1, window", CALIBRATION, ids=[c[0] for c in CALIBRATION])
-@pytest.mark.parametrize("n", [12, 16])
+@pytest.mark.parametrize("n", lane([12, 16], fast=(12,)))
 def test_estimate_is_within_a_factor_3_of_the_difference_to_4n_modes(case, material, strain, f1, window, n):
     def model(modes):
         return StringModel(modes, material(), strain=strain, excitation=Constant(SPEED))
