@@ -72,8 +72,8 @@ def plot_figure(data: FigureData, path) -> Path:
     """Draw ``data`` to a PNG.
 
     Paper figures: one panel per value in ``data.panels`` with the paper's line styles; converged
-    variants: one row per case (f1, f2, top-mode energy with the threshold), dashed where the
-    indicator exceeds it; supercritical intervals shaded. matplotlib is imported here, on an Agg
+    variants: one row per case (f1, f2, the estimated truncation error with the tolerance), dashed
+    where the estimate exceeds it; supercritical intervals shaded. matplotlib is imported here, on an Agg
     canvas, so no pyplot state or backend is touched.
 
     Parameters

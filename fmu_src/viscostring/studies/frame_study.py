@@ -12,7 +12,7 @@ script prints:
   gyroscopic terms do no work on it), fitted by least squares over the run and divided by W(0),
   and its relative change. (The envelope of f1 alone is modulated by the coupled modes at c > 0,
   and the decay is algebraic, not exponential, so an energy trend is the robust measure.)
-* the change of both between the two mode counts and the convergence indicator, so a frame
+* the change of both between the two mode counts and the truncation-error estimate, so a frame
   difference is only read where it exceeds the truncation error.
 
 Run ``python -m viscostring.studies.frame_study [--quick] [--out DIR]``; with --out it writes

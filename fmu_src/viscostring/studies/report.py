@@ -31,7 +31,7 @@ from ..core.parameters import PhysicalParameters
 TREND_TOLERANCE = 1e-4
 
 #: Relative N-difference of max|f1| below which a run counts as converged to plotting accuracy
-#: (0.1 % is below a line width in the figures) even when the top-mode indicator flags it.
+#: (0.1 % is below a line width in the figures) even when the truncation estimate flags it.
 PLOT_ACCURACY = 1e-3
 
 
@@ -212,7 +212,7 @@ def conclusion_k3(figs, settings, fig_settings) -> Item:
            f"{'converged' if max(dw) < _min_gap(w_fin.values()) else 'NOT resolved'} even where the amplitudes "
            "are flagged (see the regime table)." if dw else "")
         + f"\n\nWider sweep at N = {settings.sweep_modes} (same span):\n\n"
-        + md.table(["material", "omega", "max |f1| in the last fifth of the span", "converged (indicator)"],
+        + md.table(["material", "omega", "max |f1| in the last fifth of the span", f"converged in N to {CONVERGENCE_TOLERANCE:g} (estimate)"],
                  [[r[0], md.fmt(r[1], 5), md.fmt(r[2], 4), md.fmt(r[3])] for r in sweep])
         + f"\n\nOver k3 = 0.1, 1, 10 the frequency {'falls' if falls else 'does NOT fall monotonically'} as k3 grows "
         f"(section 6.1's statement), the opposite of conclusion 2. The dependence is not monotone over all k3: "
@@ -260,7 +260,7 @@ def conclusion_k1(figs, settings, fig_settings) -> Item:
         + md.table(["case", f"omega, N = {paper.series[0].n_modes} (paper)", "omega, finest N", "finest N"], rows)
         + f"\n\nThe same at the small amplitude f1(0) = 0.01 (the Fig. 4 regime: N = 16 is within ~1e-3 of "
         f"N = 64 there, see [Fig. 4](#trend-fig4)), N = {n}:\n\n"
-        + md.table(["k1", "omega", "converged (indicator)"], [[md.fmt(r[0]), md.fmt(r[1], 5), md.fmt(r[2])] for r in small])
+        + md.table(["k1", "omega", f"converged in N to {CONVERGENCE_TOLERANCE:g} (estimate)"], [[md.fmt(r[0]), md.fmt(r[1], 5), md.fmt(r[2])] for r in small])
         + "\n\nThe nonlinearity is hardening (one mode: f'' + pi^2 (1 - c^2) f + 3/8 k1^2 pi^4 f^3 = 0), so the "
         f"frequency rises with k1 at a fixed amplitude: {'yes' if rises_paper else 'NO'} with the paper's four modes, "
         f"{'yes' if rises_fin else 'NO' if rises_fin is not None else '-'} at the finest N, "
@@ -997,7 +997,7 @@ def frame_comparison(quick: bool = False) -> tuple[Item, list]:
         f"{', '.join(f'the {fr} frame ({st})' for st in frame_study.STRAINS for fr in ('spatial', 'material') if trends[('k3 to 1000', fr, st)][0]) or 'no frame'}"
         f"; it has a minimum below k3 = 1000 in "
         f"{', '.join(f'the {fr} frame ({st})' for st in frame_study.STRAINS for fr in ('spatial', 'material') if not trends[('k3 to 1000', fr, st)][0]) or 'none'}.\n\n"
-        f"Not converged in N (indicator above the threshold): {', '.join(unconverged) if unconverged else 'none'}."
+        f"Not converged in N (estimated truncation error above {CONVERGENCE_TOLERANCE:g}): {', '.join(unconverged) if unconverged else 'none'}."
         " These are the local-strain runs, which steepen late in the span in both frames; their frequency "
         "changes are still resolved against the N-dependence where the table says so, their decay changes only "
         "as indications.")

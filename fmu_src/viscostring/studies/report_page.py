@@ -200,8 +200,8 @@ def render(results: dict, fig_rel: Path = DEFAULT_FIGURES_DIR) -> str:
                   f"{links}.", ""]
         lines += [_render_item(it, fig_rel) for it in results["frame"]]
     lines += ['<a id="figures"></a>', "## Figures", "",
-              "PNG and CSV (first column the abscissa, then `<case>_<quantity>`; `top` = convergence "
-              "indicator) per figure. Recompute with `viscostring figures` (`viscostring.studies.figure_output.reproduce_figures(out_dir)`).", ""]
+              "PNG and CSV (first column the abscissa, then `<case>_<quantity>`; `truncation` = the estimated "
+              "truncation error in N, docs/truncation.md) per figure. Recompute with `viscostring figures` (`viscostring.studies.figure_output.reproduce_figures(out_dir)`).", ""]
     for name, data in figs.items():
         lines.append(f"- **{name}** — {data.title}: [png]({(fig_rel / (name + '.png')).as_posix()}), "
                      f"[csv]({(fig_rel / (name + '.csv')).as_posix()}); {data.metrics.get('cpu_time', 0):.1f} s CPU.")
