@@ -35,7 +35,8 @@ from .parameters import PhysicalParameters, check_finite, check_nonnegative, che
 #: Names of the physical parameters (SI) of a span, as PhysicalParameters fields.
 PHYSICAL_PARAMETERS = tuple(f.name for f in fields(PhysicalParameters))
 #: Every parameter :meth:`Span.from_parameters` reads; the string FMU's parameters have these names.
-PARAMETERS = PHYSICAL_PARAMETERS + ("material", "strain", "max_step", "f0", "df0")
+PARAMETERS = PHYSICAL_PARAMETERS + ("material", "strain", "frame", "inflow_strain", "max_step", "f0",
+                                     "df0")
 
 #: Header of a serialized Span state (followed by the time [s] and the stepper's own bytes).
 _STATE_MAGIC = b"VSSPAN01"

@@ -47,6 +47,7 @@ class ViscoelasticString(TableSlave):
                      f"{span.automatic_step:.4g} s for this mode count and material; the results "
                      f"may be inaccurate or the state may diverge", Fmi2Status.warning)
         self._span = span
+        self._travelling = span.model.frame_law is not None   # the material frame with a memory
         self._steps_unchecked = 0
         if span.stepper.backend == "c":     # every output is cheap after a kernel step: all at once
             self._outputs = self._write_outputs
@@ -79,6 +80,8 @@ class ViscoelasticString(TableSlave):
         values = self.values
         speed, acceleration, tension = (values[self._speed_vr], values[self._acceleration_vr],
                                         values[self._tension_vr])
+        if self._travelling:
+            self._check_frame_speed(speed, speed + acceleration * step_size)
         self._check_supercritical(speed, speed + acceleration * step_size, tension)
         try:
             self._span.step(current_time, step_size, speed, acceleration, tension)
@@ -92,6 +95,16 @@ class ViscoelasticString(TableSlave):
         if self._steps_unchecked >= CONVERGENCE_CHECK_STEPS:   # warn even if nobody reads it
             self._steps_unchecked = 0
             self._convergence_indicator()
+
+    @staticmethod
+    def _check_frame_speed(v_start: float, v_end: float) -> None:
+        """The material frame carries the material from x = 0 to x = L: the speed (linear over
+        the step) must stay >= 0; otherwise the step is refused before the state changes."""
+        if not (v_start >= 0.0 and v_end >= 0.0):
+            raise StepRejected(f"speed = {v_start!r} m/s ({v_end:.6g} m/s at the end of this step) "
+                               f"is not allowed in the material frame (frame = 1), which carries "
+                               f"the material from x = 0 to x = L (allowed range: [0, inf) over "
+                               f"the step)")
 
     def _check_supercritical(self, v_start: float, v_end: float, tension: float) -> None:
         critical = self._span.critical_speed(tension)

@@ -9,7 +9,8 @@ from __future__ import annotations
 from .. import __version__
 from ..core.integrate import CONVERGENCE_THRESHOLD
 from ..core.materials import REGISTRY
-from ..core.model import MIN_MODES_FOR_INDICATOR, MIN_TOP_MODES, STRAIN_REGISTRY, TOP_MODE_SHARE
+from ..core.model import (FRAME_REGISTRY, MIN_MODES_FOR_INDICATOR, MIN_TOP_MODES, STRAIN_REGISTRY,
+                          TOP_MODE_SHARE)
 from ..core.parameters import MAX_MODES, fig4_physical
 from .table import TABLE_SLAVE_CAPABILITIES, ModelInfo, Variable
 
@@ -17,6 +18,8 @@ from .table import TABLE_SLAVE_CAPABILITIES, ModelInfo, Variable
 MATERIAL_KINDS = {k.code: k.name for k in REGISTRY}
 #: FMU ``strain`` integer -> StringModel strain (the codes are the strain registry's).
 STRAIN_KINDS = {k.code: k.name for k in STRAIN_REGISTRY}
+#: FMU ``frame`` integer -> StringModel frame (the codes are the frame registry's).
+FRAME_KINDS = {k.code: k.name for k in FRAME_REGISTRY}
 #: Default mode count of a build (``build_fmu.py --modes``).
 DEFAULT_MODES = 4
 #: Initial amplitude of mode 1 in the Fig. 4 case.
@@ -79,6 +82,17 @@ VARIABLES = (
              "Strain measure: " + "; ".join(f"{k.code} = {k.description}" for k in STRAIN_REGISTRY) + ".",
              start=0, initial="exact", minimum=min(STRAIN_KINDS), maximum=max(STRAIN_KINDS),
              choices=tuple((k.code, k.label) for k in STRAIN_REGISTRY)),
+    Variable("frame", "Integer", "parameter", "fixed",
+             "Frame of the hereditary law: " + "; ".join(f"{k.code} = {k.description}" for k in FRAME_REGISTRY)
+             + " (docs/material_frame.md). In the material frame the speed must stay >= 0 (material 1 "
+             "and 2: a step whose speed would turn negative is rejected); the elastic law has no "
+             "memory and is the same in both frames.",
+             start=0, initial="exact", minimum=min(FRAME_KINDS), maximum=max(FRAME_KINDS),
+             choices=tuple((k.code, k.label) for k in FRAME_REGISTRY)),
+    _param("inflow_strain", "1", 0.0,
+           "Nondimensional strain at which the material entering the span at x = 0 is relaxed "
+           "(its strain upstream, on the pulley or guide; the material in the span at the start "
+           "has the same history). Used only with frame = 1; with frame = 0 it must be 0."),
     _param("max_step", "s", 0.0,
            "Upper bound on the internal step of the integrator (classical RK4 for materials 0 "
            "and 1, ETDRK4 for material 2, whose stiff relaxation it integrates exactly); 0 = "

@@ -97,6 +97,7 @@ def _string_info() -> ModelInfo:
 #: Material and strain codes the native string model (c/models/ViscoelasticString) handles.
 STRING_MATERIAL_CODES = (0, 1, 2)
 STRING_STRAIN_CODES = (0, 1)
+STRING_FRAME_CODES = (0, 1)
 
 
 def _string_constants() -> dict:
@@ -105,17 +106,24 @@ def _string_constants() -> dict:
     material and strain code (from the registries and the kernel binding's coverage rule)."""
     from ...core import integrate, kernel
     from ...core.materials import REGISTRY
-    from ...core.model import STRAIN_REGISTRY
+    from ...core import material_frame
+    from ...core.model import FRAME_REGISTRY, STRAIN_REGISTRY
     from ...core.parameters import FIG4
-    codes = (tuple(k.code for k in REGISTRY), tuple(k.code for k in STRAIN_REGISTRY))
-    if codes != (STRING_MATERIAL_CODES, STRING_STRAIN_CODES):
-        raise BuildError(f"the native string model handles material codes {STRING_MATERIAL_CODES} "
-                         f"and strain codes {STRING_STRAIN_CODES}; the registries have {codes}")
+    codes = (tuple(k.code for k in REGISTRY), tuple(k.code for k in STRAIN_REGISTRY),
+             tuple(k.code for k in FRAME_REGISTRY))
+    if codes != (STRING_MATERIAL_CODES, STRING_STRAIN_CODES, STRING_FRAME_CODES):
+        raise BuildError(f"the native string model handles material codes {STRING_MATERIAL_CODES}, "
+                         f"strain codes {STRING_STRAIN_CODES} and frame codes {STRING_FRAME_CODES}; "
+                         f"the registries have {codes}")
     out = {"VS_STRING_STEPS_PER_RADIAN": integrate.STEPS_PER_RADIAN,
            "VS_STRING_STIFFENING_MARGIN": integrate.STIFFENING_MARGIN,
            "VS_STRING_MAX_AUTO_STEP": integrate.MAX_AUTO_STEP,
            "VS_STRING_ETD_STIFF_FACTOR": integrate.ETD_STIFF_FACTOR,
-           "VS_STRING_CONVERGENCE_THRESHOLD": integrate.CONVERGENCE_THRESHOLD}
+           "VS_STRING_CONVERGENCE_THRESHOLD": integrate.CONVERGENCE_THRESHOLD,
+           # the material frame's inflow record: first capacity, and material_frame.record_reserve
+           "VS_STRING_INITIAL_RECORD_CAPACITY": material_frame.INITIAL_RECORD_CAPACITY,
+           "VS_STRING_RECORD_AGE_CUTOFF": material_frame.AGE_CUTOFF,
+           "VS_STRING_RECORD_MARGIN": material_frame.RECORD_MARGIN}
     for kind in REGISTRY:
         law = kernel.COVERED_MATERIALS.get(type(kind.build(FIG4, "linear")))
         if law is None:
@@ -123,6 +131,8 @@ def _string_constants() -> dict:
         out[f"VS_STRING_LAW_OF_MATERIAL_{kind.code}"] = law
     for kind in STRAIN_REGISTRY:
         out[f"VS_STRING_KERNEL_STRAIN_{kind.code}"] = kernel.STRAINS[kind.name]
+    for kind in FRAME_REGISTRY:      # the binding passes the registry's code (vs_kernel.h VS_FRAME_*)
+        out[f"VS_STRING_KERNEL_FRAME_{kind.code}"] = kind.code
     return out
 
 

@@ -99,10 +99,27 @@ static void release_model(vs_instance *s) {
     s->state_buffer_size = 0;
 }
 
+/* The state buffer resized to the model's current state size (it grows with the run for some
+ * models: VS_MODEL.fit_state). */
+fmi2Status vs_fit_state_buffer(vs_instance *s) {
+    const size_t n = VS_MODEL.state_size(s->data);
+    double *buffer = NULL;
+    if (n == s->state_buffer_size) return fmi2OK;
+    if (n > 0) {
+        buffer = (double *)vs_calloc(s, n, sizeof(double));
+        if (buffer == NULL)
+            return vs_fail(s, fmi2Error, "out of memory (model state of %lu values)",
+                           (unsigned long)n);
+    }
+    vs_free(s, s->state_buffer);
+    s->state_buffer = buffer;
+    s->state_buffer_size = n;
+    return fmi2OK;
+}
+
 /* Build the model from the current parameters (each checked against the table first). */
 fmi2Status vs_configure(vs_instance *s) {
     vs_fmu_status status;
-    size_t n;
     for (size_t i = 0; i < VS_TABLE.n_variables; i++) {
         const vs_variable *v = &VS_TABLE.variables[i];
         if (is_parameter(v) && !vs_value_allowed(v, s->values[i])) {
@@ -118,16 +135,10 @@ fmi2Status vs_configure(vs_instance *s) {
     s->configured = 1;
     s->parameters_changed = 0;
     s->outputs_valid = 0;
-    n = VS_MODEL.state_size(s->data);
-    if (n > 0) {
-        s->state_buffer = (double *)vs_calloc(s, n, sizeof(double));
-        if (s->state_buffer == NULL) {
-            release_model(s);
-            return vs_fail(s, fmi2Error, "out of memory (model state of %lu values)",
-                           (unsigned long)n);
-        }
+    if (vs_fit_state_buffer(s) != fmi2OK) {
+        release_model(s);
+        return fmi2Error;
     }
-    s->state_buffer_size = n;
     return (fmi2Status)status;
 }
 
@@ -695,6 +706,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         s->phase = VS_STEP_FAILED;
         return fmi2Discard;
     }
+    if (vs_fit_state_buffer(s) != fmi2OK) return fmi2Error;
     if (s->state_buffer_size > 0) {   /* whatever the model checks: never a non-finite state */
         VS_MODEL.save_state(s->data, s->state_buffer);
         for (size_t i = 0; i < s->state_buffer_size; i++)

@@ -88,6 +88,7 @@ VS_INTERNAL const char *vs_phase_name(vs_phase phase);
 VS_INTERNAL void vs_phase_list(int mask, char *out, size_t size);
 
 /* vs_state.c */
+VS_INTERNAL fmi2Status vs_fit_state_buffer(vs_instance *s);
 VS_INTERNAL size_t vs_state_encode(const vs_instance *s, unsigned char *out);
 VS_INTERNAL int vs_state_check(vs_instance *s, const unsigned char *blob, size_t size);
 VS_INTERNAL fmi2Status vs_state_apply(vs_instance *s, const unsigned char *blob, size_t size);

@@ -76,6 +76,11 @@ typedef struct {
     /* Restore a vector from save_state into the freshly configured model (VS_FMU_ERROR if it is
      * not a valid state, e.g. non-finite). */
     vs_fmu_status (*load_state)(vs_ctx *ctx, void *data, const double *state);
+    /* Optional (NULL: the state size is fixed by the parameters). A model whose state grows as
+     * it runs (the string's inflow record in the material frame) makes the freshly configured
+     * model hold a saved vector of n values before load_state; 0 if n is no state size of it.
+     * The layer reads state_size again after every step and after this call. */
+    int (*fit_state)(vs_ctx *ctx, void *data, size_t n);
 } vs_fmu_model;
 
 /* Defined by the model's model.c. */

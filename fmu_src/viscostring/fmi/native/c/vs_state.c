@@ -304,6 +304,9 @@ fmi2Status vs_state_apply(vs_instance *s, const unsigned char *blob, size_t size
     }
     status = vs_configure(s);   /* a warning of the model (e.g. on its parameters) stands */
     if (status > fmi2Warning) return fmi2Error;
+    if (n_state != s->state_buffer_size && VS_MODEL.fit_state != NULL
+        && VS_MODEL.fit_state(s, s->data, n_state) && vs_fit_state_buffer(s) != fmi2OK)
+        return fmi2Error;
     if (n_state != s->state_buffer_size) {
         return vs_fail(s, fmi2Error, "the FMU state holds %lu model state values, the model "
                        "configured from its parameters has %lu", (unsigned long)n_state,

@@ -9,6 +9,9 @@
  *   law, method  material code -> kernel law (the codes are the registry's); ETDRK4 for the
  *                differential law, RK4 otherwise (integrate.default_method); the automatic step
  *                integrate.default_max_step
+ *   frame        frame code -> kernel frame, inflow_strain (StringModel's checks); in the
+ *                material frame the frame memory's inflow record grows before each step as the
+ *                Stepper's (material_frame.record_reserve), so the model state grows with it
  *   held inputs  over [t_k, t_k + h]: T held, v(t) = v_k + a_k (t - t_k) (docs/model.md 8), as
  *                Span.step: c = v/c2, c' = a L/c2^2, T^ = T/T0, from the stepper's time tau_k
  *   outputs      f, w_mid = L sum_n f_n sin(n pi/2), dynamic_tension = T0 int s dx, and the
@@ -51,6 +54,10 @@ typedef struct {
     vs_state state;
     vs_inputs held;
     double *midspan;             /* sin(n pi / 2), n = 1..N */
+    /* material frame with a memory: the frame memory's layout (docs/material_frame.md 6) */
+    int travelling;              /* frame 1 and a law with a memory */
+    double lam_min;              /* smallest relaxation rate */
+    size_t ring, entry;          /* offset of the record (header + fields), doubles per entry */
     /* warnings given and not yet cleared (once per crossing) */
     int warned_supercritical, warned_convergence;
 } span;
@@ -100,6 +107,20 @@ static int law_of(double material) {
 
 static int strain_of(double strain) {
     return strain == 0.0 ? VS_STRING_KERNEL_STRAIN_0 : VS_STRING_KERNEL_STRAIN_1;
+}
+
+static int frame_of(double frame) {
+    return frame == 0.0 ? VS_STRING_KERNEL_FRAME_0 : VS_STRING_KERNEL_FRAME_1;
+}
+
+/* StringModel's check of the combination: the inflow strain belongs to the material frame. */
+static vs_fmu_status check_frame(vs_ctx *ctx, int frame, double inflow_strain) {
+    vs_repr_buf shown;
+    if (frame == VS_FRAME_MATERIAL || inflow_strain == 0.0) return VS_FMU_OK;
+    vs_log(ctx, VS_FMU_ERROR, "invalid parameters: inflow_strain=%s is the strain of the material "
+           "entering in the material frame; with frame='spatial' it must be 0",
+           vs_repr(inflow_strain, &shown));
+    return VS_FMU_ERROR;
 }
 
 /* integrate.default_max_step for the default method of the law. */
@@ -169,6 +190,10 @@ static vs_fmu_status build_kernel(vs_ctx *ctx, span *p, const vs_model_spec *spe
     p->state.y_size = p->dims.state_size;
     p->state.e_ref_size = (size_t)p->dims.n_points;
     p->state.history_size = p->dims.history_size;
+    if (p->travelling) {          /* the record's offset and entry size, from R and its length */
+        p->entry = 3u + 2u * (size_t)spec->n_terms;
+        p->ring = p->dims.history_size - spec->record_capacity * p->entry;
+    }
     status = vs_state_init(p->kernel, v + VS_VR_f0, v + VS_VR_df0, tau0, &p->state);
     if (status != VS_OK) return kernel_failure(ctx, "the step kernel's vs_state_init", status);
     if (initial_strain_overflows(ctx, p, v)) return VS_FMU_ERROR;
@@ -187,7 +212,7 @@ static vs_fmu_status check_max_step(vs_ctx *ctx, const span *p, double max_step)
 static vs_fmu_status configure(vs_ctx *ctx, void *data, const double *v, double start_time) {
     span *p = (span *)data;
     const double E1 = v[VS_VR_E1], E2 = v[VS_VR_E2], max_step = v[VS_VR_max_step];
-    const int law = law_of(v[VS_VR_material]);
+    const int law = law_of(v[VS_VR_material]), frame = frame_of(v[VS_VR_frame]);
     double k1, k2, k3, tau0, g[1], lam[1];
     vs_model_spec spec;
     p->L = v[VS_VR_L];
@@ -212,6 +237,7 @@ static vs_fmu_status configure(vs_ctx *ctx, void *data, const double *v, double 
     }
     tau0 = tau_of(p, start_time);
     if (check_finite(ctx, "tau0", tau0) != VS_FMU_OK) return VS_FMU_ERROR;
+    if (check_frame(ctx, frame, v[VS_VR_inflow_strain]) != VS_FMU_OK) return VS_FMU_ERROR;
     g[0] = k2;
     lam[0] = k3;
     memset(&spec, 0, sizeof spec);
@@ -227,6 +253,11 @@ static vs_fmu_status configure(vs_ctx *ctx, void *data, const double *v, double 
     spec.g = g;
     spec.lam = lam;
     spec.max_step = p->max_step_tau;
+    spec.frame = frame;
+    spec.inflow_strain = v[VS_VR_inflow_strain];
+    p->travelling = frame == VS_FRAME_MATERIAL && law != VS_LAW_ELASTIC;
+    p->lam_min = k3;
+    if (p->travelling) spec.record_capacity = VS_STRING_INITIAL_RECORD_CAPACITY;
     if (build_kernel(ctx, p, &spec, v, tau0) != VS_FMU_OK) {
         release(ctx, p);                  /* the layer releases only a configured model */
         return VS_FMU_ERROR;
@@ -311,6 +342,44 @@ static double substeps(const span *p, double tau_end) {
     return ceil((tau_end - p->state.tau) / p->max_step_tau * (1.0 - 1e-9));
 }
 
+/* Record entries a call over span_tau can add (material_frame.record_reserve, one target). */
+static size_t record_reserve(const span *p, double span_tau) {
+    const double window = 2.0 * VS_STRING_RECORD_AGE_CUTOFF / p->lam_min;
+    const double steps = ceil(fmin(span_tau, window) / p->max_step_tau) + 1.0;
+    return (size_t)steps + 1u + (size_t)VS_STRING_RECORD_MARGIN;
+}
+
+/* The frame memory with a record of R entries (>= those in use, >= 2), its live entries moved
+ * to the front in order (MaterialFrame.relayout); 0 when out of memory. */
+static int relayout_record(vs_ctx *ctx, span *p, size_t R) {
+    const double *old = p->state.history;
+    const size_t R_old = (size_t)old[0], head = (size_t)old[1], n = (size_t)old[2];
+    double *mem = (double *)vs_calloc(ctx, p->ring + R * p->entry, sizeof(double));
+    if (mem == NULL) return 0;
+    memcpy(mem, old, p->ring * sizeof(double));
+    mem[0] = (double)R;
+    mem[1] = 0.0;
+    for (size_t col = 0; col < p->entry; col++)      /* t, s, c, Y (J), dY (J): R values each */
+        for (size_t i = 0; i < n; i++)
+            mem[p->ring + col * R + i] = old[p->ring + col * R_old + (head + i) % R_old];
+    vs_free(ctx, p->state.history);
+    p->state.history = mem;
+    p->state.history_size = p->ring + R * p->entry;
+    return 1;
+}
+
+/* Room in the inflow record for the call (the Stepper's _reserve_record), growing the ring at
+ * least twofold so that a long run relays it out O(log) times. */
+static vs_fmu_status reserve_record(vs_ctx *ctx, span *p, double span_tau) {
+    const size_t R = (size_t)p->state.history[0], n = (size_t)p->state.history[2];
+    const size_t needed = n + record_reserve(p, span_tau);
+    if (R >= needed) return VS_FMU_OK;
+    if (relayout_record(ctx, p, needed > 2 * R ? needed : 2 * R)) return VS_FMU_OK;
+    vs_log(ctx, VS_FMU_ERROR, "out of memory for an inflow record of %lu entries",
+           (unsigned long)(needed > 2 * R ? needed : 2 * R));
+    return VS_FMU_ERROR;
+}
+
 static vs_fmu_status advance(vs_ctx *ctx, span *p, double h, double tau_end) {
     vs_report report;
     vs_repr_buf a, b;
@@ -322,6 +391,9 @@ static vs_fmu_status advance(vs_ctx *ctx, span *p, double h, double tau_end) {
                vs_repr(t_of(p, p->max_step_tau), &b), MAX_SUBSTEPS);
         return VS_FMU_ERROR;
     }
+    if (p->travelling && tau_end > p->state.tau
+        && reserve_record(ctx, p, tau_end - p->state.tau) != VS_FMU_OK)
+        return VS_FMU_ERROR;
     status = vs_advance(p->kernel, &p->state, &p->held, tau_end, p->work, p->dims.work_bytes,
                         &report);
     if (status == VS_NONFINITE_STATE) {
@@ -330,8 +402,25 @@ static vs_fmu_status advance(vs_ctx *ctx, span *p, double h, double tau_end) {
                "or reduce max_step or the amplitudes", report.tau_fail, p->state.tau);
         return VS_FMU_ERROR;
     }
+    if (status == VS_ERR_SPEED) {     /* the transit time: speeds < 0 were refused before */
+        vs_log(ctx, VS_FMU_ERROR, "the material frame needs a transport speed c >= 0 (allowed "
+               "range [0, 1)) and a step shorter than the transit time 1 / c; the kernel stopped "
+               "at tau=%s", vs_repr(report.tau_fail, &a));
+        return VS_FMU_ERROR;
+    }
     if (status != VS_OK) return kernel_failure(ctx, "the step kernel's vs_advance", status);
     return VS_FMU_OK;
+}
+
+/* ViscoelasticString._check_frame_speed: in the material frame (with a memory) the speed must
+ * stay >= 0 over the step; the step is refused, the state unchanged. */
+static vs_fmu_status check_frame_speed(vs_ctx *ctx, const span *p, double v_start, double v_end) {
+    vs_repr_buf a;
+    if (!p->travelling || (v_start >= 0.0 && v_end >= 0.0)) return VS_FMU_OK;
+    vs_log(ctx, VS_FMU_DISCARD, "speed = %s m/s (%.6g m/s at the end of this step) is not allowed "
+           "in the material frame (frame = 1), which carries the material from x = 0 to x = L "
+           "(allowed range: [0, inf) over the step)", vs_repr(v_start, &a), v_end);
+    return VS_FMU_DISCARD;
 }
 
 static vs_fmu_status step(vs_ctx *ctx, void *data, const double *v, double t, double h) {
@@ -341,6 +430,8 @@ static vs_fmu_status step(vs_ctx *ctx, void *data, const double *v, double t, do
     double c, dc, t_hat, tau_end;
     vs_fmu_status status, warned;
     vs_repr_buf a, b, d, e, f, g;
+    if (check_frame_speed(ctx, p, speed, speed + acceleration * h) != VS_FMU_OK)
+        return VS_FMU_DISCARD;
     warned = check_supercritical(ctx, p, speed, speed + acceleration * h, tension);
     c = speed / p->c2;
     dc = acceleration * p->L / pow(p->c2, 2.0);
@@ -369,7 +460,7 @@ static vs_fmu_status step(vs_ctx *ctx, void *data, const double *v, double t, do
 
 static size_t state_size(const void *data) {
     const span *p = (const span *)data;
-    return STATE_HEAD + p->dims.state_size + (size_t)p->dims.n_points + p->dims.history_size;
+    return STATE_HEAD + p->dims.state_size + (size_t)p->dims.n_points + p->state.history_size;
 }
 
 static void save_state(const void *data, double *x) {
@@ -389,7 +480,16 @@ static void save_state(const void *data, double *x) {
     x += p->dims.state_size;
     memcpy(x, s->e_ref, (size_t)p->dims.n_points * sizeof(double));
     x += p->dims.n_points;
-    if (p->dims.history_size > 0) memcpy(x, s->history, p->dims.history_size * sizeof(double));
+    if (s->history_size > 0) memcpy(x, s->history, s->history_size * sizeof(double));
+}
+
+/* 1 unless a material-frame memory's header [R, head, count] is not the ring it is stored in
+ * (R its capacity, 0 <= head < R, 1 <= count <= R, all integers). */
+static int record_header_fits(const span *p, const double *mem) {
+    const double R = mem[0], head = mem[1], count = mem[2];
+    if (!p->travelling) return 1;
+    return R == (double)((p->state.history_size - p->ring) / p->entry) && head == floor(head)
+           && head >= 0.0 && head < R && count == floor(count) && count >= 1.0 && count <= R;
 }
 
 static vs_fmu_status load_state(vs_ctx *ctx, void *data, const double *x) {
@@ -403,7 +503,8 @@ static vs_fmu_status load_state(vs_ctx *ctx, void *data, const double *x) {
         }
     }
     if (x[1] < 0.0 || x[2] <= 0.0 || x[5] <= 0.0 || (x[7] != 0.0 && x[7] != 1.0)
-        || (x[8] != 0.0 && x[8] != 1.0)) {
+        || (x[8] != 0.0 && x[8] != 1.0)
+        || !record_header_fits(p, x + STATE_HEAD + p->dims.state_size + p->dims.n_points)) {
         vs_log(ctx, VS_FMU_ERROR, "the FMU state holds an inconsistent solver state");
         return VS_FMU_ERROR;
     }
@@ -421,9 +522,18 @@ static vs_fmu_status load_state(vs_ctx *ctx, void *data, const double *x) {
     x += p->dims.state_size;
     memcpy(s->e_ref, x, (size_t)p->dims.n_points * sizeof(double));
     x += p->dims.n_points;
-    if (p->dims.history_size > 0) memcpy(s->history, x, p->dims.history_size * sizeof(double));
+    if (s->history_size > 0) memcpy(s->history, x, s->history_size * sizeof(double));
     return VS_FMU_OK;
 }
 
+/* The material frame's state grows with its inflow record: a saved vector of n values has a
+ * record of R = (n - the fixed part) / entry entries, which its header must state (load_state). */
+static int fit_state(vs_ctx *ctx, void *data, size_t n) {
+    span *p = (span *)data;
+    const size_t fixed = STATE_HEAD + p->dims.state_size + (size_t)p->dims.n_points + p->ring;
+    if (!p->travelling || n < fixed + 2 * p->entry || (n - fixed) % p->entry != 0) return 0;
+    return relayout_record(ctx, p, (n - fixed) / p->entry);
+}
+
 const vs_fmu_model VS_MODEL = {STATE_VERSION, sizeof(span), configure, release, step, outputs,
-                               state_size, save_state, load_state};
+                               state_size, save_state, load_state, fit_state};
