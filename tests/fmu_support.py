@@ -144,6 +144,53 @@ class CoreDriver:
         return np.concatenate([s.f, [s.w_mid, s.dynamic_tension, s.top_energy_fraction]])
 
 
+#: Uneven communication steps [s] of the material-frame runs, from far below to above the
+#: automatic internal step.
+FRAME_STEPS = (1e-4, 3.7e-5, 2.5e-4, 1.3e-6, 6e-4, 1e-4, 7e-5)
+
+
+def frame_inputs(k: int) -> dict:
+    """Speed, acceleration and tension at step k of a material-frame run: all changing every
+    step, the speed 5-55 m/s (c = 0.05-0.56), positive over every step as the frame needs."""
+    return {"speed": 30.0 + 25.0 * np.sin(0.3 * k), "acceleration": 1500.0 * np.cos(0.17 * k),
+            "tension": 100.0 + 30.0 * np.sin(0.11 * k)}
+
+
+def run_frame(path, params, n_steps, k0=0, session=None) -> np.ndarray:
+    """Outputs at the start (own session) and after each of ``n_steps`` steps with
+    ``frame_inputs`` and ``FRAME_STEPS`` (the ``run`` of the FMU-state helpers)."""
+    s = session or Session(path, parameters=params)
+    rows = [s.outputs()] if session is None else []
+    try:
+        for k in range(k0, k0 + n_steps):
+            s.set(**frame_inputs(k))
+            s.step(FRAME_STEPS[k % len(FRAME_STEPS)])
+            rows.append(s.outputs())
+    finally:
+        if session is None:
+            s.close()
+    return np.array(rows)
+
+
+def run_core_frame(params, n_modes, n_steps, backend) -> np.ndarray:
+    """``run_frame`` on the core span (``CoreDriver``) with the FMU parameters ``params``
+    (scalars and ``f0[i]``/``df0[i]`` as FMU names)."""
+    scalars = {k: v for k, v in params.items() if "[" not in k}
+    for base in ("f0", "df0"):
+        values = _modal(default_parameters()[base], n_modes)
+        for k, v in params.items():
+            if k.startswith(base + "["):
+                values[int(k[len(base) + 1:-1]) - 1] = v
+        scalars[base] = values
+    core = CoreDriver(n_modes, backend=backend, **scalars)
+    rows = [core.outputs()]
+    for k in range(n_steps):
+        u = frame_inputs(k)
+        core.step(FRAME_STEPS[k % len(FRAME_STEPS)], u["speed"], u["acceleration"], u["tension"])
+        rows.append(core.outputs())
+    return np.array(rows)
+
+
 def _modal(spec, n):
     if callable(spec):
         return np.array([spec(i) for i in range(1, n + 1)], float)
