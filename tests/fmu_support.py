@@ -144,6 +144,11 @@ class CoreDriver:
         return np.concatenate([s.f, [s.w_mid, s.dynamic_tension, s.top_energy_fraction]])
 
 
+#: The Fig. 4 span in the material frame with energy in three modes, the entering material
+#: relaxed at a strain of the order of the span's (f1 = 0.01: e ~ (pi f1)^2 / 2 = 5e-4).
+FRAME_SEEDED = {"frame": 1, "inflow_strain": 4e-4, "f0[1]": 0.01, "f0[3]": 0.002, "df0[2]": 0.05}
+#: k3 = 1 (eta2 1000 times the Fig. 4 value): the inflow record spans the whole transit time.
+SLOW_RELAXATION = {"eta2": 1000.0 * default_parameters()["eta2"]}
 #: Uneven communication steps [s] of the material-frame runs, from far below to above the
 #: automatic internal step.
 FRAME_STEPS = (1e-4, 3.7e-5, 2.5e-4, 1.3e-6, 6e-4, 1e-4, 7e-5)

@@ -88,6 +88,8 @@ def test_step_not_starting_at_the_current_time_is_discarded(string_fmu):
     ("E1", 0.0, "(0, inf)"), ("E2", -1.0, "[0, inf)"), ("eta2", math.inf, "(0, inf)"),
     ("T0", -100.0, "(0, inf)"), ("max_step", -1e-5, "[0, inf)"),
     ("material", 3, "2 (three-parameter differential law)"), ("strain", -1, "1 (span-averaged)"),
+    ("frame", 2, "0 (spatial frame), 1 (material frame)"), ("frame", -1, "1 (material frame)"),
+    ("inflow_strain", math.nan, "finite"), ("inflow_strain", -math.inf, "finite"),
     ("f0[2]", math.nan, "finite"), ("df0[4]", math.inf, "finite"),
 ])
 def test_bad_parameter_fails_every_step_and_outputs_are_nan(string_fmu, name, value, allowed):

@@ -11,8 +11,8 @@ import pytest
 from fmpy import simulate_fmu
 from fmpy.fmi1 import FMICallException
 
-from fmu_support import (DISCARD, ERROR, FATAL, Session, default_parameters, run_core_frame,
-                         run_frame)
+from fmu_support import (DISCARD, ERROR, FATAL, FRAME_SEEDED, SLOW_RELAXATION, Session,
+                         default_parameters, run_core_frame, run_frame)
 from viscostring.core.excitation import Constant
 from viscostring.core.integrate import simulate
 from viscostring.core.materials import make_material
@@ -20,11 +20,6 @@ from viscostring.core.model import StringModel
 from viscostring.core.parameters import PhysicalParameters
 
 H = 1e-4
-#: The Fig. 4 span in the material frame with energy in three modes, the entering material
-#: relaxed at a strain of the order of the span's (f1 = 0.01: e ~ (pi f1)^2 / 2 = 5e-4).
-FRAME = {"frame": 1, "inflow_strain": 4e-4, "f0[1]": 0.01, "f0[3]": 0.002, "df0[2]": 0.05}
-#: k3 = 1 (eta2 1000 times the Fig. 4 value): the inflow record spans the whole transit time.
-SLOW_RELAXATION = {"eta2": 1000.0 * default_parameters()["eta2"]}
 LAWS_STRAINS = [(1, 0), (1, 1), (2, 0), (2, 1)]
 #: Relative bound of the FMU's simulate_fmu run against the core's simulate: the two take the
 #: same internal steps (each communication interval cut alike) on the same inputs; only the
@@ -37,7 +32,7 @@ SIMULATE_RTOL = 1e-12
 def test_frame_one_equals_the_core_bit_for_bit(string_fmu, fmu_backend, material, strain):
     """300 uneven steps with speed, acceleration and tension changing every step: the FMU is the
     core Span on the same backend, to the bit (f, w_mid, dynamic_tension, the indicator)."""
-    params = {**FRAME, **SLOW_RELAXATION, "material": material, "strain": strain}
+    params = {**FRAME_SEEDED, **SLOW_RELAXATION, "material": material, "strain": strain}
     fmu = run_frame(string_fmu, params, 300)
     core = run_core_frame(params, 4, 300, fmu_backend)
     assert np.array_equal(fmu, core, equal_nan=True), \
@@ -72,7 +67,7 @@ def test_a_step_whose_speed_turns_negative_is_refused_before_the_state_changes(s
     """The material frame carries the material from x = 0 to x = L: a step that starts below 0,
     or decelerates below 0 within the step, is discarded naming the speed; the next valid step
     gives what a run without the refused step gives."""
-    s = Session(string_fmu, parameters=FRAME)
+    s = Session(string_fmu, parameters=FRAME_SEEDED)
     try:
         s.set(speed=20.0)
         s.step(H)
@@ -92,7 +87,7 @@ def test_a_step_whose_speed_turns_negative_is_refused_before_the_state_changes(s
         after = s.outputs()
     finally:
         s.close()
-    clean = Session(string_fmu, parameters=FRAME)
+    clean = Session(string_fmu, parameters=FRAME_SEEDED)
     try:
         clean.set(speed=20.0)
         clean.step(H)

@@ -69,7 +69,7 @@ _CONTINUE = textwrap.dedent("""
     import importlib, sys, numpy as np
     sys.path[:0] = [sys.argv[4], sys.argv[5]]
     from fmu_support import Session
-    run = importlib.import_module(sys.argv[7]).run
+    run = getattr(importlib.import_module(sys.argv[7]), sys.argv[8])
     s = Session(sys.argv[1])                      # default parameters: the state carries its own
     s.fmu.setFMUstate(s.fmu.deSerializeFMUstate(open(sys.argv[2], "rb").read()))
     s.time = float(sys.argv[3])
@@ -95,7 +95,8 @@ def continues_to_the_bit_in_another_process(path, params, run, tmp_path) -> None
     out = tmp_path / "there.npy"
     tests = Path(__file__).resolve().parent
     proc = subprocess.run([sys.executable, "-c", _CONTINUE, str(path), str(tmp_path / "state.bin"),
-                           repr(t_saved), str(tests.parent), str(tests), str(out), run.__module__],
+                           repr(t_saved), str(tests.parent), str(tests), str(out), run.__module__,
+                           run.__name__],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     there = np.load(out)

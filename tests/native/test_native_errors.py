@@ -101,7 +101,8 @@ BAD_PARAMETERS = [("BeltDrive", name, value) for name, value in (
     ("two_way", 2), ("two_way", -1))] + [("ViscoelasticString", name, value) for name, value in (
     ("L", 0.0), ("L", -1.0), ("rho", 0.0), ("A", math.nan), ("E1", 0.0), ("E2", -1.0),
     ("eta2", math.inf), ("eta2", 0.0), ("T0", -5.0), ("T0", math.inf), ("max_step", -1e-5),
-    ("material", 3), ("material", -1), ("strain", 2), ("f0[2]", math.nan), ("df0[4]", -math.inf))]
+    ("material", 3), ("material", -1), ("strain", 2), ("f0[2]", math.nan), ("df0[4]", -math.inf),
+    ("frame", 2), ("frame", -1), ("inflow_strain", math.nan), ("inflow_strain", math.inf))]
 
 
 @pytest.mark.parametrize("model, name, value", BAD_PARAMETERS)
@@ -133,6 +134,10 @@ BAD_COMBINATIONS = [
      "k3 must be > 0 (allowed range (0, inf)), got 0.0"),
     ("ViscoelasticString", {"L": 1e-10, "max_step": 1e300},             # max_step in tau
      "max_step must be a finite real number, got inf"),
+    # StringModel's: the inflow strain belongs to the material frame
+    ("ViscoelasticString", {"frame": 0, "inflow_strain": -0.003},
+     "inflow_strain=-0.003 is the strain of the material entering in the material frame; with "
+     "frame='spatial' it must be 0"),
 ]
 
 
