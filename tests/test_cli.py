@@ -65,12 +65,14 @@ def test_simulate_core_writes_csv_and_png(tmp_path):
 
 @pytest.mark.slow
 @needs_kernel
-def test_simulate_through_the_fmu_matches_the_core(tmp_path, kernel_string_fmu):
+@pytest.mark.parametrize("frame", [[], ["--frame", "material", "--inflow-strain", "0.0004", "--speed", "20"]],
+                         ids=["spatial", "material"])
+def test_simulate_through_the_fmu_matches_the_core(tmp_path, kernel_string_fmu, frame):
     """Constant speed and tension: the FMU's held inputs are exact, so both engines step the same
-    equations on the same internal grid."""
-    fmu = run_cli("simulate", "--engine", "fmu", "--fmu", kernel_string_fmu, *SMALL, "--out", tmp_path,
+    equations on the same internal grid (in either frame: the FMU engine passes the case's)."""
+    fmu = run_cli("simulate", "--engine", "fmu", "--fmu", kernel_string_fmu, *SMALL, *frame, "--out", tmp_path,
                   "--name", "fmu")
-    core = run_cli("simulate", "--engine", "core", *SMALL, "--out", tmp_path, "--name", "core")
+    core = run_cli("simulate", "--engine", "core", *SMALL, *frame, "--out", tmp_path, "--name", "core")
     assert fmu.returncode == 0 and core.returncode == 0, fmu.stderr + core.stderr
     assert "ViscoelasticString steps on the compiled kernel" in fmu.stdout, fmu.stdout + fmu.stderr
     _, a = read_csv(tmp_path / "fmu.csv")

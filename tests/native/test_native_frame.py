@@ -2,8 +2,7 @@
 equals the pythonfmu build on the kernel for every law x strain; FMU-state rollback and
 cross-process continuation to the bit on all three builds (native, pythonfmu with and without the
 kernel), through the native tests' state helpers; the native state grows with the inflow record
-and restores into a fresh instance; a step whose speed turns negative is refused with the
-pythonfmu words; the compliance checker simulates the material frame without a message.
+and restores both ways; a step whose speed turns negative is refused with the pythonfmu words; the compliance checker simulates the material frame without a message.
 The pythonfmu FMU against the core: tests/test_fmu_frame.py; bad values of frame and
 inflow_strain: test_native_errors.py and tests/test_fmu_errors.py (parametrized)."""
 
@@ -20,7 +19,7 @@ from fmpy import extract
 from fmpy.fmi1 import FMICallException
 
 from backends import needs_kernel
-from fmu_support import DISCARD, FRAME_SEEDED, SLOW_RELAXATION, Session, run_frame
+from fmu_support import DISCARD, ERROR, FRAME_SEEDED, SLOW_RELAXATION, Session, run_frame
 from native_support import continues_to_the_bit_in_another_process, replays_to_the_bit
 from test_native_build import FMUCHECK
 from test_native_string import MATERIALS_STRAINS, REL_TOL, worst_relative
@@ -98,34 +97,37 @@ def test_native_state_grows_with_the_inflow_record_and_restores_anywhere(native_
 
 
 def test_a_negative_speed_is_refused_with_the_pythonfmu_words(kernel_string_fmu, native_string_fmu):
-    """Discard in both builds (the step is refused, the state unchanged), the same words after
-    the FMI function's name. After fmi2Discard FMI lets the master restore an FMU state (or
-    terminate): the step retried from the restored state gives the same numbers in both."""
-    def negative_speed(s):
+    """The step is not taken in either build, with the same words after the FMI function's name:
+    pythonfmu Discards it, the native FMU answers fmi2Error (as for its other failing steps,
+    test_native_string_errors). A state restored from before it steps again to the same numbers
+    in both."""
+    def negative_speed(s, status):
         s.set(speed=20.0)
         s.step(H)
         before = s.fmu.getFMUstate()
         s.set(speed=5.0, acceleration=-2e5)             # 5 m/s down to -15 m/s within the step
         with pytest.raises(FMICallException) as info:
             s.step(H)
-        assert info.value.status == DISCARD
-        s.fmu.setFMUstate(before)
+        assert info.value.status == status
+        message = s.texts(status)[-1]
+        s.fmu.setFMUstate(before)                        # accepted in FMI's error state too
         s.set(acceleration=0.0)
         s.step(H)
-        return s.texts(DISCARD)[-1], s.outputs()
+        return message, s.outputs()
 
     got = {}
-    for name, path in (("python", kernel_string_fmu), ("native", native_string_fmu)):
+    for name, path, status in (("python", kernel_string_fmu, DISCARD),
+                               ("native", native_string_fmu, ERROR)):
         s = Session(path, parameters=FRAME_SEEDED)
         try:
-            got[name] = negative_speed(s)
+            got[name] = negative_speed(s, status)
         finally:
             s.close()
-    message = got["python"][0]
-    assert message == ("doStep at t = 0.0001 s rejected: speed = 5.0 m/s (-15 m/s at the end of "
-                       "this step) is not allowed in the material frame (frame = 1), which carries "
-                       "the material from x = 0 to x = L (allowed range: [0, inf) over the step)")
-    assert got["native"][0] == "fmi2DoStep at t = 0.0001 s rejected: " + message.split(": ", 1)[1]
+    words = ("speed = 5.0 m/s (-15 m/s at the end of this step) is not allowed in the material "
+             "frame (frame = 1), which carries the material from x = 0 to x = L (allowed range: "
+             "[0, inf) over the step)")
+    assert got["python"][0] == f"doStep at t = 0.0001 s rejected: {words}", got["python"][0]
+    assert got["native"][0] == f"fmi2DoStep at t = 0.0001 s failed: {words}", got["native"][0]
     assert worst_relative(got["native"][1][None], got["python"][1][None]) <= REL_TOL
 
 

@@ -21,6 +21,11 @@ SEEDS = (1, 2, 3, 4, 5)
     ("ViscoelasticString", []),                  # integral law: the hereditary memory
     ("ViscoelasticString", ["material=2", "strain=1", "df0[2]=0.05"]),   # ETDRK4, averaged strain
     ("ViscoelasticString", ["material=0", "max_step=1e-5"]),             # elastic, own step
+    # the material frame at k3 = 1 (the inflow record grows, states of other lengths restored),
+    # moving at 20-40 m/s
+    ("ViscoelasticString", ["frame=1", "inflow_strain=4e-4", "eta2=614231226.819347", "speed=30"]),
+    ("ViscoelasticString", ["frame=1", "material=2", "strain=1", "eta2=614231226.819347",
+                            "speed=30"]),
 ])
 def test_scenario_runs_clean_under_asan_and_ubsan(sanitized_drivers, model, overrides):
     """Varying inputs, rollback replayed twice to the bit, a serialized state continued in

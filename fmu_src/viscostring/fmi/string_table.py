@@ -83,7 +83,8 @@ VARIABLES = (
              start=0, initial="exact", minimum=min(STRAIN_KINDS), maximum=max(STRAIN_KINDS),
              choices=tuple((k.code, k.label) for k in STRAIN_REGISTRY)),
     Variable("frame", "Integer", "parameter", "fixed",
-             "Frame of the hereditary law: " + "; ".join(f"{k.code} = {k.description}" for k in FRAME_REGISTRY)
+             "Frame of the hereditary law: "
+             + "; ".join(f"{k.code} = {k.description}" for k in FRAME_REGISTRY)
              + " (docs/material_frame.md). In the material frame the speed must stay >= 0 (material 1 "
              "and 2: a step whose speed would turn negative is rejected); the elastic law has no "
              "memory and is the same in both frames.",
@@ -135,7 +136,13 @@ memory per quadrature point, whatever the history length). N is fixed when the F
 (<code>python build_fmu.py --modes N</code>); this FMU has N = {n_modes}.</p>
 <p>Defaults: the paper's Fig. 4 case, k1 = 20, k2 = 0.5, k3 = 1000, f1(0) = 0.01 (the figure
 itself also uses c = 0.2, i.e. speed = 0.2 c2 = {fig4_speed:.6g} m/s).
-Derived defaults: c2 = {c2:.6g} m/s, one unit of tau = {tscale:.6g} s.</p>"""),
+Derived defaults: c2 = {c2:.6g} m/s, one unit of tau = {tscale:.6g} s.</p>
+<p>Frame of the hereditary law (parameter <code>frame</code>): 0 evaluates the integral at a fixed
+point of the span, as the paper does; 1 lets the stress history travel with the material, which
+enters the span at x = 0 relaxed at the strain <code>inflow_strain</code> (the internal variable
+of each relaxation term is then a field along the span, z_tau + c z_x = k3 (e - z), carried by its
+exact cosine moments and a record of the inflow). The material frame needs a speed &gt;= 0; the
+elastic law has no memory and is the same in both frames.</p>"""),
     ("Inputs over a communication step", """
 <p>For a step [t_k, t_k + h] the FMU uses the input values set before <code>fmi2DoStep</code>:
 the tension T_k is held, the speed is v(t) = v_k + a_k (t - t_k) with the acceleration a_k held,
@@ -153,7 +160,9 @@ used.</p>"""),
     ("Errors, statuses and logging", """
 <p>Bad input never yields numbers that look valid. NaN or infinite inputs, tension &lt;= 0, a step
 size &lt;= 0, a step that does not start at the current time, parameters out of range (checked on
-leaving initialization mode) and a state that became non-finite make <code>fmi2DoStep</code>
+leaving initialization mode, among them an <code>inflow_strain</code> other than 0 with
+<code>frame</code> = 0), in the material frame a speed below 0 at the start or the end of the step,
+and a state that became non-finite make <code>fmi2DoStep</code>
 return <b>fmi2Discard</b> (the only failing status the pythonfmu wrapper can return without
 tearing down the instance) and log a message naming the variable, its value and the allowed
 range; the message carries status Error for a persistent failure (bad parameters, non-finite
@@ -172,10 +181,10 @@ Error message and has no effect.</p>"""),
     ("FMU state", """
 <p><code>canGetAndSetFMUstate</code> and <code>canSerializeFMUstate</code> are supported. A state
 is an immutable binary snapshot (all variable values, time, solver state including the
-hereditary memory and the held inputs), so restoring it twice replays identically, and a
-serialized state restores in another process (instantiate and initialize the FMU, then
-<code>fmi2DeSerializeFMUstate</code> + <code>fmi2SetFMUstate</code>; the state carries its own
-parameter values). A state of another build (other N) is refused with an Error message.</p>"""),
+hereditary memory, in the material frame with its record of the inflow, and the held inputs),
+so restoring it twice replays identically, and a serialized state restores in another process
+(instantiate and initialize the FMU, then <code>fmi2DeSerializeFMUstate</code> +
+<code>fmi2SetFMUstate</code>; the state carries its own parameter values). A state of another build (other N) is refused with an Error message.</p>"""),
     ("Running the FMU", """
 <p>This is a <a href="https://github.com/NTNU-IHB/PythonFMU">PythonFMU</a> (0.7) co-simulation
 FMU: the binary embeds calls into the Python interpreter of the process that loads it. It needs
@@ -221,10 +230,13 @@ message naming the variable, its value and the allowed range. A parameter or inp
 its range (the range column below: NaN and infinities everywhere, L, rho, A, E1, eta2, T0 or the
 tension &lt;= 0, E2 or max_step &lt; 0, a material or strain code not listed) makes the setter
 return <code>fmi2Error</code>. Parameters whose combination has no nondimensional form (k1, k2,
-k3, the internal step in tau or the start time overflowing or underflowing) make
+k3, the internal step in tau or the start time overflowing or underflowing) and an
+<code>inflow_strain</code> other than 0 with <code>frame</code> = 0 make
 <code>fmi2ExitInitializationMode</code> return <code>fmi2Error</code>. A step size &lt;= 0, a step
-that does not start at the FMU's time, inputs that overflow in nondimensional form and a solver
-state that becomes non-finite make <code>fmi2DoStep</code> return <code>fmi2Error</code>. A call
+that does not start at the FMU's time, inputs that overflow in nondimensional form, in the
+material frame (<code>frame</code> = 1, material 1 or 2) a speed below 0 at the start or the end
+of the step (the step is not taken), and a solver state that becomes non-finite make
+<code>fmi2DoStep</code> return <code>fmi2Error</code>. A call
 that FMI does not allow in the instance's current state returns <code>fmi2Error</code> naming the
 function and the state.</p>
 <p>After <code>fmi2Error</code> the instance is in FMI's error state: it accepts
@@ -240,7 +252,9 @@ categories logStatusWarning, logStatusDiscard or logAll).</p>"""),
     ("FMU state", """
 <p><code>canGetAndSetFMUstate</code> and <code>canSerializeFMUstate</code> are supported. A state
 holds all variable values, the time and the solver state (modal state, strain at the last step,
-hereditary memory, initial-layer step, held inputs, the warnings given), so restoring it twice
+hereditary memory, initial-layer step, held inputs, the warnings given; in the material frame
+the frame memory with its record of the inflow, which grows as the run goes, so the state's length
+grows with it), so restoring it twice
 replays identically, and a serialized state restores in another process (instantiate the FMU,
 then <code>fmi2DeSerializeFMUstate</code> + <code>fmi2SetFMUstate</code>; the state carries its
 own parameter values). States carry a magic, the model identifier, the GUID, a layout hash, their

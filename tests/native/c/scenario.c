@@ -50,15 +50,27 @@ static int output_refs(fmi2ValueReference *vr) {
     return n;
 }
 
-/* Inputs at step k of sequence seed: start values plus a slow sine of 10 % (at least 10). */
+/* The value name=value among the overrides gives variable i, else its start value. */
+static double base_value(size_t i) {
+    const char *name = VS_TABLE.variables[i].name;
+    const size_t n = strlen(name);
+    for (int j = 0; j < n_overrides; j++)
+        if (strncmp(overrides[j], name, n) == 0 && overrides[j][n] == '=')
+            return strtod(overrides[j] + n + 1, NULL);
+    return VS_TABLE.variables[i].start;
+}
+
+/* Inputs at step k of sequence seed: start values (or their overrides) plus a slow sine of 10 %
+ * (at least 10). */
 static void set_inputs(fmi2Component c, int seed, int k) {
     for (size_t i = 0; i < VS_TABLE.n_variables; i++) {
         const vs_variable *v = &VS_TABLE.variables[i];
         if (v->causality != VS_INPUT || v->type != VS_REAL) continue;
         {
-            double amp = fabs(v->start) * 0.1 > 10.0 ? fabs(v->start) * 0.1 : 10.0;
+            const double base = base_value(i);
+            double amp = fabs(base) * 0.1 > 10.0 ? fabs(base) * 0.1 : 10.0;
             fmi2ValueReference vr = (fmi2ValueReference)i;
-            fmi2Real x = v->start + amp * sin(0.37 * k * (double)(i + 1) + seed);
+            fmi2Real x = base + amp * sin(0.37 * k * (double)(i + 1) + seed);
             fmu.SetReal(c, &vr, 1, &x);
         }
     }

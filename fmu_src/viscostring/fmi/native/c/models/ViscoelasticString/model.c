@@ -229,6 +229,7 @@ static vs_fmu_status configure(vs_ctx *ctx, void *data, const double *v, double 
     if (check_nonnegative(ctx, "k1", k1) != VS_FMU_OK || check_fraction(ctx, "k2", k2) != VS_FMU_OK
         || check_positive(ctx, "k3", k3) != VS_FMU_OK)
         return VS_FMU_ERROR;
+    if (check_frame(ctx, frame, v[VS_VR_inflow_strain]) != VS_FMU_OK) return VS_FMU_ERROR;
     p->automatic_tau = automatic_step(law, k3);
     p->max_step_tau = p->automatic_tau;
     if (max_step != 0.0) {                                  /* Stepper(max_step=tau(max_step)) */
@@ -237,7 +238,6 @@ static vs_fmu_status configure(vs_ctx *ctx, void *data, const double *v, double 
     }
     tau0 = tau_of(p, start_time);
     if (check_finite(ctx, "tau0", tau0) != VS_FMU_OK) return VS_FMU_ERROR;
-    if (check_frame(ctx, frame, v[VS_VR_inflow_strain]) != VS_FMU_OK) return VS_FMU_ERROR;
     g[0] = k2;
     lam[0] = k3;
     memset(&spec, 0, sizeof spec);
@@ -413,14 +413,15 @@ static vs_fmu_status advance(vs_ctx *ctx, span *p, double h, double tau_end) {
 }
 
 /* ViscoelasticString._check_frame_speed: in the material frame (with a memory) the speed must
- * stay >= 0 over the step; the step is refused, the state unchanged. */
+ * stay >= 0 over the step; the step is not taken (the state is unchanged), fmi2Error as for the
+ * other inputs this FMU cannot step with (the pythonfmu FMU can only Discard). */
 static vs_fmu_status check_frame_speed(vs_ctx *ctx, const span *p, double v_start, double v_end) {
     vs_repr_buf a;
     if (!p->travelling || (v_start >= 0.0 && v_end >= 0.0)) return VS_FMU_OK;
-    vs_log(ctx, VS_FMU_DISCARD, "speed = %s m/s (%.6g m/s at the end of this step) is not allowed "
+    vs_log(ctx, VS_FMU_ERROR, "speed = %s m/s (%.6g m/s at the end of this step) is not allowed "
            "in the material frame (frame = 1), which carries the material from x = 0 to x = L "
            "(allowed range: [0, inf) over the step)", vs_repr(v_start, &a), v_end);
-    return VS_FMU_DISCARD;
+    return VS_FMU_ERROR;
 }
 
 static vs_fmu_status step(vs_ctx *ctx, void *data, const double *v, double t, double h) {
@@ -431,7 +432,7 @@ static vs_fmu_status step(vs_ctx *ctx, void *data, const double *v, double t, do
     vs_fmu_status status, warned;
     vs_repr_buf a, b, d, e, f, g;
     if (check_frame_speed(ctx, p, speed, speed + acceleration * h) != VS_FMU_OK)
-        return VS_FMU_DISCARD;
+        return VS_FMU_ERROR;
     warned = check_supercritical(ctx, p, speed, speed + acceleration * h, tension);
     c = speed / p->c2;
     dc = acceleration * p->L / pow(p->c2, 2.0);
@@ -486,8 +487,11 @@ static void save_state(const void *data, double *x) {
 /* 1 unless a material-frame memory's header [R, head, count] is not the ring it is stored in
  * (R its capacity, 0 <= head < R, 1 <= count <= R, all integers). */
 static int record_header_fits(const span *p, const double *mem) {
-    const double R = mem[0], head = mem[1], count = mem[2];
-    if (!p->travelling) return 1;
+    double R, head, count;
+    if (!p->travelling) return 1;     /* no frame memory: mem is past the end */
+    R = mem[0];
+    head = mem[1];
+    count = mem[2];
     return R == (double)((p->state.history_size - p->ring) / p->entry) && head == floor(head)
            && head >= 0.0 && head < R && count == floor(count) && count >= 1.0 && count <= R;
 }
