@@ -149,9 +149,8 @@ class CoreDriver:
 FRAME_SEEDED = {"frame": 1, "inflow_strain": 4e-4, "f0[1]": 0.01, "f0[3]": 0.002, "df0[2]": 0.05}
 #: k3 = 1 (eta2 1000 times the Fig. 4 value): the inflow record spans the whole transit time.
 SLOW_RELAXATION = {"eta2": 1000.0 * default_parameters()["eta2"]}
-#: Uneven communication steps [s] of the material-frame runs, from far below to above the
-#: automatic internal step.
-FRAME_STEPS = (1e-4, 3.7e-5, 2.5e-4, 1.3e-6, 6e-4, 1e-4, 7e-5)
+#: Uneven communication steps [s], from far below to above the automatic internal step.
+UNEVEN_STEPS = (1e-4, 3.7e-5, 2.5e-4, 1.3e-6, 6e-4, 1e-4, 7e-5)
 
 
 def frame_inputs(k: int) -> dict:
@@ -161,20 +160,25 @@ def frame_inputs(k: int) -> dict:
             "tension": 100.0 + 30.0 * np.sin(0.11 * k)}
 
 
-def run_frame(path, params, n_steps, k0=0, session=None) -> np.ndarray:
-    """Outputs at the start (own session) and after each of ``n_steps`` steps with
-    ``frame_inputs`` and ``FRAME_STEPS`` (the ``run`` of the FMU-state helpers)."""
+def run_uneven(inputs, path, params, n_steps, k0=0, session=None) -> np.ndarray:
+    """Outputs at the start (own session: ``path`` with ``params``) and after each of ``n_steps``
+    steps k0, k0 + 1, ... with ``inputs(k)`` set before step k and the steps ``UNEVEN_STEPS``."""
     s = session or Session(path, parameters=params)
     rows = [s.outputs()] if session is None else []
     try:
         for k in range(k0, k0 + n_steps):
-            s.set(**frame_inputs(k))
-            s.step(FRAME_STEPS[k % len(FRAME_STEPS)])
+            s.set(**inputs(k))
+            s.step(UNEVEN_STEPS[k % len(UNEVEN_STEPS)])
             rows.append(s.outputs())
     finally:
         if session is None:
             s.close()
     return np.array(rows)
+
+
+def run_frame(path, params, n_steps, k0=0, session=None) -> np.ndarray:
+    """``run_uneven`` with ``frame_inputs`` (the ``run`` of the FMU-state helpers)."""
+    return run_uneven(frame_inputs, path, params, n_steps, k0, session)
 
 
 def run_core_frame(params, n_modes, n_steps, backend) -> np.ndarray:
@@ -191,7 +195,7 @@ def run_core_frame(params, n_modes, n_steps, backend) -> np.ndarray:
     rows = [core.outputs()]
     for k in range(n_steps):
         u = frame_inputs(k)
-        core.step(FRAME_STEPS[k % len(FRAME_STEPS)], u["speed"], u["acceleration"], u["tension"])
+        core.step(UNEVEN_STEPS[k % len(UNEVEN_STEPS)], u["speed"], u["acceleration"], u["tension"])
         rows.append(core.outputs())
     return np.array(rows)
 

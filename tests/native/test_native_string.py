@@ -13,7 +13,7 @@ import pytest
 from fmpy import simulate_fmu
 
 from backends import needs_kernel
-from fmu_support import Session, check_fig4_against_reference, default_parameters
+from fmu_support import Session, check_fig4_against_reference, default_parameters, run_uneven
 from native_support import (OTHER_STRING_MODES, continues_to_the_bit_in_another_process,
                             equal_solo_runs_in_two_threads, replays_to_the_bit)
 from viscostring.core import kernel
@@ -29,8 +29,6 @@ from viscostring.fmi.build import fmu_kernel
 REL_TOL = 1e-12
 H = 1e-4
 CRITICAL = fig4_physical().wave_speed      # sqrt(T/(rho A)) at the default tension 100 N
-#: Uneven communication steps [s], from far below to above the automatic internal step.
-STEPS = (1e-4, 3.7e-5, 2.5e-4, 1.3e-6, 6e-4, 1e-4, 7e-5)
 MATERIALS_STRAINS = list(itertools.product((0, 1, 2), (0, 1)))
 #: A span whose every input matters: moving, accelerating, with varying tension, and a state
 #: with energy in three modes (the Fig. 4 material otherwise).
@@ -46,17 +44,7 @@ def inputs(k: int) -> dict:
 
 def run(path, params, n_steps, k0=0, session=None) -> np.ndarray:
     """Outputs at the start (own session) and after each step, inputs changing every step."""
-    s = session or Session(path, parameters=params)
-    rows = [s.outputs()] if session is None else []
-    try:
-        for k in range(k0, k0 + n_steps):
-            s.set(**inputs(k))
-            s.step(STEPS[k % len(STEPS)])
-            rows.append(s.outputs())
-    finally:
-        if session is None:
-            s.close()
-    return np.array(rows)
+    return run_uneven(inputs, path, params, n_steps, k0, session)
 
 
 def worst_relative(a: np.ndarray, b: np.ndarray) -> float:
