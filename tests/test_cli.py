@@ -161,6 +161,7 @@ def test_usage_errors_give_one_line_and_exit_2(capsys, args, message):
 FRAME_CASE = ["--eta2", "614231226.8", "--modes", "4", "--duration", "0.03", "--output-interval", "0.003", "--quiet"]
 
 
+@pytest.mark.slow
 def test_simulate_in_the_material_frame(capsys, tmp_path):
     """--frame material runs StringModel(frame="material") through the case's span: the CSV equals
     the library run of the same case, and differs from the spatial frame by the frame's effect."""

@@ -109,6 +109,7 @@ def test_serialized_state_continues_in_a_fresh_process(string_fmu, tmp_path):
         f"continuation in a fresh process differs by {np.abs(there - here).max():.3g}")
 
 
+@pytest.mark.slow
 def test_foreign_or_corrupt_state_is_refused(string_fmu, build_string_fmu):
     other = Session(build_string_fmu(8))
     foreign = other.fmu.serializeFMUstate(other.fmu.getFMUstate())

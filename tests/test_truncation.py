@@ -110,7 +110,7 @@ def test_travelling_string_coefficients_fall_like_m3_and_the_max_norm_tail_like_
     assert all(1.8 < q < 2.2 for q in orders), orders
 
 
-@pytest.mark.parametrize("n, band", [(16, 0.2), (32, 0.12)])
+@pytest.mark.parametrize("n, band", lane([(16, 0.2), (32, 0.12)], fast=()))
 def test_boundary_law_gives_the_exact_missing_tail_of_the_linear_string(n, band):
     """The tail sum_{m>N} b_m sin(m pi x) of the exact (256-mode) linear solution, in the max norm,
     against the estimate's boundary part from its first N modes alone."""

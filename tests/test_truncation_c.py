@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from backends import needs_kernel
+from backends import lane, needs_kernel
 from viscostring.core import kernel
 from viscostring.core.excitation import Constant, Harmonic
 from viscostring.core.integrate import Stepper
@@ -62,7 +62,7 @@ def run_states(law, strain, n, excitation):
 LAWS = {entry.name: entry for entry in REGISTRY}
 
 
-@pytest.mark.parametrize("n", MODES)
+@pytest.mark.parametrize("n", lane(MODES, fast=(4, 16)))
 @pytest.mark.parametrize("strain", STRAINS)
 @pytest.mark.parametrize("law", list(LAWS))
 def test_monitor_and_single_estimates_agree_along_runs(law, strain, n):

@@ -135,9 +135,10 @@ def _measured(model_at, n, f1, tau):
 
 
 @pytest.mark.parametrize("case, model_at, f1, tau_end, tol", [
-    ("fig4-averaged", lambda n: fig4(n, "averaged"), 0.01, 10.0, 1e-4),
+    pytest.param("fig4-averaged", lambda n: fig4(n, "averaged"), 0.01, 10.0, 1e-4, marks=pytest.mark.slow),
     ("fig4-local, tau <= 3.5", lambda n: fig4(n), 0.01, 3.5, 1e-3),
-    ("linear string", lambda n: StringModel(n, Elastic(0.0), excitation=Constant(0.5)), 0.05, 10.0, 1e-3),
+    pytest.param("linear string", lambda n: StringModel(n, Elastic(0.0), excitation=Constant(0.5)), 0.05, 10.0,
+                 1e-3, marks=pytest.mark.slow),
 ])
 def test_the_predicted_mode_count_meets_the_tolerance_when_followed(case, model_at, f1, tau_end, tol):
     """simulate at N = 12 warns with a mode count; simulate at that count does not warn, and its

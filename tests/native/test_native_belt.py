@@ -19,6 +19,9 @@ RPM = 4630.0                    # in the tight span's band: the spans move
 PARAMS = {"drive.rpm": RPM}
 NAMES = record_names(4) + ["drive.stretch", "drive.alternator_speed", "drive.tight_acceleration"]
 
+#: Whole module in the full suite only (builds and runs of several seconds each).
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def native_belt_ssp(tmp_path_factory, native_string_fmu, native_drive_fmu):

@@ -58,7 +58,7 @@ def _native(request, model: str) -> Path:
 
 
 NATIVE_BUILDS = ["BeltDrive", "Nothing", "ViscoelasticString",
-                 f"ViscoelasticString-{OTHER_STRING_MODES}"]
+                 pytest.param(f"ViscoelasticString-{OTHER_STRING_MODES}", marks=pytest.mark.slow)]
 
 
 @pytest.mark.parametrize("model", NATIVE_BUILDS)
@@ -284,6 +284,7 @@ def _build_cmd(*args, env=None):
                           text=True, env=env, timeout=300, cwd=ROOT)
 
 
+@pytest.mark.slow
 def test_one_string_fmu_with_its_mode_count(tmp_path):
     """``--backend native --modes N --output PATH`` builds one string FMU (f[1..N]) and nothing
     else; an impossible mode count is a usage error before any work."""

@@ -13,6 +13,9 @@ from native_support import guid_of, run_sanitized
 SEQUENCES = 2000
 SEEDS = (1, 2, 3, 4, 5)
 
+#: Whole module in the full suite only (builds and runs of several seconds each).
+pytestmark = pytest.mark.slow
+
 
 @pytest.mark.parametrize("model, overrides", [
     ("BeltDrive", ["two_way=1", "rpm=4000"]),   # feedback inputs acting, near the resonance band
