@@ -265,8 +265,8 @@ FRAME_LAW_METHODS = [(law, None) for law in FRAME_LAWS] + [
     (law, "rk4") for law, make in FRAME_LAWS.items() if default_method(StringModel(1, make())) == "etdrk4"]
 #: The frame laws of the fast lane: one integral and one differential law.
 FRAME_FAST_LAWS = (("three-parameter/linear", None), ("three-parameter-differential", None))
-#: N = 2, 16 and 64 run in the slow lane (the fast lane keeps N = 1 and 4).
-FRAME_MODES = (1, pytest.param(2, marks=pytest.mark.slow), 4, pytest.param(16, marks=pytest.mark.slow),
+#: N = 1, 2, 16 and 64 run in the full suite only (the fast lane keeps N = 4).
+FRAME_MODES = (pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow), 4, pytest.param(16, marks=pytest.mark.slow),
                pytest.param(64, marks=pytest.mark.slow))
 
 

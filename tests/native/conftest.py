@@ -17,6 +17,15 @@ from native_support import MEMORY_SANITIZERS, STRING_MODES
 
 ROOT = Path(__file__).resolve().parents[2]
 DRIVERS = Path(__file__).resolve().parent / "c"
+HERE = Path(__file__).resolve().parent
+
+
+def pytest_collection_modifyitems(config, items):
+    """Every test here needs native FMUs built with CMake first (about 10 s before the first
+    test): the folder runs in the full suite only, not in the fast lane."""
+    for item in items:
+        if HERE in Path(item.path).resolve().parents:
+            item.add_marker(pytest.mark.slow)
 
 
 def _build(name: str, out: Path, *options: str) -> Path:
