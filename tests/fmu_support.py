@@ -24,7 +24,7 @@ from viscostring.fmi.string_table import STRING_FMU
 from viscostring.reference.solver import solve_reference_extrapolated
 
 DISCARD, ERROR, FATAL = 2, 3, 4
-OUTPUT_SCALARS = ("w_mid", "dynamic_tension", "top_energy_fraction")
+OUTPUT_SCALARS = ("w_mid", "dynamic_tension", "truncation_error")
 
 
 class Session:
@@ -79,7 +79,7 @@ class Session:
         return out
 
     def outputs(self) -> np.ndarray:
-        """[f[1..N], w_mid, dynamic_tension, top_energy_fraction]."""
+        """[f[1..N], w_mid, dynamic_tension, truncation_error]."""
         names = [f"f[{i}]" for i in range(1, self.n_modes + 1)] + list(OUTPUT_SCALARS)
         return np.array(self.fmu.getReal([self.vr[n] for n in names]))
 
@@ -141,7 +141,7 @@ class CoreDriver:
 
     def outputs(self) -> np.ndarray:
         s = self.span
-        return np.concatenate([s.f, [s.w_mid, s.dynamic_tension, s.top_energy_fraction]])
+        return np.concatenate([s.f, [s.w_mid, s.dynamic_tension, s.truncation_error]])
 
 
 def _modal(spec, n):

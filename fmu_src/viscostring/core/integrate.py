@@ -446,12 +446,6 @@ class Stepper:
             return self._kernel.diagnostic(self, kernel.DIAG_TOP_FRACTION)
         return self.model.top_energy_fraction(self.y)
 
-    def stress_and_fraction(self) -> tuple[float, float]:
-        """(mean_stress(), top_energy_fraction()) together (one look-up after a kernel step)."""
-        if self._kernel is not None:
-            return self._kernel.recorded(self)
-        return self.model.mean_stress(self.y, self.history), self.model.top_energy_fraction(self.y)
-
     def energy(self) -> float:
         """W (H for the elastic law) at the current time."""
         if self._kernel is not None:

@@ -12,8 +12,8 @@ and steps the Galerkin model in one of two ways:
   any time.
 
 The outputs are SI (or the paper's nondimensional f_n): ``f``, ``w_mid``, ``dynamic_tension``,
-``truncation`` (the estimated truncation error in N, docs/truncation.md; ``top_energy_fraction``,
-the old indicator, is deprecated) and ``time``. The state round-trips through
+``truncation`` (the estimated truncation error in N, docs/truncation.md), ``truncation_error``
+(its peak-relative error) and ``time``. The state round-trips through
 bytes (:meth:`get_state` / :meth:`set_state`), also into another process.
 """
 
@@ -238,20 +238,19 @@ class Span:
         """Span-averaged perturbed tension A sigma [N]."""
         return self._T0 * self.stepper.mean_stress()
 
-    @property
-    def top_energy_fraction(self) -> float:
-        """Deprecated convergence indicator (energy share of the top modes; NaN for N < 4 or no
-        energy), still an output of the string FMU: use :attr:`truncation`."""
-        return self.stepper.top_energy_fraction()
-
     def outputs(self) -> tuple[list, float, float, float]:
         """The co-simulation outputs together: (f as a list of N floats, w_mid [m],
-        dynamic_tension [N], top_energy_fraction), equal to the properties one by one. Cheap on
-        the kernel backend (its step recorded the diagnostics); on numpy each is computed."""
+        dynamic_tension [N], truncation_error), equal to the properties one by one. Cheap on
+        the kernel backend (its step recorded the mean stress and the estimate)."""
         st = self.stepper
         f = st.y[:len(self._midspan)].tolist()
-        stress, fraction = st.stress_and_fraction()
-        return f, self._midspan_displacement(f), self._T0 * stress, fraction
+        return f, self._midspan_displacement(f), self._T0 * st.mean_stress(), self.truncation_error
+
+    @property
+    def truncation_error(self) -> float:
+        """The estimated truncation error in N relative to the peak amplitude (``truncation.peak_error``,
+        what a tolerance is compared with; the string FMUs' output of that name)."""
+        return self.stepper.truncation.peak_error
 
     @property
     def truncation(self) -> TruncationEstimate:

@@ -741,41 +741,158 @@ class TruncationRecord:
         out = []
         for k0, k1 in excursions:
             kw = k0 + int(np.argmax(pe[k0:k1 + 1]))
-            text = (f"modal series not converged to the tolerance {self.tolerance:g} from {time_text(self.tau[k0])}: "
-                    f"estimated error {pe[k0]:.2g} there, largest {pe[kw]:.2g} at {time_text(self.tau[kw])}")
+            text = crossing_text(self.tolerance, time_text(self.tau[k0]), pe[k0], pe[kw], time_text(self.tau[kw]))
             bad = next((k for k in range(k1 + 1) if estimates[k].regime == "not converging"), None)
             if bad is None:
                 # the count for the run up to its first "not converging" output (past it no count holds)
                 first_bad = next((k for k, e in enumerate(estimates) if e.regime == "not converging"), None)
                 end = self.tau.size - 1 if first_bad is None else first_bad - 1
-                count = self.modes_needed(end)
                 span = "" if end == self.tau.size - 1 else f" up to {time_text(self.tau[end])}"
-                text += (f"; n_modes = {count} is predicted to meet it{span}" if count is not None
-                         else "; no mode count up to 2^20 is predicted to meet it")
-                out.append(text)
+                out.append(text + count_text(self.modes_needed(end), span))
                 continue
-            out.append(text + "; " + _no_count_text(estimates[bad], time_text(self.tau[bad]), local_strain,
-                                                    None if first_ok is None else time_text(first_ok)))
+            out.append(text + "; " + no_count_text(estimates[bad].reason_code, estimates[bad].decay_rate,
+                                                   time_text(self.tau[bad]), local_strain,
+                                                   None if first_ok is None else time_text(first_ok)))
         return out
 
 
-def _no_count_text(est: TruncationEstimate, when: str, local_strain: bool | None, converged_until: str | None) -> str:
-    """Why no mode count converges, and what helps (only what does)."""
-    name = REASONS[est.reason_code]
+def crossing_text(tol: float, start: str, start_error: float, largest: float, largest_at: str) -> str:
+    """The head of a convergence warning: the tolerance, when the excursion starts, its error
+    there, and its largest error and when (the same words in simulate and both string FMUs)."""
+    return (f"modal series not converged to the tolerance {tol:g} from {start}: "
+            f"estimated error {start_error:.2g} there, largest {largest:.2g} at {largest_at}")
+
+
+def count_text(count: int | None, span: str = "") -> str:
+    """The tail of a convergence warning where more modes help: the predicted mode count."""
+    return (f"; n_modes = {count} is predicted to meet it{span}" if count is not None
+            else "; no mode count up to 2^20 is predicted to meet it")
+
+
+def no_count_text(reason_code: int, decay_rate: float, when: str, local_strain: bool | None,
+                  converged_until: str | None, averaged: str = "strain averaged") -> str:
+    """Why no mode count converges (the estimate's reason code and decay exponent), and what
+    helps (only what does; ``averaged`` names the span-averaged strain option of the caller)."""
+    name = REASONS[reason_code]
     if name == "no stiffness":
         why = ("there is no restoring stiffness at a support from " + when + " (T + sigma - c^2 <= 0: the speed "
                "reaches the critical speed or the span goes slack), so no mode count converges")
         helps = ["a speed below the critical speed or a higher tension"]
     elif name == "steepening":
-        why = (f"from {when} the top modes decay like m^-{est.decay_rate:.2f}, slower than m^-{MIN_DECAY_RATE:g} "
+        why = (f"from {when} the top modes decay like m^-{decay_rate:.2f}, slower than m^-{MIN_DECAY_RATE:g} "
                "(a steepening slope or energy climbing the mode ladder), so no mode count converges")
-        helps = ["the span-averaged strain (strain averaged), which does not steepen"] if local_strain else []
+        helps = [f"the span-averaged strain ({averaged}), which does not steepen"] if local_strain else []
     else:
         why = f"from {when} the top modes do not decay, so no mode count converges"
         helps = []
     if converged_until is not None:
         helps.append(f"a run that ends before {converged_until} (converged to the tolerance until then)")
     return why + ("; what helps: " + "; or ".join(helps) if helps else "")
+
+
+#: Layout of a :class:`CrossingWarnings` memory (floats; the native string FMU keeps the same):
+#: checked (0/1: a check was taken), the open excursion's start time, its error there, its largest
+#: error and when, the largest predicted count so far (0: none yet), no_count (1: a check predicted
+#: none), bad (1: a "not converging" estimate was seen) with its time, reason code and decay rate,
+#: first (0: no crossing yet, 1: the first crossing came after the first check, 2: at it) with the
+#: first crossing's time, logged (1: the open excursion's warning was logged).
+WARNING_FIELDS = ("checked", "start", "start_error", "largest", "largest_time", "count", "no_count", "bad",
+                  "bad_time", "bad_reason", "bad_rate", "first", "first_start", "logged")
+WARNING_SIZE = len(WARNING_FIELDS)
+(_W_CHECKED, _W_START, _W_START_ERROR, _W_LARGEST, _W_LARGEST_TIME, _W_COUNT, _W_NO_COUNT, _W_BAD, _W_BAD_TIME,
+ _W_BAD_REASON, _W_BAD_RATE, _W_FIRST, _W_FIRST_START, _W_LOGGED) = range(WARNING_SIZE)
+
+
+def fmu_time_text(t: float) -> str:
+    """A time [s] in the string FMUs' warnings."""
+    return f"t = {t:.6g} s"
+
+
+class CrossingWarnings:
+    """simulate's convergence warnings along a run checked step by step (the string FMUs): one
+    warning per crossing of the tolerance by the peak-relative error (the rule of
+    :meth:`TruncationMonitor.crossing`, its state in the monitor's memory), in simulate's words,
+    logged as soon as its verdict is known: at once when a "not converging" estimate has been seen
+    (no mode count converges), else when the excursion ends or the run ends (:meth:`finish`), with
+    the excursion's largest error and the mode count predicted for the run so far (the largest
+    over the checks, as ``TruncationRecord.modes_needed``). Memory: WARNING_SIZE floats
+    (:data:`WARNING_FIELDS`), part of the FMU state.
+
+    Parameters
+    ----------
+    tolerance : float
+        The tolerance of the peak-relative error (``check_tolerance``).
+    local_strain : bool
+        The run uses the local strain (the span-averaged strain is offered where it helps).
+    averaged : str
+        How the caller names the span-averaged strain option.
+    """
+
+    def __init__(self, tolerance: float, local_strain: bool, averaged: str = "strain = 1"):
+        self.tolerance = tolerance
+        self.local_strain = local_strain
+        self.averaged = averaged
+        self.memory = np.zeros(WARNING_SIZE)
+
+    def check(self, t: float, estimate: TruncationEstimate, monitor: "TruncationMonitor") -> str | None:
+        """Take the estimate of the monitor's last update, at time ``t`` [s]; returns the warning
+        text to log now, or None. Updates the monitor's crossing state."""
+        m, tol = self.memory, self.tolerance
+        pe = estimate.peak_error
+        if estimate.regime == "not converging":
+            if not m[_W_BAD]:
+                m[_W_BAD:_W_BAD_RATE + 1] = 1.0, t, estimate.reason_code, estimate.decay_rate
+        elif pe > PREDICTION_SAFETY * tol and estimate.error != 0.0:
+            # below 0.7 tol the count is at most N, below any count of an excursion: not needed
+            amplitude = estimate.peak_amplitude if estimate.peak_amplitude > 0.0 else None
+            count = estimate.modes_needed(tol, amplitude)
+            if count is None:
+                m[_W_NO_COUNT] = 1.0
+            elif count > m[_W_COUNT]:
+                m[_W_COUNT] = count
+        was_above = bool(monitor.memory_view()[_ABOVE])
+        crossed = monitor.crossing(estimate, tol)
+        above = bool(monitor.memory_view()[_ABOVE])
+        text = None
+        if crossed:
+            m[_W_START:_W_LARGEST_TIME + 1] = t, pe, pe, t
+            m[_W_LOGGED] = 0.0
+            if not m[_W_FIRST]:
+                m[_W_FIRST:_W_FIRST_START + 1] = (1.0 if m[_W_CHECKED] else 2.0), t
+        elif above and pe > m[_W_LARGEST]:
+            m[_W_LARGEST:_W_LARGEST_TIME + 1] = pe, t
+        elif was_above and not above and not m[_W_LOGGED]:
+            text = self._text()
+        if above and m[_W_BAD] and not m[_W_LOGGED]:
+            text = self._text()
+            m[_W_LOGGED] = 1.0
+        m[_W_CHECKED] = 1.0
+        return text
+
+    def finish(self, monitor: "TruncationMonitor") -> str | None:
+        """At the end of the run: the warning of an excursion still open and not yet logged."""
+        if monitor.memory_view()[_ABOVE] and not self.memory[_W_LOGGED]:
+            self.memory[_W_LOGGED] = 1.0
+            return self._text()
+        return None
+
+    def _text(self) -> str:
+        m = self.memory
+        text = crossing_text(self.tolerance, fmu_time_text(m[_W_START]), m[_W_START_ERROR], m[_W_LARGEST],
+                             fmu_time_text(m[_W_LARGEST_TIME]))
+        if not m[_W_BAD]:
+            count = None if m[_W_NO_COUNT] else max(int(m[_W_COUNT]), MIN_MODES)
+            return text + count_text(count)
+        until = fmu_time_text(m[_W_FIRST_START]) if m[_W_FIRST] == 1.0 else None
+        return text + "; " + no_count_text(int(m[_W_BAD_REASON]), m[_W_BAD_RATE], fmu_time_text(m[_W_BAD_TIME]),
+                                           self.local_strain, until, self.averaged)
+
+    def set_memory(self, memory) -> None:
+        """Restore a memory (WARNING_SIZE finite floats)."""
+        arr = np.asarray(memory, dtype=float)
+        if arr.shape != (WARNING_SIZE,) or not np.isfinite(arr).all():
+            raise ValueError(f"warning memory must be a finite array of shape ({WARNING_SIZE},), got {arr!r}")
+        self.memory[:] = arr
 
 
 def end_stress(model, y: np.ndarray, history) -> tuple[float, float]:

@@ -12,15 +12,17 @@ when it loads on this platform, and on numpy otherwise; one log message per inst
 
 from __future__ import annotations
 
-from ..core.integrate import CONVERGENCE_THRESHOLD, NonFiniteStateError
+import numpy as np
+
+from ..core.integrate import NonFiniteStateError
 from ..core.span import Span
+from ..core.truncation import WARNING_SIZE, CrossingWarnings
 from . import carried_kernel
 from .slave import Fmi2Status, StepRejected, TableSlave
 from .string_table import STRING_FMU
 
-#: The convergence indicator is checked (and warned about) at least every this many doSteps,
-#: and whenever the host reads it; computing it costs about as much as a tenth of a step.
-CONVERGENCE_CHECK_STEPS = 50
+#: Header of the solver snapshot: the span's state follows the convergence warnings' memory.
+_WARNINGS_BYTES = 8 * WARNING_SIZE
 
 
 class ViscoelasticString(TableSlave):
@@ -35,25 +37,28 @@ class ViscoelasticString(TableSlave):
         self._speed_vr, self._acceleration_vr, self._tension_vr = (
             self._index[n] for n in ("speed", "acceleration", "tension"))
         self._f_refs = slice(self._index["f[1]"], self._index["f[1]"] + self.config["n_modes"])
-        self._w_mid_vr, self._dynamic_tension_vr, self._fraction_vr = (
-            self._index[n] for n in ("w_mid", "dynamic_tension", "top_energy_fraction"))
+        self._w_mid_vr, self._dynamic_tension_vr, self._error_vr = (
+            self._index[n] for n in ("w_mid", "dynamic_tension", "truncation_error"))
 
     def build(self, start_time: float) -> None:
         library = self._kernel_library
-        span = Span.from_parameters(self.parameter_values(), self.config["n_modes"], start_time,
+        values = self.parameter_values()
+        tolerance = values.pop("convergence_tolerance")
+        span = Span.from_parameters(values, self.config["n_modes"], start_time,
                                     backend="numpy" if library is None else "auto", library=library)
         if span.max_step_exceeds_automatic:
             self.log(f"max_step = {self.value('max_step')!r} s is larger than the automatic step "
                      f"{span.automatic_step:.4g} s for this mode count and material; the results "
                      f"may be inaccurate or the state may diverge", Fmi2Status.warning)
         self._span = span
-        self._steps_unchecked = 0
+        self._monitor = span.stepper.truncation_monitor
+        self._convergence = CrossingWarnings(tolerance, span.model.local)
         if span.stepper.backend == "c":     # every output is cheap after a kernel step: all at once
             self._outputs = self._write_outputs
         else:                               # numpy: each output only when it is read
             self._outputs = {"f": lambda: span.f, "w_mid": lambda: span.w_mid,
                              "dynamic_tension": lambda: span.dynamic_tension,
-                             "top_energy_fraction": self._convergence_indicator}
+                             "truncation_error": lambda: span.truncation_error}
         self._tell_backend(span)
 
     def _tell_backend(self, span: Span) -> None:
@@ -88,10 +93,19 @@ class ViscoelasticString(TableSlave):
             raise StepRejected(f"the solver state became non-finite ({exc}); restore an earlier "
                                f"FMU state, or reduce max_step or the amplitudes",
                                persistent=True) from None
-        self._steps_unchecked += 1
-        if self._steps_unchecked >= CONVERGENCE_CHECK_STEPS:   # warn even if nobody reads it
-            self._steps_unchecked = 0
-            self._convergence_indicator()
+        text = self._convergence.check(self._span.time, self._span.truncation, self._monitor)
+        if text is not None:
+            self.log(text, Fmi2Status.warning)
+
+    def terminate(self):
+        super().terminate()
+        try:
+            if self._built_with is not None and self._failure is None:
+                text = self._convergence.finish(self._monitor)
+                if text is not None:
+                    self.log(text, Fmi2Status.warning)
+        except Exception as exc:  # never let an exception reach the wrapper
+            self._error(f"fmi2Terminate: internal error {type(exc).__name__}: {exc}")
 
     def _check_supercritical(self, v_start: float, v_end: float, tension: float) -> None:
         critical = self._span.critical_speed(tension)
@@ -110,30 +124,17 @@ class ViscoelasticString(TableSlave):
 
     def _write_outputs(self, values: list) -> None:
         """Every output of the current state into the value list (the kernel backend)."""
-        f, w_mid, dynamic_tension, fraction = self._span.outputs()
+        f, w_mid, dynamic_tension, error = self._span.outputs()
         values[self._f_refs] = f
         values[self._w_mid_vr] = w_mid
         values[self._dynamic_tension_vr] = dynamic_tension
-        values[self._fraction_vr] = fraction
-        if fraction > CONVERGENCE_THRESHOLD and "convergence" not in self._warned:
-            self._warn_not_converged(fraction)
-
-    def _convergence_indicator(self) -> float:
-        """top_energy_fraction; warns once when the modal series is not converged."""
-        fraction = self._span.top_energy_fraction
-        if fraction > CONVERGENCE_THRESHOLD:
-            self._warn_not_converged(fraction)
-        return fraction
-
-    def _warn_not_converged(self, fraction: float) -> None:
-        self.warn_once("convergence", lambda:
-                       f"top_energy_fraction = {fraction:.3g} exceeds "
-                       f"{CONVERGENCE_THRESHOLD:g} at t = {self.time:.6g} s: the modal series "
-                       f"is not converged with {self.config['n_modes']} modes (build with "
-                       f"more modes or use strain = 1)")
+        values[self._error_vr] = error
 
     def save_solver(self) -> bytes:
-        return self._span.get_state()
+        return self._convergence.memory.tobytes() + self._span.get_state()
 
     def load_solver(self, blob: bytes) -> None:
-        self._span.set_state(blob)
+        if len(blob) < _WARNINGS_BYTES:
+            raise ValueError("not a span state (too short)")
+        self._span.set_state(blob[_WARNINGS_BYTES:])
+        self._convergence.set_memory(np.frombuffer(blob[:_WARNINGS_BYTES], dtype=float))

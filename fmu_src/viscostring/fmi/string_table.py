@@ -7,10 +7,11 @@ L = 1 m, rho = 7860 kg/m3, E1 = E2 = 3e10 Pa, T0 = 100 N (A and eta2 follow from
 from __future__ import annotations
 
 from .. import __version__
-from ..core.integrate import CONVERGENCE_THRESHOLD
+from ..core.integrate import CONVERGENCE_TOLERANCE
 from ..core.materials import REGISTRY
-from ..core.model import MIN_MODES_FOR_INDICATOR, MIN_TOP_MODES, STRAIN_REGISTRY, TOP_MODE_SHARE
+from ..core.model import STRAIN_REGISTRY
 from ..core.parameters import MAX_MODES, fig4_physical
+from ..core.truncation import NOISE_FLOOR
 from .table import TABLE_SLAVE_CAPABILITIES, ModelInfo, Variable
 
 #: FMU ``material`` integer -> material registry name (the codes are the registry's).
@@ -84,6 +85,11 @@ VARIABLES = (
            "and 1, ETDRK4 for material 2, whose stiff relaxation it integrates exactly); 0 = "
            "automatic (from the mode count, the material and its method, so that the "
            "integration error stays small).", minimum=0.0),
+    _param("convergence_tolerance", "1", CONVERGENCE_TOLERANCE,
+           "Tolerance of the estimated truncation error in N (the output truncation_error): a "
+           "Warning is logged once per crossing, with the estimated error and the mode count "
+           "predicted to meet the tolerance, or why no mode count converges.",
+           minimum=NOISE_FLOOR, min_open=True, maximum=1.0),
     _param("f0", "1", _f0_start,
            "Initial nondimensional amplitude f_{i}(0) of sine mode {i} "
            "(w = L sum_n f_n sin(n pi x / L)).", size="n_modes"),
@@ -97,11 +103,13 @@ VARIABLES = (
     _output("dynamic_tension", "N",
             "Span-averaged perturbed tension A sigma from the transverse vibration (for "
             "two-way coupling with the drive).", ("A", "E1", "T0", "f0")),
-    _output("top_energy_fraction", "1",
-            f"Convergence indicator: fraction of the modal energy in the top "
-            f"{TOP_MODE_SHARE:.0%} of the modes (at least {MIN_TOP_MODES}); above {CONVERGENCE_THRESHOLD:g} the modal "
-            f"series is not converged (more modes needed). NaN for fewer than "
-            f"{MIN_MODES_FOR_INDICATOR} modes or zero energy.", ("f0", "df0")),
+    _output("truncation_error", "1",
+            "Estimated truncation error in N at the last update of the estimate (every "
+            "communication point): the estimated max_x |w_N - w| (w the solution the modal series "
+            "converges to) divided by the peak-hold amplitude of max_x |w_N| (held over 4 units of "
+            "tau), the peak-relative error that convergence_tolerance is compared with (simulate's "
+            "truncation.peak_error; 0 for the string at rest, inf without restoring stiffness at a "
+            "support).", ("f0", "df0")),
 )
 
 _DOCS = (
@@ -131,11 +139,18 @@ differential law) land exactly on t_k + h; any communication step size is accept
     ("Outputs and two-way coupling", """
 <p>No output depends directly on an input at the same communication point (the Outputs in the
 ModelStructure list no dependencies), so feeding <code>dynamic_tension</code> back into the drive
-that provides <code>tension</code> creates no algebraic loop. <code>top_energy_fraction</code>
-measures how much energy sits in the highest modes: at large amplitudes with the local strain the
-waves steepen and the modal series stops converging; the FMU then logs a warning once (checked
-whenever outputs are read) and the mode count should be raised or the span-averaged strain
-used.</p>"""),
+that provides <code>tension</code> creates no algebraic loop.</p>
+<p><code>truncation_error</code> is the estimated error of the N-mode series against the converged
+one, relative to the peak amplitude (from the decay of the modal coefficients, the boundary law
+of a travelling string and the drift of the retained modes; the viscostring package's
+docs/truncation.md derives it and states where it fails). After every communication step it is
+compared with <code>convergence_tolerance</code>: one Warning per crossing of the tolerance (a
+crossing ends when the error falls to half the tolerance), in the words of the package's
+<code>simulate</code>: when the error first exceeded it, the largest error of the excursion, and
+the mode count predicted to meet the tolerance, or, where no mode count converges (the local
+strain steepening, or no restoring stiffness at a support), why and what helps. The warning is
+logged as soon as its verdict is known: at once where no mode count converges, otherwise when the
+error falls back or at <code>fmi2Terminate</code>.</p>"""),
     ("Errors, statuses and logging", """
 <p>Bad input never yields numbers that look valid. NaN or infinite inputs, tension &lt;= 0, a step
 size &lt;= 0, a step that does not start at the current time, parameters out of range (checked on
@@ -195,12 +210,19 @@ _NATIVE_DOCS = (
     ("Outputs and two-way coupling", """
 <p>No output depends directly on an input at the same communication point (the Outputs in the
 ModelStructure list no dependencies), so feeding <code>dynamic_tension</code> back into the drive
-that provides <code>tension</code> creates no algebraic loop. <code>top_energy_fraction</code>
-measures how much energy sits in the highest modes: at large amplitudes with the local strain the
-waves steepen and the modal series stops converging. The FMU checks it after every step and logs
-a warning (<code>fmi2DoStep</code> then returns fmi2Warning) when it first exceeds its threshold,
-again only after it fell back below; the mode count should then be raised or the span-averaged
-strain used.</p>"""),
+that provides <code>tension</code> creates no algebraic loop.</p>
+<p><code>truncation_error</code> is the estimated error of the N-mode series against the converged
+one, relative to the peak amplitude (from the decay of the modal coefficients, the boundary law
+of a travelling string and the drift of the retained modes; the viscostring package's
+docs/truncation.md derives it and states where it fails). After every communication step it is
+compared with <code>convergence_tolerance</code>: one Warning per crossing of the tolerance (a
+crossing ends when the error falls to half the tolerance), in the words of the package's
+<code>simulate</code>: when the error first exceeded it, the largest error of the excursion, and
+the mode count predicted to meet the tolerance, or, where no mode count converges (the local
+strain steepening, or no restoring stiffness at a support), why and what helps. The warning is
+logged as soon as its verdict is known: at once where no mode count converges, otherwise when the
+error falls back or at <code>fmi2Terminate</code> (the call that logs it returns
+fmi2Warning).</p>"""),
     ("Errors, statuses and logging", """
 <p>Every call answers with the status FMI 2.0 prescribes, and every failure is logged with a
 message naming the variable, its value and the allowed range. A parameter or input value outside
@@ -219,8 +241,8 @@ function and the state.</p>
 reading variables (outputs read NaN); everything else returns <code>fmi2Error</code>.</p>
 <p>Warnings return fmi2Warning and are logged once per crossing: a supercritical speed (at or
 above sqrt(T/(rho A)); the step is simulated) until the speed is subcritical again, a max_step
-above the automatic step (when leaving initialization mode), a modal series that is not
-converged (see above). Error messages always reach the logger; warnings and Discard messages
+above the automatic step (when leaving initialization mode), a truncation error above
+convergence_tolerance (see above). Error messages always reach the logger; warnings and Discard messages
 only when logging is on (loggingOn in fmi2Instantiate, or fmi2SetDebugLogging with the
 categories logStatusWarning, logStatusDiscard or logAll).</p>"""),
     ("FMU state", """

@@ -340,7 +340,7 @@ class KernelStepper:
     """
 
     #: Diagnostics recorded by every advance (vs_run's record), as DIAG_* codes.
-    RECORDED = (DIAG_TOP_FRACTION, DIAG_MEAN_STRESS)
+    RECORDED = (DIAG_MEAN_STRESS,)
 
     def __init__(self, model: StringModel, method: str, max_step: float, basis: bool = True, lib=None):
         lib = library() if lib is None else lib
@@ -532,16 +532,6 @@ class KernelStepper:
         if code in self.RECORDED and self._recorded_current(st):
             return self._recorded[code]
         return float(self.diagnose(st, (code,))[code])
-
-    def recorded(self, st) -> tuple[float, float]:
-        """(mean stress, top-mode energy fraction) at the stepper's current state."""
-        mark = self._recorded_for       # _recorded_current, inline: read after every step
-        if (mark is not None and mark[0] == st.tau and mark[1] is st.y and mark[2] is st.e_ref
-                and mark[3] is st.history):
-            rec = self._recorded
-            return rec[DIAG_MEAN_STRESS], rec[DIAG_TOP_FRACTION]
-        out = self.diagnose(st, self.RECORDED)
-        return float(out[DIAG_MEAN_STRESS]), float(out[DIAG_TOP_FRACTION])
 
     def _recorded_current(self, st) -> bool:
         """True when the last advance recorded at the stepper's present state."""
