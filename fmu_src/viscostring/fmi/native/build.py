@@ -101,7 +101,7 @@ STRING_STRAIN_CODES = (0, 1)
 
 def _string_constants() -> dict:
     """The numbers the native string model shares with the Python side: the automatic step
-    and the convergence threshold (core.integrate), and the kernel law and strain of each
+    (core.integrate; the truncation monitor's constants are vs_truncation.h's), and the kernel law and strain of each
     material and strain code (from the registries and the kernel binding's coverage rule)."""
     from ...core import integrate, kernel
     from ...core.materials import REGISTRY
@@ -114,8 +114,7 @@ def _string_constants() -> dict:
     out = {"VS_STRING_STEPS_PER_RADIAN": integrate.STEPS_PER_RADIAN,
            "VS_STRING_STIFFENING_MARGIN": integrate.STIFFENING_MARGIN,
            "VS_STRING_MAX_AUTO_STEP": integrate.MAX_AUTO_STEP,
-           "VS_STRING_ETD_STIFF_FACTOR": integrate.ETD_STIFF_FACTOR,
-           "VS_STRING_CONVERGENCE_THRESHOLD": integrate.CONVERGENCE_THRESHOLD}
+           "VS_STRING_ETD_STIFF_FACTOR": integrate.ETD_STIFF_FACTOR}
     for kind in REGISTRY:
         law = kernel.COVERED_MATERIALS.get(type(kind.build(FIG4, "linear")))
         if law is None:

@@ -331,9 +331,12 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
 
 fmi2Status fmi2Terminate(fmi2Component c) {
     vs_instance *s = begin(c, &TERMINATE);
+    fmi2Status status = fmi2OK;
     if (s == NULL) return fmi2Error;
+    if (s->phase == VS_STEP_COMPLETE && s->configured && VS_MODEL.terminate != NULL)
+        status = VS_MODEL.terminate(s, s->data) == VS_FMU_WARNING ? fmi2Warning : fmi2OK;
     s->phase = VS_TERMINATED;
-    return fmi2OK;
+    return status;
 }
 
 fmi2Status fmi2Reset(fmi2Component c) {

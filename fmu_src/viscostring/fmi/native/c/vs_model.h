@@ -76,6 +76,9 @@ typedef struct {
     /* Restore a vector from save_state into the freshly configured model (VS_FMU_ERROR if it is
      * not a valid state, e.g. non-finite). */
     vs_fmu_status (*load_state)(vs_ctx *ctx, void *data, const double *state);
+    /* At fmi2Terminate of a configured model that completed its steps: what it reports at the
+     * end of the run (VS_FMU_WARNING with a message; may be NULL). */
+    vs_fmu_status (*terminate)(vs_ctx *ctx, void *data);
 } vs_fmu_model;
 
 /* Defined by the model's model.c. */

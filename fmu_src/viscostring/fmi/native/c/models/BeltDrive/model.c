@@ -272,4 +272,4 @@ static vs_fmu_status load_state(vs_ctx *ctx, void *data, const double *state) {
 }
 
 const vs_fmu_model VS_MODEL = {1u, sizeof(drive), configure, NULL, step, outputs,
-                           state_size, save_state, load_state};
+                           state_size, save_state, load_state, NULL};

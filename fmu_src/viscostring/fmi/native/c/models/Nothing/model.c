@@ -33,4 +33,4 @@ static vs_fmu_status load_state(vs_ctx *ctx, void *data, const double *state) {
 }
 
 const vs_fmu_model VS_MODEL = {1u, 0, configure, NULL, step, outputs, state_size, save_state,
-                           load_state};
+                           load_state, NULL};

@@ -11,8 +11,9 @@
  *                integrate.default_max_step
  *   held inputs  over [t_k, t_k + h]: T held, v(t) = v_k + a_k (t - t_k) (docs/model.md 8), as
  *                Span.step: c = v/c2, c' = a L/c2^2, T^ = T/T0, from the stepper's time tau_k
- *   outputs      f, w_mid = L sum_n f_n sin(n pi/2), dynamic_tension = T0 int s dx, and the
- *                convergence indicator, from the kernel's vs_diagnose
+ *   outputs      f, w_mid = L sum_n f_n sin(n pi/2), dynamic_tension = T0 int s dx (vs_diagnose),
+ *                and truncation_error, the peak-relative error of the kernel's truncation
+ *                monitor (vs_truncation.h; updated as the Stepper updates it)
  * Diagnostics and warnings live in one section below. The model's memory (the kernel model, its
  * workspace and state arrays) comes from the host through vs_calloc; nothing is static and
  * mutable. Pure C99.
@@ -20,9 +21,12 @@
 #include <math.h>
 #include <string.h>
 
+#include <stdio.h>
+
 #include "model_variables.h"
 #include "vs_kernel.h"
 #include "vs_model.h"
+#include "vs_truncation.h"
 
 #if defined(__clang__)
 #pragma STDC FP_CONTRACT OFF   /* GCC: ISO C mode or -ffp-contract=off (the build sets both) */
@@ -34,9 +38,12 @@
  * in time and the step count exact. */
 #define MAX_SUBSTEPS 1e9
 /* Layout version of the model state vector (save_state); bump on any change. */
-#define STATE_VERSION 1u
+#define STATE_VERSION 2u
 /* Scalars at the head of the model state vector (see save_state). */
-#define STATE_HEAD 9
+#define STATE_HEAD 8
+/* The convergence warnings' memory: truncation.WARNING_FIELDS, in that order. */
+enum { W_CHECKED, W_START, W_START_ERROR, W_LARGEST, W_LARGEST_TIME, W_COUNT, W_NO_COUNT, W_BAD,
+       W_BAD_TIME, W_BAD_REASON, W_BAD_RATE, W_FIRST, W_FIRST_START, W_LOGGED, W_SIZE };
 
 typedef struct {
     /* physical parameters and scales (parameters.PhysicalParameters) */
@@ -51,8 +58,16 @@ typedef struct {
     vs_state state;
     vs_inputs held;
     double *midspan;             /* sin(n pi / 2), n = 1..N */
+    /* the truncation monitor (Stepper's) and its estimate of the last update */
+    vs_trunc_basis basis;
+    vs_trunc_memory monitor;
+    vs_trunc_estimate estimate;
+    /* convergence warnings (truncation.CrossingWarnings): tolerance, strain, memory */
+    double tolerance;
+    int local_strain;
+    double warnings[W_SIZE];
     /* warnings given and not yet cleared (once per crossing) */
-    int warned_supercritical, warned_convergence;
+    int warned_supercritical;
 } span;
 
 static double tau_of(const span *p, double t) { return t / p->time_scale; }   /* tau(t) */
@@ -143,6 +158,19 @@ static int initial_strain_overflows(vs_ctx *ctx, const span *p, const double *v)
     return 0;
 }
 
+/* The Stepper's first monitor update, at the initial state (at rest: c = c' = 0, T^ = 1). */
+static vs_fmu_status start_monitor(vs_ctx *ctx, span *p) {
+    double sigma[2];
+    int status = vs_trunc_basis_init(&p->basis, N_MODES);
+    if (status == VS_OK) status = vs_trunc_memory_reset(&p->monitor);
+    if (status == VS_OK) status = vs_end_stress(p->kernel, &p->state, p->work, p->dims.work_bytes, sigma);
+    if (status == VS_OK)
+        status = vs_trunc_update(&p->basis, &p->monitor, p->state.tau, p->state.y, p->state.y + N_MODES,
+                                 0.0, 0.0, 1.0, sigma[0], sigma[1], &p->estimate);
+    if (status != VS_OK) return kernel_failure(ctx, "the truncation monitor", status);
+    return VS_FMU_OK;
+}
+
 /* The kernel model and state in host memory (vs_model_init, vs_state_init). */
 static vs_fmu_status build_kernel(vs_ctx *ctx, span *p, const vs_model_spec *spec,
                                   const double *v, double tau0) {
@@ -176,7 +204,7 @@ static vs_fmu_status build_kernel(vs_ctx *ctx, span *p, const vs_model_spec *spe
     p->held.kind = VS_INPUT_HELD;   /* Held(): at rest, T = T0, from tau0 */
     p->held.tension = 1.0;
     p->held.tau_k = tau0;
-    return VS_FMU_OK;
+    return start_monitor(ctx, p);
 out_of_memory:
     vs_log(ctx, VS_FMU_ERROR, "out of memory for the step kernel of %d modes", N_MODES);
     return VS_FMU_ERROR;
@@ -210,6 +238,9 @@ static vs_fmu_status configure(vs_ctx *ctx, void *data, const double *v, double 
         p->max_step_tau = tau_of(p, max_step);
         if (check_positive(ctx, "max_step", p->max_step_tau) != VS_FMU_OK) return VS_FMU_ERROR;
     }
+    p->tolerance = v[VS_VR_convergence_tolerance];
+    p->local_strain = v[VS_VR_strain] == 0.0;
+    memset(p->warnings, 0, sizeof p->warnings);
     tau0 = tau_of(p, start_time);
     if (check_finite(ctx, "tau0", tau0) != VS_FMU_OK) return VS_FMU_ERROR;
     g[0] = k2;
@@ -275,33 +306,127 @@ static vs_fmu_status check_supercritical(vs_ctx *ctx, span *p, double v_start, d
     return VS_FMU_WARNING;
 }
 
-/* The convergence indicator after a step ending at time t [s] (docs/model.md 6). */
-static vs_fmu_status check_convergence(vs_ctx *ctx, span *p, double t) {
-    double d[VS_DIAG_COUNT];
-    diagnose(p, 1u << VS_DIAG_TOP_FRACTION, d);
-    if (!(d[VS_DIAG_TOP_FRACTION] > VS_STRING_CONVERGENCE_THRESHOLD)) {
-        p->warned_convergence = 0;
-        return VS_FMU_OK;
+/* -- convergence warnings: truncation.CrossingWarnings, the same words (crossing_text,
+ *    count_text, no_count_text of core/truncation.py) ------------------------------------------ */
+
+/* crossing_text + count_text or no_count_text of the memory w, into out. */
+static void warning_text(const span *p, char *out, size_t size) {
+    const double *w = p->warnings;
+    int n = snprintf(out, size, "modal series not converged to the tolerance %g from t = %.6g s: "
+                     "estimated error %.2g there, largest %.2g at t = %.6g s", p->tolerance,
+                     w[W_START], w[W_START_ERROR], w[W_LARGEST], w[W_LARGEST_TIME]);
+    const int reason = (int)w[W_BAD_REASON];
+    int helps = 0;
+    if (n < 0 || (size_t)n >= size) return;
+    out += n;
+    size -= (size_t)n;
+    if (w[W_BAD] == 0.0) {
+        if (w[W_NO_COUNT] != 0.0)
+            snprintf(out, size, "; no mode count up to 2^20 is predicted to meet it");
+        else
+            snprintf(out, size, "; n_modes = %d is predicted to meet it",
+                     w[W_COUNT] > VS_TRUNC_MIN_MODES ? (int)w[W_COUNT] : VS_TRUNC_MIN_MODES);
+        return;
     }
-    if (p->warned_convergence) return VS_FMU_OK;
-    p->warned_convergence = 1;
-    vs_log(ctx, VS_FMU_WARNING, "top_energy_fraction = %.3g exceeds %g at t = %.6g s: the modal "
-           "series is not converged with %d modes (build with more modes or use strain = 1)",
-           d[VS_DIAG_TOP_FRACTION], VS_STRING_CONVERGENCE_THRESHOLD, t, N_MODES);
+    if (reason == VS_TRUNC_REASON_NO_STIFFNESS)
+        n = snprintf(out, size, "; there is no restoring stiffness at a support from t = %.6g s "
+                     "(T + sigma - c^2 <= 0: the speed reaches the critical speed or the span goes "
+                     "slack), so no mode count converges; what helps: a speed below the critical "
+                     "speed or a higher tension", w[W_BAD_TIME]);
+    else if (reason == VS_TRUNC_REASON_STEEPENING)
+        n = snprintf(out, size, "; from t = %.6g s the top modes decay like m^-%.2f, slower than "
+                     "m^-%g (a steepening slope or energy climbing the mode ladder), so no mode "
+                     "count converges", w[W_BAD_TIME], w[W_BAD_RATE], VS_TRUNC_MIN_DECAY_RATE);
+    else
+        n = snprintf(out, size, "; from t = %.6g s the top modes do not decay, so no mode count "
+                     "converges", w[W_BAD_TIME]);
+    helps = reason == VS_TRUNC_REASON_NO_STIFFNESS;
+    if (n < 0 || (size_t)n >= size) return;
+    out += n;
+    size -= (size_t)n;
+    if (reason == VS_TRUNC_REASON_STEEPENING && p->local_strain) {
+        n = snprintf(out, size, "; what helps: the span-averaged strain (strain = 1), which does "
+                     "not steepen");
+        helps = 1;
+        if (n < 0 || (size_t)n >= size) return;
+        out += n;
+        size -= (size_t)n;
+    }
+    if (w[W_FIRST] == 1.0)
+        snprintf(out, size, "%sa run that ends before t = %.6g s (converged to the tolerance "
+                 "until then)", helps ? "; or " : "; what helps: ", w[W_FIRST_START]);
+}
+
+static vs_fmu_status log_warning(vs_ctx *ctx, span *p) {
+    char text[900];
+    warning_text(p, text, sizeof text);
+    vs_log(ctx, VS_FMU_WARNING, "%s", text);
     return VS_FMU_WARNING;
+}
+
+/* CrossingWarnings.check after a step ending at time t [s], on the monitor's last estimate. */
+static vs_fmu_status check_convergence(vs_ctx *ctx, span *p, double t) {
+    double *w = p->warnings;
+    const vs_trunc_estimate *e = &p->estimate;
+    const double pe = e->peak_error;
+    const int was_above = p->monitor.above != 0.0;
+    int crossed = 0, above, modes = 0, log_now = 0;
+    if (e->regime == (double)VS_TRUNC_NOT_CONVERGING) {
+        if (w[W_BAD] == 0.0) {
+            w[W_BAD] = 1.0;
+            w[W_BAD_TIME] = t;
+            w[W_BAD_REASON] = e->reason;
+            w[W_BAD_RATE] = e->decay_rate;
+        }
+    } else if (pe > VS_TRUNC_PREDICTION_SAFETY * p->tolerance && e->error != 0.0) {
+        vs_trunc_modes_needed(e, p->tolerance, e->peak_amplitude > 0.0 ? e->peak_amplitude : e->amplitude,
+                              &modes);
+        if (modes == 0) w[W_NO_COUNT] = 1.0;
+        else if ((double)modes > w[W_COUNT]) w[W_COUNT] = (double)modes;
+    }
+    vs_trunc_crossing(&p->monitor, e, p->tolerance, &crossed);
+    above = p->monitor.above != 0.0;
+    if (crossed) {
+        w[W_START] = w[W_LARGEST_TIME] = t;
+        w[W_START_ERROR] = w[W_LARGEST] = pe;
+        w[W_LOGGED] = 0.0;
+        if (w[W_FIRST] == 0.0) {
+            w[W_FIRST] = w[W_CHECKED] != 0.0 ? 1.0 : 2.0;
+            w[W_FIRST_START] = t;
+        }
+    } else if (above && pe > w[W_LARGEST]) {
+        w[W_LARGEST] = pe;
+        w[W_LARGEST_TIME] = t;
+    } else if (was_above && !above && w[W_LOGGED] == 0.0) {
+        log_now = 1;
+    }
+    if (above && w[W_BAD] != 0.0 && w[W_LOGGED] == 0.0) {
+        log_now = 1;
+        w[W_LOGGED] = 1.0;
+    }
+    w[W_CHECKED] = 1.0;
+    return log_now ? log_warning(ctx, p) : VS_FMU_OK;
+}
+
+/* CrossingWarnings.finish: the warning of an excursion still open at the end of the run. */
+static vs_fmu_status terminate(vs_ctx *ctx, void *data) {
+    span *p = (span *)data;
+    if (p->monitor.above == 0.0 || p->warnings[W_LOGGED] != 0.0) return VS_FMU_OK;
+    p->warnings[W_LOGGED] = 1.0;
+    return log_warning(ctx, p);
 }
 
 static void outputs(const void *data, double *values) {
     const span *p = (const span *)data;
     double d[VS_DIAG_COUNT], mid = 0.0;
-    diagnose(p, (1u << VS_DIAG_MEAN_STRESS) | (1u << VS_DIAG_TOP_FRACTION), d);
+    diagnose(p, 1u << VS_DIAG_MEAN_STRESS, d);
     for (int n = 0; n < N_MODES; n++) {
         values[VS_VR_f + n] = p->state.y[n];
         mid += p->midspan[n] * p->state.y[n];
     }
     values[VS_VR_w_mid] = p->L * mid;
     values[VS_VR_dynamic_tension] = p->T0 * d[VS_DIAG_MEAN_STRESS];
-    values[VS_VR_top_energy_fraction] = d[VS_DIAG_TOP_FRACTION];
+    values[VS_VR_truncation_error] = p->kernel != NULL ? p->estimate.peak_error : NAN;
 }
 
 /* -- stepping (Span.step) -------------------------------------------------------------------- */
@@ -322,15 +447,15 @@ static vs_fmu_status advance(vs_ctx *ctx, span *p, double h, double tau_end) {
                vs_repr(t_of(p, p->max_step_tau), &b), MAX_SUBSTEPS);
         return VS_FMU_ERROR;
     }
-    status = vs_advance(p->kernel, &p->state, &p->held, tau_end, p->work, p->dims.work_bytes,
-                        &report);
+    status = vs_advance_monitored(p->kernel, &p->state, &p->held, &p->basis, &p->monitor, tau_end,
+                                  p->work, p->dims.work_bytes, &report, &p->estimate);
     if (status == VS_NONFINITE_STATE) {
         vs_log(ctx, VS_FMU_ERROR, "the solver state became non-finite (state became non-finite "
                "at tau=%.6g (last finite state kept at tau=%.6g)); restore an earlier FMU state, "
                "or reduce max_step or the amplitudes", report.tau_fail, p->state.tau);
         return VS_FMU_ERROR;
     }
-    if (status != VS_OK) return kernel_failure(ctx, "the step kernel's vs_advance", status);
+    if (status != VS_OK) return kernel_failure(ctx, "the step kernel's vs_advance_monitored", status);
     return VS_FMU_OK;
 }
 
@@ -364,12 +489,16 @@ static vs_fmu_status step(vs_ctx *ctx, void *data, const double *v, double t, do
     return status > warned ? status : warned;
 }
 
-/* -- FMU state: [tau, layer_step, step_hint, held c, c', T^, tau_k, two warning flags, y,
- *    e_ref, hereditary memory] --------------------------------------------------------------- */
+/* -- FMU state: [tau, layer_step, step_hint, held c, c', T^, tau_k, the supercritical warning
+ *    flag, the truncation monitor's memory, the convergence warnings' memory, the estimate of
+ *    the last update, y, e_ref, hereditary memory] ------------------------------------------- */
+
+#define MONITOR_SIZE (VS_TRUNC_MEMORY_SIZE + W_SIZE + VS_TRUNC_ESTIMATE_SIZE)
 
 static size_t state_size(const void *data) {
     const span *p = (const span *)data;
-    return STATE_HEAD + p->dims.state_size + (size_t)p->dims.n_points + p->dims.history_size;
+    return STATE_HEAD + MONITOR_SIZE + p->dims.state_size + (size_t)p->dims.n_points
+           + p->dims.history_size;
 }
 
 static void save_state(const void *data, double *x) {
@@ -383,8 +512,13 @@ static void save_state(const void *data, double *x) {
     x[5] = p->held.tension;
     x[6] = p->held.tau_k;
     x[7] = p->warned_supercritical;
-    x[8] = p->warned_convergence;
     x += STATE_HEAD;
+    memcpy(x, &p->monitor, sizeof p->monitor);
+    x += VS_TRUNC_MEMORY_SIZE;
+    memcpy(x, p->warnings, sizeof p->warnings);
+    x += W_SIZE;
+    memcpy(x, &p->estimate, sizeof p->estimate);
+    x += VS_TRUNC_ESTIMATE_SIZE;
     memcpy(x, s->y, p->dims.state_size * sizeof(double));
     x += p->dims.state_size;
     memcpy(x, s->e_ref, (size_t)p->dims.n_points * sizeof(double));
@@ -397,13 +531,15 @@ static vs_fmu_status load_state(vs_ctx *ctx, void *data, const double *x) {
     vs_state *s = &p->state;
     const size_t n = state_size(p);
     for (size_t i = 0; i < n; i++) {
-        if (!isfinite(x[i])) {
+        /* the estimate may hold inf (no stiffness) and NaN (no measured decay) */
+        const int in_estimate = i >= STATE_HEAD + VS_TRUNC_MEMORY_SIZE + W_SIZE
+                                && i < STATE_HEAD + MONITOR_SIZE;
+        if (!in_estimate && !isfinite(x[i])) {
             vs_log(ctx, VS_FMU_ERROR, "the FMU state holds a non-finite solver state");
             return VS_FMU_ERROR;
         }
     }
-    if (x[1] < 0.0 || x[2] <= 0.0 || x[5] <= 0.0 || (x[7] != 0.0 && x[7] != 1.0)
-        || (x[8] != 0.0 && x[8] != 1.0)) {
+    if (x[1] < 0.0 || x[2] <= 0.0 || x[5] <= 0.0 || (x[7] != 0.0 && x[7] != 1.0)) {
         vs_log(ctx, VS_FMU_ERROR, "the FMU state holds an inconsistent solver state");
         return VS_FMU_ERROR;
     }
@@ -415,8 +551,13 @@ static vs_fmu_status load_state(vs_ctx *ctx, void *data, const double *x) {
     p->held.tension = x[5];
     p->held.tau_k = x[6];
     p->warned_supercritical = x[7] != 0.0;
-    p->warned_convergence = x[8] != 0.0;
     x += STATE_HEAD;
+    memcpy(&p->monitor, x, sizeof p->monitor);
+    x += VS_TRUNC_MEMORY_SIZE;
+    memcpy(p->warnings, x, sizeof p->warnings);
+    x += W_SIZE;
+    memcpy(&p->estimate, x, sizeof p->estimate);
+    x += VS_TRUNC_ESTIMATE_SIZE;
     memcpy(s->y, x, p->dims.state_size * sizeof(double));
     x += p->dims.state_size;
     memcpy(s->e_ref, x, (size_t)p->dims.n_points * sizeof(double));
@@ -426,4 +567,4 @@ static vs_fmu_status load_state(vs_ctx *ctx, void *data, const double *x) {
 }
 
 const vs_fmu_model VS_MODEL = {STATE_VERSION, sizeof(span), configure, release, step, outputs,
-                               state_size, save_state, load_state};
+                               state_size, save_state, load_state, terminate};
