@@ -252,7 +252,7 @@ def test_readme_python_example_runs():
     res = namespace["res"]
     assert res.f.shape == (1001, 16) and abs(res.f[0, 0] - 0.01) < 1e-15
     span = namespace["span"]
-    assert span.time == pytest.approx(0.01) and span.converged, (span.time, span.top_energy_fraction)
+    assert span.time == pytest.approx(0.01) and span.converged, (span.time, span.truncation_error)
     imports = re.findall(r"^\s*(?:from|import)\s+([\w.]+)", block, re.M)
     assert all(m in ("numpy", "viscostring") for m in imports), f"only top-level imports: {imports}"
 

@@ -73,7 +73,7 @@ def test_interface_names_units_and_causalities(string_fmu):
         assert v[f"f[{i}]"].causality == "output" and v[f"f[{i}]"].unit == "1"
     assert "f[5]" not in v and "f0[5]" not in v, "the default build has 4 modes"
     assert (v["w_mid"].unit, v["dynamic_tension"].unit) == ("m", "N")
-    assert v["top_energy_fraction"].causality == "output"
+    assert v["truncation_error"].causality == "output"
     missing = [x.name for x in md.modelVariables if not x.description]
     assert not missing, f"variables without a description: {missing}"
     defined = {u.name for u in md.unitDefinitions}
@@ -102,7 +102,7 @@ def test_start_values_reproduce_fig4(string_fmu):
 def test_model_structure_outputs_and_initial_unknowns(string_fmu):
     md = read_model_description(str(string_fmu))
     outputs = {u.variable.name: u for u in md.outputs}
-    expected = {f"f[{i}]" for i in range(1, 5)} | {"w_mid", "dynamic_tension", "top_energy_fraction"}
+    expected = {f"f[{i}]" for i in range(1, 5)} | {"w_mid", "dynamic_tension", "truncation_error"}
     assert set(outputs) == expected
     for name, u in outputs.items():
         assert u.dependencies == [], f"{name}: outputs must not depend directly on inputs"

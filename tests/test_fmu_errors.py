@@ -186,14 +186,15 @@ def test_calls_against_the_rules_are_refused_without_fatal(string_fmu):
         s.close()
 
 
-def test_non_converged_modal_series_warns_even_if_the_indicator_is_not_read(string_fmu):
-    """f1(0) = 0.05 with the local strain steepens (docs/model.md 6): 4 modes do not converge."""
+def test_non_converged_modal_series_warns_even_if_the_estimate_is_not_read(string_fmu):
+    """f1(0) = 0.05 with the local strain at c = 0.2 (docs/truncation.md): 4 modes are far from the
+    tolerance; the warning comes without truncation_error ever being read, by fmi2Terminate."""
     s = Session(string_fmu, parameters={"f0[1]": 0.05})
     try:
+        s.set(speed=0.2 * CRITICAL)
         for _ in range(120):
             s.step(H)
-        warnings = [m for m in s.texts(1) if "top_energy_fraction" in m]
-        assert len(warnings) == 1 and "not converged with 4 modes" in warnings[0], s.messages
-        assert s.get("top_energy_fraction")[0] > 3e-3
     finally:
         s.close()
+    warnings = [m for m in s.texts(1) if "modal series not converged to the tolerance 0.001" in m]
+    assert len(warnings) >= 1 and all("is predicted to meet it" in m for m in warnings), s.messages

@@ -42,21 +42,21 @@ def fmpy_interpolation(time: float, t: np.ndarray, v: np.ndarray) -> float:
 
 def result_matrix(res, n_modes: int) -> np.ndarray:
     names = [f"f[{i}]" for i in range(1, n_modes + 1)] + ["w_mid", "dynamic_tension",
-                                                          "top_energy_fraction"]
+                                                          "truncation_error"]
     return np.column_stack([res[n] for n in names])
 
 
 def assert_matches_core(fmu_out: np.ndarray, core_out: np.ndarray, n_modes: int, what: str):
-    """f and dynamic_tension identical to the bit (same code, same operations); w_mid and the
-    indicator to rounding (their sums may be ordered differently)."""
+    """f, dynamic_tension and truncation_error identical to the bit (same code, same operations);
+    w_mid to rounding (its sum may be ordered differently)."""
     n = n_modes
     np.testing.assert_array_equal(fmu_out[:, :n], core_out[:, :n], err_msg=f"{what}: f differs")
     np.testing.assert_array_equal(fmu_out[:, n + 1], core_out[:, n + 1],
                                   err_msg=f"{what}: dynamic_tension differs")
     np.testing.assert_allclose(fmu_out[:, n], core_out[:, n], rtol=1e-13, atol=1e-18,
                                err_msg=f"{what}: w_mid differs")
-    np.testing.assert_allclose(fmu_out[:, n + 2], core_out[:, n + 2], rtol=1e-12,
-                               err_msg=f"{what}: top_energy_fraction differs")
+    np.testing.assert_array_equal(fmu_out[:, n + 2], core_out[:, n + 2],
+                                  err_msg=f"{what}: truncation_error differs")
 
 
 def test_simulate_fmu_with_input_signal_matches_core(string_fmu, fmu_backend):
@@ -137,9 +137,9 @@ def test_outputs_read_one_at_a_time_equal_outputs_read_together(string_fmu):
                 s.set(speed=10.0 * k)
                 s.step(H)
             all_at_once = together.outputs()
-            names = ["dynamic_tension", "f[3]", "top_energy_fraction", "w_mid", "f[1]", "f[2]", "f[4]"]
+            names = ["dynamic_tension", "f[3]", "truncation_error", "w_mid", "f[1]", "f[2]", "f[4]"]
             one_by_one = dict(zip(names, [apart.get(n)[0] for n in names]))
-            order = [f"f[{i}]" for i in range(1, 5)] + ["w_mid", "dynamic_tension", "top_energy_fraction"]
+            order = [f"f[{i}]" for i in range(1, 5)] + ["w_mid", "dynamic_tension", "truncation_error"]
             assert np.array([one_by_one[n] for n in order]).tobytes() == all_at_once.tobytes()
     finally:
         apart.close()

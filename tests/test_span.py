@@ -133,7 +133,7 @@ def test_outputs_together_equal_the_properties(backend):
     span = Span(PHYS, 8, f0=[0.01, 0.0, 0.003], backend=backend)
 
     def one_by_one():
-        return span.f.tolist(), span.w_mid, span.dynamic_tension, span.top_energy_fraction
+        return span.f.tolist(), span.w_mid, span.dynamic_tension, span.truncation_error
 
     for k in range(5):
         span.step(k * H, H, 25.0, 1e3, 95.0)

@@ -18,7 +18,7 @@ here: every FMU loads this package, and needs none of the rest. Case files and t
 __version__ = "0.1.0"
 
 from .core.excitation import Constant, Excitation, Function, Harmonic, Held, Programme
-from .core.integrate import (CONVERGENCE_THRESHOLD, CONVERGENCE_TOLERANCE, ConvergenceWarning, NonFiniteStateError,
+from .core.integrate import (CONVERGENCE_TOLERANCE, ConvergenceWarning, NonFiniteStateError,
                              SimulationResult, Stepper, StepperState, default_max_step,
                              default_method, simulate)
 from .core.kernel import KernelUnavailableError
@@ -45,7 +45,7 @@ __all__ = [
     "STRAINS", "STRAIN_REGISTRY", "StrainKind", "strain_kind", "FRAMES", "FRAME_REGISTRY", "FrameKind",
     "frame_kind", "StringModel", "linear_frequencies",
     "Stepper", "StepperState", "simulate", "SimulationResult", "default_max_step", "default_method",
-    "CONVERGENCE_THRESHOLD", "CONVERGENCE_TOLERANCE", "ConvergenceWarning", "TruncationEstimate",
+    "CONVERGENCE_TOLERANCE", "ConvergenceWarning", "TruncationEstimate",
     "TruncationMonitor", "truncation_estimate", "NonFiniteStateError", "KernelUnavailableError",
     # one span in SI units
     "Span",

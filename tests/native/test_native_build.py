@@ -79,9 +79,8 @@ def test_fmpy_validate_and_fmutool_check_report_no_problem(request, model):
                     "FMUCHECK to its fmuCheck executable; see README, Native FMUs)")
 @pytest.mark.parametrize("model, step, fmu_warnings", [
     ("BeltDrive", 2e-4, ()), ("Nothing", 1e-3, ()),
-    # the default Fig. 4 material with 4 modes is not converged in N (README, known limitations):
-    # the FMU says so once, and nothing else
-    ("ViscoelasticString", 1e-4, ("top_energy_fraction = ",)),
+    # the default Fig. 4 case at rest: the estimate is at its floor, no warning
+    ("ViscoelasticString", 1e-4, ()),
     (f"ViscoelasticString-{OTHER_STRING_MODES}", 1e-4, ())])
 def test_compliance_checker_simulates_without_ld_preload(request, tmp_path, model, step,
                                                          fmu_warnings):

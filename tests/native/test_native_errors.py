@@ -83,7 +83,7 @@ MODELS = {
     "BeltDrive": ("drive_fmu", "native_drive_fmu", DRIVE_FMU, OUTPUTS, H),
     "ViscoelasticString": ("kernel_string_fmu", "native_string_fmu", STRING_FMU,
                            ("f[1]", "f[2]", "f[3]", "f[4]", "w_mid", "dynamic_tension",
-                            "top_energy_fraction"), 1e-4),
+                            "truncation_error"), 1e-4),
 }
 
 
@@ -101,7 +101,9 @@ BAD_PARAMETERS = [("BeltDrive", name, value) for name, value in (
     ("two_way", 2), ("two_way", -1))] + [("ViscoelasticString", name, value) for name, value in (
     ("L", 0.0), ("L", -1.0), ("rho", 0.0), ("A", math.nan), ("E1", 0.0), ("E2", -1.0),
     ("eta2", math.inf), ("eta2", 0.0), ("T0", -5.0), ("T0", math.inf), ("max_step", -1e-5),
-    ("material", 3), ("material", -1), ("strain", 2), ("f0[2]", math.nan), ("df0[4]", -math.inf))]
+    ("material", 3), ("material", -1), ("strain", 2), ("f0[2]", math.nan), ("df0[4]", -math.inf),
+    ("convergence_tolerance", 0.0), ("convergence_tolerance", -1e-3), ("convergence_tolerance", 1e-13),
+    ("convergence_tolerance", 1.5), ("convergence_tolerance", math.nan))]
 
 
 @pytest.mark.parametrize("model, name, value", BAD_PARAMETERS)

@@ -108,7 +108,7 @@ def test_simulate_fmu_results_equal_between_the_builds(kernel_string_fmu, native
     signal["speed"] = 0.3 * CRITICAL + 8.0 * np.sin(2 * np.pi * 60.0 * t)
     signal["acceleration"] = 8.0 * 2 * np.pi * 60.0 * np.cos(2 * np.pi * 60.0 * t)
     signal["tension"] = 100.0 + 12.0 * np.sin(2 * np.pi * 85.0 * t)
-    names = ["f[1]", "f[2]", "f[3]", "f[4]", "w_mid", "dynamic_tension", "top_energy_fraction"]
+    names = ["f[1]", "f[2]", "f[3]", "f[4]", "w_mid", "dynamic_tension", "truncation_error"]
     kwargs = dict(stop_time=0.02, output_interval=H, input=signal, output=names)
     python = simulate_fmu(str(kernel_string_fmu), **kwargs)
     native = simulate_fmu(str(native_string_fmu), **kwargs)
@@ -210,16 +210,22 @@ def warnings_about(s: Session, words: str) -> list[str]:
     return [m for m in s.texts(WARNING) if words in m]
 
 
+#: The supercritical test's tolerance of the truncation estimate: at 1.05 times the critical speed
+#: the estimate reaches 2.8e-3 within 3 steps, and its own warning (tests/native/test_truncation_fmus.py)
+#: would come with the step statuses checked here.
+LOOSE = {"convergence_tolerance": 1.0}
+
+
 def test_supercritical_speed_warns_once_per_crossing_in_the_pythonfmu_words(kernel_string_fmu,
                                                                            native_string_fmu):
-    python = Session(kernel_string_fmu)
+    python = Session(kernel_string_fmu, parameters=LOOSE)
     try:
         python.set(speed=1.05 * CRITICAL)
         python.step(H)
         python_message = warnings_about(python, "supercritical")[0]
     finally:
         python.close()
-    s = Session(native_string_fmu)
+    s = Session(native_string_fmu, parameters=LOOSE)
     try:
         s.set(speed=1.05 * CRITICAL)
         statuses = [step_status(s) for _ in range(3)]
@@ -254,32 +260,5 @@ def test_max_step_above_the_automatic_step_warns_in_the_pythonfmu_words(kernel_s
         assert "max_step = 0.0001 s is larger than the automatic step 5.431e-05 s" in python_message
         s.step(H)
         assert not s.texts(2) and not s.texts(3)
-    finally:
-        s.close()
-
-
-def test_non_converged_modal_series_warns_once_per_crossing(native_string_fmu):
-    """The Fig. 4 material with 4 modes at rest steepens past the threshold at t = 0.02 s and
-    stays above it (docs/model.md 6): one warning, with the indicator's value and the time. A
-    state restored from before the crossing warns again when it crosses again, a state from
-    after it does not: the warning's latch is part of the FMU state."""
-    s = Session(native_string_fmu)
-    try:
-        early = s.fmu.getFMUstate()
-        statuses = [step_status(s) for _ in range(300)]
-        warned = warnings_about(s, "top_energy_fraction")
-        assert len(warned) == 1 and statuses.count(WARNING) == 1, warned
-        k = statuses.index(WARNING)
-        assert "not converged with 4 modes" in warned[0] and f"at t = {(k + 1) * H:.6g} s:" in warned[0]
-        assert s.get("top_energy_fraction")[0] > 3e-3
-        late = s.fmu.getFMUstate()
-        t_late = s.time
-        s.fmu.setFMUstate(early)
-        s.time = 0.0
-        assert [step_status(s) for _ in range(300)] == statuses, "the replay warns at the same step"
-        s.fmu.setFMUstate(late)
-        s.time = t_late
-        assert all(step_status(s) == 0 for _ in range(20))
-        assert len(warnings_about(s, "top_energy_fraction")) == 2
     finally:
         s.close()

@@ -24,7 +24,7 @@ from viscostring.fmi.string_table import STRING_FMU
 from viscostring.fmi.table import check_value
 
 H = 1e-4
-OUTPUTS = ("f[1]", "f[2]", "f[3]", "f[4]", "w_mid", "dynamic_tension", "top_energy_fraction")
+OUTPUTS = ("f[1]", "f[2]", "f[3]", "f[4]", "w_mid", "dynamic_tension", "truncation_error")
 VARIABLES = {v.name: v for v in STRING_FMU.variables}
 
 

@@ -224,6 +224,7 @@ class Case:
         values["strain"] = strain_kind(self.strain).code
         values["frame"] = frame_kind(self.frame).code
         values["inflow_strain"] = self.inflow_strain
+        values["convergence_tolerance"] = self.convergence_tolerance
         for i in range(self.modes):
             values[f"f0[{i + 1}]"] = self.f0[i] if i < len(self.f0) else 0.0
             values[f"df0[{i + 1}]"] = self.df0[i] if i < len(self.df0) else 0.0

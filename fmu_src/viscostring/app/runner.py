@@ -14,13 +14,14 @@ import numpy as np
 
 from .case import Case
 from ..fmi.carried_kernel import backend_of_message
-from ..core.integrate import CONVERGENCE_THRESHOLD
 from ..core.truncation import TruncationRecord, estimate_to_array
 from ..studies.plotting import subplots
 
 ENGINES = ("fmu", "core")
-#: The string FMU's output the fmu engine reads until the FMU carries ``truncation_error``.
-FMU_INDICATOR = "top_energy_fraction"
+#: The string FMU's estimated truncation error (relative to the peak amplitude).
+FMU_ERROR = "truncation_error"
+#: The words that open the string FMU's convergence warnings (core.truncation.crossing_text).
+FMU_WARNING_HEAD = "modal series not converged"
 
 
 @dataclass
@@ -39,8 +40,13 @@ class RunResult:
         "core" or "fmu".
     truncation : TruncationRecord or None
         The estimated truncation error in N at each output (core engine; docs/truncation.md).
-    indicator : ndarray, shape (K,) or None
-        The FMU's deprecated ``top_energy_fraction`` output (fmu engine).
+    truncation_error : ndarray, shape (K,) or None
+        The FMU's ``truncation_error`` output (fmu engine): the estimate relative to the peak
+        amplitude, what ``tolerance`` is compared with.
+    tolerance : float
+        The convergence tolerance of the run (fmu engine; the core's is ``truncation.tolerance``).
+    fmu_warnings : list of str
+        The FMU's convergence warnings, as it logged them (fmu engine).
     backend : str
         What stepped: "c" (the compiled kernel) or "numpy"; for the FMU as its instance said.
     backend_note : str
@@ -52,24 +58,27 @@ class RunResult:
     w_mid: np.ndarray
     engine: str
     truncation: TruncationRecord | None = None
-    indicator: np.ndarray | None = None
+    truncation_error: np.ndarray | None = None
+    tolerance: float = math.nan
+    fmu_warnings: list = None
     backend: str = ""
     backend_note: str = ""
 
     @property
     def converged(self) -> bool:
-        """The estimate within the case's tolerance at every output (fmu engine: the FMU's old
-        indicator below its threshold)."""
-        if self.truncation is not None:
-            return self.truncation.converged
-        frac = self.indicator
-        return not (np.any(np.isfinite(frac)) and np.nanmax(frac) > CONVERGENCE_THRESHOLD)
+        """The estimate within the case's tolerance at every output."""
+        return not bool(np.any(self.exceeded()))
 
     def exceeded(self) -> np.ndarray:
         """Mask (K,) of the outputs where the estimate exceeds the tolerance."""
         if self.truncation is not None:
             return self.truncation.peak_error > self.truncation.tolerance
-        return np.nan_to_num(self.indicator, nan=0.0) > CONVERGENCE_THRESHOLD
+        return self.truncation_error > self.tolerance
+
+    @property
+    def peak_error(self) -> np.ndarray:
+        """The estimated truncation error relative to the peak amplitude at each output, (K,)."""
+        return self.truncation.peak_error if self.truncation is not None else self.truncation_error
 
 
 def run_core(case: Case, progress: Callable[[int, int], None] | None = None) -> RunResult:
@@ -94,11 +103,8 @@ def run_core(case: Case, progress: Callable[[int, int], None] | None = None) -> 
 
 def convergence_messages(result: RunResult, case: Case) -> list[str]:
     """The warnings of a run (one per crossing of the tolerance), times in seconds."""
-    if result.truncation is None:
-        if result.converged:
-            return []
-        return [f"the modal series may not be converged: the FMU's {FMU_INDICATOR} exceeds "
-                f"{CONVERGENCE_THRESHOLD:g} (its old indicator; the core engine gives the estimated error)"]
+    if result.truncation is None:            # the FMU's own warnings, in the core's words
+        return list(result.fmu_warnings or [])
     phys = case.physical()
     return result.truncation.messages(local_strain=case.strain == "local",
                                       time_text=lambda tau: f"t = {phys.t(tau):.4g} s")
@@ -147,19 +153,23 @@ def run_fmu(case: Case, fmu_path, progress: Callable[[int, int], None] | None = 
         raise ValueError(f"modes = {case.modes} but the FMU {str(fmu_path)!r} was built with {n_fmu} modes "
                          f"(rebuild with: python build_fmu.py --modes {case.modes})")
     t = case.times()
-    names = [f"f[{i + 1}]" for i in range(case.modes)] + ["w_mid", FMU_INDICATOR]
+    names = [f"f[{i + 1}]" for i in range(case.modes)] + ["w_mid", FMU_ERROR]
     total = t.size
     def step_cb(time, recorder):
         progress(min(total, int(round(time / case.output_interval)) + 1), total)
         return True
 
     said: list[tuple[str, str]] = []        # (backend, message) of the instance's backend message
+    warned: list[str] = []                  # its convergence warnings
 
     def logger(env, instance, status, category, message):
         text = message.decode(errors="replace")
         backend = backend_of_message(text)
         if backend is not None:
             said.append((backend, text))
+        head = text.find(FMU_WARNING_HEAD)
+        if head >= 0:
+            warned.append(text[head:])
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
@@ -172,15 +182,16 @@ def run_fmu(case: Case, fmu_path, progress: Callable[[int, int], None] | None = 
                            f"(a step failed; run with the core engine or see the FMU log)")
     f = np.column_stack([res[n] for n in names[:case.modes]])
     backend, note = said[0] if said else ("", "the FMU did not say what steps it (built before it carried the kernel?)")
-    return RunResult(res["time"], f, res["w_mid"], "fmu", indicator=res[FMU_INDICATOR], backend=backend,
+    return RunResult(res["time"], f, res["w_mid"], "fmu", truncation_error=res[FMU_ERROR],
+                     tolerance=case.convergence_tolerance, fmu_warnings=warned, backend=backend,
                      backend_note=note)
 
 
 def write_csv(result: RunResult, path) -> Path:
     """CSV with columns t_s, f1..fN, w_mid_m and the convergence columns: truncation_error (the
     estimated max_x |w_N - w| / max_x |w_N|) and truncation_error_peak (relative to the peak
-    amplitude, what the tolerance is compared with); the fmu engine writes the FMU's old
-    top_energy_fraction instead."""
+    amplitude, what the tolerance is compared with); the fmu engine writes the FMU's
+    truncation_error, which is the latter, as truncation_error_peak."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     N = result.f.shape[1]
@@ -188,7 +199,7 @@ def write_csv(result: RunResult, path) -> Path:
         extra_names = ["truncation_error", "truncation_error_peak"]
         extra = np.column_stack([result.truncation.error, result.truncation.peak_error])
     else:
-        extra_names, extra = [FMU_INDICATOR], result.indicator[:, None]
+        extra_names, extra = ["truncation_error_peak"], result.truncation_error[:, None]
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["t_s"] + [f"f{i + 1}" for i in range(N)] + ["w_mid_m"] + extra_names)
@@ -220,14 +231,10 @@ def plot_amplitudes(result: RunResult, case: Case, path) -> Path:
     axes[n_panels].plot(t_ms, 1e3 * result.w_mid, lw=1, color="k")
     axes[n_panels].set_ylabel("w(L/2) [mm]")
     ax = axes[-1]
-    if result.truncation is not None:
-        ax.semilogy(t_ms, result.truncation.peak_error, lw=1, color="tab:blue", label="estimated error / peak amplitude")
-        ax.axhline(result.truncation.tolerance, color="tab:red", ls=":", lw=1, label="tolerance")
-        ax.set_ylabel("truncation error")
-    else:
-        ax.plot(t_ms, result.indicator, lw=1, color="tab:blue", label=f"FMU {FMU_INDICATOR} (old indicator)")
-        ax.axhline(CONVERGENCE_THRESHOLD, color="tab:red", ls=":", lw=1, label="its threshold")
-        ax.set_ylabel(FMU_INDICATOR)
+    tolerance = result.truncation.tolerance if result.truncation is not None else result.tolerance
+    ax.semilogy(t_ms, result.peak_error, lw=1, color="tab:blue", label="estimated error / peak amplitude")
+    ax.axhline(tolerance, color="tab:red", ls=":", lw=1, label="tolerance")
+    ax.set_ylabel("truncation error")
     ax.legend(fontsize=7, loc="upper left")
     for a in axes:
         a.grid(alpha=0.3)
@@ -235,12 +242,10 @@ def plot_amplitudes(result: RunResult, case: Case, path) -> Path:
             _shade(a, t_ms, bad)
     axes[-1].set_xlabel("t [ms]")
     p = case.physical().to_nondimensional()
-    if result.truncation is None:
-        status = "converged in N (old indicator)" if result.converged else "NOT converged in N (old indicator)"
-    elif result.converged:
-        status = f"converged in N to {result.truncation.tolerance:g}"
+    if result.converged:
+        status = f"converged in N to {tolerance:g}"
     else:
-        status = f"NOT converged in N to {result.truncation.tolerance:g} (shaded)"
+        status = f"NOT converged in N to {tolerance:g} (shaded)"
     axes[0].set_title(f"{case.material}, {case.strain} strain, {case.frame} frame, N = {case.modes} "
                       f"({result.engine} engine), "
                       f"k1 = {p.k1:.3g}, k2 = {p.k2:.3g}, k3 = {p.k3:.4g}\n"

@@ -109,11 +109,6 @@ LAYER_THRESHOLD = 0.5
 #: Relative slack when deciding how many fixed steps fit into an interval.
 _STEP_SLACK = 1e-9
 
-#: Deprecated (the FMUs' ``top_energy_fraction`` output until they carry ``truncation_error``):
-#: top-mode energy fraction above which the old indicator reported a run as not converged. It
-#: fires where the answer is converged (the m^-3 tail of a travelling string) and says nothing
-#: about the size of the error; the truncation-error estimate (``core.truncation``) replaces it.
-CONVERGENCE_THRESHOLD = 3e-3
 #: Default tolerance of the estimated truncation error (relative to the peak amplitude, step h of
 #: ``core.truncation``) above which ``simulate`` warns.
 CONVERGENCE_TOLERANCE = 1e-3
@@ -416,8 +411,8 @@ class Stepper:
             return None
         if self._estimate is None:
             if np.isnan(self._estimate_row[0]) or self._monitor.memory_view()[1] != self.tau:
-                self._observe()
-            else:
+                self._observe()      # the kernel's update fills the row, numpy's the estimate
+            if self._estimate is None:
                 self._estimate = estimate_from_array(self._estimate_row)
         return self._estimate
 

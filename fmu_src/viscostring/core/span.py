@@ -28,7 +28,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from .excitation import Held, Programme
-from .integrate import CONVERGENCE_TOLERANCE, Stepper, StepperState, default_max_step
+from .integrate import CONVERGENCE_TOLERANCE, Stepper, StepperState, check_tolerance, default_max_step
 from .truncation import TruncationEstimate
 from .materials import make_material, material_kind
 from .model import StringModel, frame_kind, strain_kind
@@ -37,7 +37,7 @@ from .parameters import PhysicalParameters, check_finite, check_nonnegative, che
 #: Names of the physical parameters (SI) of a span, as PhysicalParameters fields.
 PHYSICAL_PARAMETERS = tuple(f.name for f in fields(PhysicalParameters))
 #: Every parameter :meth:`Span.from_parameters` reads; the string FMU's parameters have these names.
-PARAMETERS = PHYSICAL_PARAMETERS + ("material", "strain", "max_step", "f0", "df0")
+PARAMETERS = PHYSICAL_PARAMETERS + ("material", "strain", "max_step", "f0", "df0", "convergence_tolerance")
 
 #: Header of a serialized Span state (followed by the time [s] and the stepper's own bytes).
 _STATE_MAGIC = b"VSSPAN01"
@@ -73,6 +73,8 @@ class Span:
         derivative of the speed. Without it the span takes held inputs through :meth:`step`.
     scheme : {"linear", "lee-rogers"}
         Hereditary step rule of the integral law.
+    convergence_tolerance : float
+        Tolerance of the estimated truncation error (``converged``), in (1e-13, 1].
     **stepper_options
         Passed unchanged to :class:`core.integrate.Stepper` (``method``, ``rtol``, ``atol``, ...).
     """
@@ -81,7 +83,8 @@ class Span:
                  strain="local", frame="spatial", inflow_strain: float = 0.0, f0=None, df0=None,
                  max_step: float | None = 0.0,
                  start_time: float = 0.0, programme: Callable[[float], tuple] | None = None,
-                 scheme: str = "linear", **stepper_options):
+                 scheme: str = "linear", convergence_tolerance: float = CONVERGENCE_TOLERANCE,
+                 **stepper_options):
         if not isinstance(physical, PhysicalParameters):
             raise ValueError(f"physical must be a PhysicalParameters, got {physical!r}")
         self.physical = physical
@@ -89,6 +92,7 @@ class Span:
         self.strain = strain_kind(strain)
         self.frame = frame_kind(frame)
         max_step = check_nonnegative("max_step", 0.0 if max_step is None else max_step)
+        self.convergence_tolerance = check_tolerance("convergence_tolerance", convergence_tolerance)
         start_time = check_finite("start_time", start_time)
         if programme is None:
             self._held = excitation = Held()
@@ -262,8 +266,8 @@ class Span:
     @property
     def converged(self) -> bool:
         """False when the estimated truncation error, relative to the peak amplitude, exceeds
-        integrate.CONVERGENCE_TOLERANCE now (more modes needed)."""
-        return not self.truncation.peak_error > CONVERGENCE_TOLERANCE
+        ``convergence_tolerance`` now (more modes needed)."""
+        return not self.truncation.peak_error > self.convergence_tolerance
 
     # -- state -----------------------------------------------------------------------------------
     def get_state(self) -> bytes:

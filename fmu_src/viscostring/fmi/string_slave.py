@@ -42,9 +42,7 @@ class ViscoelasticString(TableSlave):
 
     def build(self, start_time: float) -> None:
         library = self._kernel_library
-        values = self.parameter_values()
-        tolerance = values.pop("convergence_tolerance")
-        span = Span.from_parameters(values, self.config["n_modes"], start_time,
+        span = Span.from_parameters(self.parameter_values(), self.config["n_modes"], start_time,
                                     backend="numpy" if library is None else "auto", library=library)
         if span.max_step_exceeds_automatic:
             self.log(f"max_step = {self.value('max_step')!r} s is larger than the automatic step "
@@ -52,7 +50,7 @@ class ViscoelasticString(TableSlave):
                      f"may be inaccurate or the state may diverge", Fmi2Status.warning)
         self._span = span
         self._monitor = span.stepper.truncation_monitor
-        self._convergence = CrossingWarnings(tolerance, span.model.local)
+        self._convergence = CrossingWarnings(span.convergence_tolerance, span.model.local)
         if span.stepper.backend == "c":     # every output is cheap after a kernel step: all at once
             self._outputs = self._write_outputs
         else:                               # numpy: each output only when it is read

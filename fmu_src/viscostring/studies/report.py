@@ -938,7 +938,7 @@ def frame_comparison(quick: bool = False) -> tuple[Item, list]:
     table = [[r["case"], r["strain"], md.fmt(r["omega_spatial"], 6), md.fmt(r["omega_material"], 6),
               f"{r['domega_rel']:+.2e} ({md.fmt(r['domega_rel_N'], 1)})", md.fmt(r["decay_spatial"], 3),
               md.fmt(r["decay_material"], 3), f"{r['ddecay_rel']:+.2e} ({md.fmt(r['ddecay_rel_N'], 1)})",
-              md.fmt(r["top_fraction"], 2), "yes" if r["converged"] else "**no**"] for r in rows]
+              md.fmt(r["truncation_error"], 2), "yes" if r["converged"] else "**no**"] for r in rows]
     trends = {}
     for strain in frame_study.STRAINS:
         for frame in ("spatial", "material"):
@@ -966,11 +966,12 @@ def frame_comparison(quick: bool = False) -> tuple[Item, list]:
         f"tau <= {rows[0]['tau'][-1]:g}) at N = {n_lo} and {rows[0]['N']}; the table gives N = {rows[0]['N']}. "
         "omega: mean angular frequency of f1 (zero crossings). Decay: the mean loss rate of the span's vibration "
         "energy W (kinetic, tension and stored), -(dW/dtau) / W(0) by a least-squares line. Changes are material "
-        "over spatial minus 1, with in brackets how much that change moves between the two N. 'top' is the "
-        f"convergence indicator (the larger of the two frames); rows above {CONVERGENCE_THRESHOLD:g} are not "
-        "converged in N (`integrate.CONVERGENCE_THRESHOLD`): read them as indications only.\n\n"
+        "over spatial minus 1, with in brackets how much that change moves between the two N. 'error' is the "
+        "largest estimated truncation error relative to the peak amplitude (the larger of the two frames); rows "
+        f"above {CONVERGENCE_TOLERANCE:g} are not converged in N (`integrate.CONVERGENCE_TOLERANCE`): read them "
+        "as indications only.\n\n"
         + md.table(["case", "strain", "omega spatial", "omega material", "d omega / omega (N)", "decay spatial",
-                    "decay material", "d decay / decay (N)", "top", "converged in N"], table)
+                    "decay material", "d decay / decay (N)", "error", "converged in N"], table)
         + "\n\n"
         f"- At the paper's k3 = 1000 the frame hardly moves the frequency: |d omega / omega| <= "
         f"{md.fmt(max(abs(r['domega_rel']) for r in stiff if r['strain'] == 'averaged'), 2)} with the averaged strain, "

@@ -158,15 +158,23 @@ static int initial_strain_overflows(vs_ctx *ctx, const span *p, const double *v)
     return 0;
 }
 
-/* The Stepper's first monitor update, at the initial state (at rest: c = c' = 0, T^ = 1). */
-static vs_fmu_status start_monitor(vs_ctx *ctx, span *p) {
+/* Stepper._observe: a monitor update at the current state with the held inputs (at the time of
+ * the last update it leaves the memory as it is and gives that update's estimate again). */
+static int observe(span *p) {
+    const vs_inputs *in = &p->held;
     double sigma[2];
+    int status = vs_end_stress(p->kernel, &p->state, p->work, p->dims.work_bytes, sigma);
+    if (status != VS_OK) return status;
+    return vs_trunc_update(&p->basis, &p->monitor, p->state.tau, p->state.y, p->state.y + N_MODES,
+                           in->c + in->dc * (p->state.tau - in->tau_k), in->dc, in->tension,
+                           sigma[0], sigma[1], &p->estimate);
+}
+
+/* The Stepper's monitor and its first update, at the initial state. */
+static vs_fmu_status start_monitor(vs_ctx *ctx, span *p) {
     int status = vs_trunc_basis_init(&p->basis, N_MODES);
     if (status == VS_OK) status = vs_trunc_memory_reset(&p->monitor);
-    if (status == VS_OK) status = vs_end_stress(p->kernel, &p->state, p->work, p->dims.work_bytes, sigma);
-    if (status == VS_OK)
-        status = vs_trunc_update(&p->basis, &p->monitor, p->state.tau, p->state.y, p->state.y + N_MODES,
-                                 0.0, 0.0, 1.0, sigma[0], sigma[1], &p->estimate);
+    if (status == VS_OK) status = observe(p);
     if (status != VS_OK) return kernel_failure(ctx, "the truncation monitor", status);
     return VS_FMU_OK;
 }
@@ -202,6 +210,8 @@ static vs_fmu_status build_kernel(vs_ctx *ctx, span *p, const vs_model_spec *spe
     if (initial_strain_overflows(ctx, p, v)) return VS_FMU_ERROR;
     for (int n = 0; n < N_MODES; n++) p->midspan[n] = sin(0.5 * ((double)(n + 1) * VS_PI));
     p->held.kind = VS_INPUT_HELD;   /* Held(): at rest, T = T0, from tau0 */
+    p->held.c = 0.0;
+    p->held.dc = 0.0;
     p->held.tension = 1.0;
     p->held.tau_k = tau0;
     return start_monitor(ctx, p);
@@ -490,10 +500,11 @@ static vs_fmu_status step(vs_ctx *ctx, void *data, const double *v, double t, do
 }
 
 /* -- FMU state: [tau, layer_step, step_hint, held c, c', T^, tau_k, the supercritical warning
- *    flag, the truncation monitor's memory, the convergence warnings' memory, the estimate of
- *    the last update, y, e_ref, hereditary memory] ------------------------------------------- */
+ *    flag, the truncation monitor's memory, the convergence warnings' memory, y, e_ref,
+ *    hereditary memory]; the monitor's last estimate is computed again on restore, as the
+ *    Stepper does ------------------------------------------------------------------------------ */
 
-#define MONITOR_SIZE (VS_TRUNC_MEMORY_SIZE + W_SIZE + VS_TRUNC_ESTIMATE_SIZE)
+#define MONITOR_SIZE (VS_TRUNC_MEMORY_SIZE + W_SIZE)
 
 static size_t state_size(const void *data) {
     const span *p = (const span *)data;
@@ -517,8 +528,6 @@ static void save_state(const void *data, double *x) {
     x += VS_TRUNC_MEMORY_SIZE;
     memcpy(x, p->warnings, sizeof p->warnings);
     x += W_SIZE;
-    memcpy(x, &p->estimate, sizeof p->estimate);
-    x += VS_TRUNC_ESTIMATE_SIZE;
     memcpy(x, s->y, p->dims.state_size * sizeof(double));
     x += p->dims.state_size;
     memcpy(x, s->e_ref, (size_t)p->dims.n_points * sizeof(double));
@@ -531,10 +540,7 @@ static vs_fmu_status load_state(vs_ctx *ctx, void *data, const double *x) {
     vs_state *s = &p->state;
     const size_t n = state_size(p);
     for (size_t i = 0; i < n; i++) {
-        /* the estimate may hold inf (no stiffness) and NaN (no measured decay) */
-        const int in_estimate = i >= STATE_HEAD + VS_TRUNC_MEMORY_SIZE + W_SIZE
-                                && i < STATE_HEAD + MONITOR_SIZE;
-        if (!in_estimate && !isfinite(x[i])) {
+        if (!isfinite(x[i])) {
             vs_log(ctx, VS_FMU_ERROR, "the FMU state holds a non-finite solver state");
             return VS_FMU_ERROR;
         }
@@ -556,13 +562,15 @@ static vs_fmu_status load_state(vs_ctx *ctx, void *data, const double *x) {
     x += VS_TRUNC_MEMORY_SIZE;
     memcpy(p->warnings, x, sizeof p->warnings);
     x += W_SIZE;
-    memcpy(&p->estimate, x, sizeof p->estimate);
-    x += VS_TRUNC_ESTIMATE_SIZE;
     memcpy(s->y, x, p->dims.state_size * sizeof(double));
     x += p->dims.state_size;
     memcpy(s->e_ref, x, (size_t)p->dims.n_points * sizeof(double));
     x += p->dims.n_points;
     if (p->dims.history_size > 0) memcpy(s->history, x, p->dims.history_size * sizeof(double));
+    if (observe(p) != VS_OK) {
+        vs_log(ctx, VS_FMU_ERROR, "the FMU state holds an inconsistent truncation monitor");
+        return VS_FMU_ERROR;
+    }
     return VS_FMU_OK;
 }
 
