@@ -81,7 +81,9 @@ def test_fmpy_validate_and_fmutool_check_report_no_problem(request, model):
     ("BeltDrive", 2e-4, ()), ("Nothing", 1e-3, ()),
     # the default Fig. 4 case at rest: the estimate is at its floor, no warning
     ("ViscoelasticString", 1e-4, ()),
-    (f"ViscoelasticString-{OTHER_STRING_MODES}", 1e-4, ())])
+    # with 16 modes the interior fit sees the local strain steepen from t = 0.073 s (tau = 7.1,
+    # docs/truncation.md): one warning, at the end of the run (the excursion is still open)
+    (f"ViscoelasticString-{OTHER_STRING_MODES}", 1e-4, ("fmi2Terminate: modal series not converged",))])
 def test_compliance_checker_simulates_without_ld_preload(request, tmp_path, model, step,
                                                          fmu_warnings):
     env = {k: v for k, v in os.environ.items() if k != "LD_PRELOAD"}
