@@ -79,6 +79,26 @@ def test_simulate_through_the_fmu_matches_the_core(tmp_path, kernel_string_fmu):
 
 
 @pytest.mark.slow
+@needs_kernel
+def test_the_readme_main_job_through_the_fmu_is_converged_and_quiet(tmp_path, build_string_fmu):
+    """`viscostring simulate` as the README runs it (the fmu engine, on the FMU of the case's 24
+    modes): no warning (the FMU's truncation_error stays within its convergence_tolerance), only
+    the backend line and the files written on stdout, and the FMU's estimate column agrees with
+    the core engine's (measured: both 2.8e-4 at most)."""
+    fmu = build_string_fmu(Case().modes)
+    main = run_cli("simulate", "--fmu", fmu, "--quiet", "--out", tmp_path, "--name", "main")
+    assert main.returncode == 0 and main.stderr == "", main.stderr
+    lines = main.stdout.splitlines()
+    assert len(lines) == 2 and "steps on the compiled kernel" in lines[0] and lines[1].startswith("wrote "), lines
+    header, data = read_csv(tmp_path / "main.csv")
+    assert header[-2:] == ["w_mid_m", "truncation_error_peak"], header
+    core = run_cli("simulate", "--engine", "core", "--quiet", "--out", tmp_path, "--name", "core")
+    _, ref = read_csv(tmp_path / "core.csv")
+    print(f"main job through the FMU: estimate max {data[:, -1].max():.2e}; core engine {ref[:, -1].max():.2e}")
+    assert data[:, -1].max() < 1e-3 and data[:, -1].max() == pytest.approx(ref[:, -1].max(), rel=0.05)
+
+
+@pytest.mark.slow
 def test_the_readme_main_job_is_converged_and_quiet(tmp_path):
     """`viscostring simulate --engine core` on its defaults (the Fig. 4 case, N = 24, tau <= 3.5):
     no warning, the estimate within the default tolerance at every output (measured 2.8e-4 of the

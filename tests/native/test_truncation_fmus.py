@@ -188,3 +188,55 @@ def test_rollback_replays_the_estimate_to_the_bit(fmus, build):
 @pytest.mark.parametrize("build", ["c", "native"])
 def test_serialized_state_continues_the_estimate_to_the_bit_in_another_process(fmus, build, tmp_path):
     continues_to_the_bit_in_another_process(fmus[build], PARAMS, run, tmp_path)
+
+
+# -- the shipped belt-drive system: converged and quiet ------------------------------------------
+
+#: Stop time of the shipped system's check [s]: 40 times the 5 ms within which the old indicator
+#: warned under libcosim; each run takes about 2 s on the 72-mode spans.
+BELT_STOP = 0.2
+
+
+@pytest.fixture(scope="module")
+def shipped_ssps(build_string_fmu, build_native_string, drive_fmu, native_drive_fmu, tmp_path_factory):
+    """{build: the belt SSP as build_fmu.py writes it (BELT_SPAN_MODES-mode spans, max_step 0)}."""
+    from viscostring.studies.belt import BELT_SPAN_MODES, write_belt_ssp
+    folder = tmp_path_factory.mktemp("shipped")
+    return {"pythonfmu": write_belt_ssp(folder / "python.ssp", build_string_fmu(BELT_SPAN_MODES), drive_fmu),
+            "native": write_belt_ssp(folder / "native.ssp", build_native_string(BELT_SPAN_MODES), native_drive_fmu)}
+
+
+@pytest.mark.slow
+@needs_kernel
+@pytest.mark.parametrize("host", ["master", "libcosim"])
+@pytest.mark.parametrize("build", ["pythonfmu", "native"])
+def test_the_shipped_belt_system_logs_no_warning_and_prints_nothing(shipped_ssps, build, host, capfd, caplog):
+    """The issue's acceptance test: the shipped SSP at its defaults (3000 rpm) under the project's
+    fmpy master and under libcosim, on either build of the FMUs: no FMU warning, nothing on
+    stdout or stderr (libcosim writes the FMUs' messages there), and both spans' truncation_error
+    within the default tolerance."""
+    from viscostring.cosim import read_ssp, simulate
+    from viscostring.studies.belt import BELT_SPAN_MODES, SPANS
+    ssp = shipped_ssps[build]
+    spec = read_ssp(ssp)
+    for span in SPANS:
+        assert spec.component(span).parameters["max_step"] == 0.0
+        assert sum(1 for k in spec.component(span).parameters if k.startswith("f0[")) == BELT_SPAN_MODES
+    names = [f"{span}.truncation_error" for span in SPANS]
+    capfd.readouterr()
+    caplog.set_level("INFO", logger="viscostring")
+    if host == "master":
+        res = simulate(str(ssp), stop_time=BELT_STOP, record=names)
+        warned = [m for messages in res.messages.values() for m in messages if not m.startswith("[OK]")]
+        assert not warned, warned
+        errors = {n: float(np.max(res[n])) for n in names}
+    else:
+        pytest.importorskip("libcosimpy", reason="libcosimpy is part of the test extra on Linux x86_64")
+        from viscostring.cosim.libcosim import run_ssp
+        res = run_ssp(ssp, BELT_STOP, 2e-4, record=names)
+        errors = {n: float(np.max(res[n])) for n in names}
+    out, err = capfd.readouterr()
+    print(f"{build} under {host}, {BELT_STOP} s: largest truncation_error {errors}")
+    assert out == "" and err == "", (out, err)
+    assert not [r for r in caplog.records if r.levelname != "INFO" or "[WARNING]" in r.getMessage()], caplog.text
+    assert all(0.0 < e <= TOL for e in errors.values()), errors

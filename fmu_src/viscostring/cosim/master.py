@@ -388,8 +388,10 @@ class Master:
         finally:
             if bar is not None:
                 bar.close()
+        # the instances' own message lists, not copies: what they log at fmi2Terminate (the string
+        # FMU's warning of an excursion still open at the end) joins them when the master closes
         return CosimResult(times, {key: rec[:, i].copy() for i, key in enumerate(keys)},
-                           {inst.name: list(inst.messages) for inst in self.instances})
+                           {inst.name: inst.messages for inst in self.instances})
 
     def close(self) -> None:
         """Terminate and free every instance, remove the extracted files (idempotent)."""
