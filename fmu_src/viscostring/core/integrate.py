@@ -118,6 +118,10 @@ CONVERGENCE_TOLERANCE = 1e-3
 #: of every advance_to. vs_truncation.h: VS_TRUNC_UPDATE_INTERVAL.
 TRUNCATION_INTERVAL = 0.1
 
+#: Where the peak-relative error and the regime sit in a flat estimate (truncation.ESTIMATE_FIELDS).
+_PEAK_ERROR, _REGIME = _truncation.ESTIMATE_FIELDS.index("peak_error"), _truncation.ESTIMATE_FIELDS.index("regime")
+_NOT_CONVERGING = float(_truncation.REGIMES.index("not converging"))
+
 #: Adaptive controller: safety factor and bounds of the step-size change per step.
 _SAFETY, _MIN_FACTOR, _MAX_FACTOR = 0.9, 0.2, 5.0
 
@@ -415,6 +419,16 @@ class Stepper:
             if self._estimate is None:
                 self._estimate = estimate_from_array(self._estimate_row)
         return self._estimate
+
+    def truncation_summary(self) -> tuple[float, bool]:
+        """(peak_error, whether the regime is "not converging") of the last monitor update: what a
+        per-step check needs, without building the estimate on the kernel backend."""
+        row = self._estimate_row
+        if (self._estimate is None and self._kernel is not None and row[0] == row[0]
+                and self._monitor.memory_view()[1] == self.tau):
+            return float(row[_PEAK_ERROR]), row[_REGIME] == _NOT_CONVERGING
+        est = self.truncation
+        return est.peak_error, est.regime == "not converging"
 
     @property
     def truncation_monitor(self) -> TruncationMonitor | None:

@@ -254,7 +254,7 @@ class Span:
     def truncation_error(self) -> float:
         """The estimated truncation error in N relative to the peak amplitude (``truncation.peak_error``,
         what a tolerance is compared with; the string FMUs' output of that name)."""
-        return self.stepper.truncation.peak_error
+        return self.stepper.truncation_summary()[0]
 
     @property
     def truncation(self) -> TruncationEstimate:

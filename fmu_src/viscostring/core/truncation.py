@@ -834,6 +834,17 @@ class CrossingWarnings:
         self.averaged = averaged
         self.memory = np.zeros(WARNING_SIZE)
 
+    def check_stepper(self, t: float, stepper) -> str | None:
+        """:meth:`check` on a Stepper's last estimate, cheaply where nothing can happen (no open
+        excursion, "converging", the error within PREDICTION_SAFETY of the tolerance: the estimate
+        is then not even built on the kernel backend)."""
+        peak_error, not_converging = stepper.truncation_summary()
+        monitor = stepper.truncation_monitor
+        if not not_converging and not monitor.memory_view()[_ABOVE] and peak_error <= PREDICTION_SAFETY * self.tolerance:
+            self.memory[_W_CHECKED] = 1.0
+            return None
+        return self.check(t, stepper.truncation, monitor)
+
     def check(self, t: float, estimate: TruncationEstimate, monitor: "TruncationMonitor") -> str | None:
         """Take the estimate of the monitor's last update, at time ``t`` [s]; returns the warning
         text to log now, or None. Updates the monitor's crossing state."""

@@ -91,7 +91,7 @@ class ViscoelasticString(TableSlave):
             raise StepRejected(f"the solver state became non-finite ({exc}); restore an earlier "
                                f"FMU state, or reduce max_step or the amplitudes",
                                persistent=True) from None
-        text = self._convergence.check(self._span.time, self._span.truncation, self._monitor)
+        text = self._convergence.check_stepper(self._span.time, self._span.stepper)
         if text is not None:
             self.log(text, Fmi2Status.warning)
 
