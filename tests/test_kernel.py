@@ -83,7 +83,6 @@ class Trajectory:
         parts = {"tau": [st.tau], "n_steps": [st.n_steps], "layer": [st._layer], "f": st.y[:n],
                  "df": st.y[n:2 * n], "z": st.y[2 * n:2 * n + st.model.n_internal], "D": st.y[2 * n + st.model.n_internal:],
                  "e_ref": st.e_ref, "energy": [st.energy()], "mean_stress": [st.mean_stress()],
-                 "top_energy_fraction": [st.top_energy_fraction()],
                  # the estimate's absolute parts and its ratio to the peak-hold amplitude: the ratios
                  # to the current amplitude (error, drift) divide by a near-zero amplitude when f
                  # passes through zero (N = 1: 33x the usual value), which amplifies rounding

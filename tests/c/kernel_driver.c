@@ -306,7 +306,6 @@ static int run_case(int n, int strain, int law, int rule, int method, int track,
     CHECK(all_finite(f, (size_t)(N_OUT * n)) && all_finite(df, (size_t)(N_OUT * n)), "finite f");
     CHECK(all_finite(diag[VS_DIAG_ENERGY], N_OUT) && all_finite(diag[VS_DIAG_MEAN_STRESS], N_OUT), "finite diag");
     CHECK(track ? all_finite(diag[VS_DIAG_DISSIPATED], N_OUT) : isnan(diag[VS_DIAG_DISSIPATED][0]), "dissipated");
-    CHECK((n < 4) == (isnan(diag[VS_DIAG_TOP_FRACTION][0]) != 0), "top fraction NaN iff N < 4");
     CHECK(a.state.tau == tau_out[N_OUT - 1], "landed at %.17g", a.state.tau);
     memcpy(y_run, a.state.y, a.dims.state_size * sizeof(double));
     /* the same outputs one vs_advance each: identical bits */

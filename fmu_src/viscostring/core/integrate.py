@@ -448,13 +448,6 @@ class Stepper:
         else:
             self._estimate = self._monitor.observe(self)
 
-    def top_energy_fraction(self) -> float:
-        """Deprecated: energy fraction in the top modes (the old convergence indicator, still an
-        output of the FMUs; nan for N < 4). Use ``truncation`` (docs/truncation.md)."""
-        if self._kernel is not None:
-            return self._kernel.diagnostic(self, kernel.DIAG_TOP_FRACTION)
-        return self.model.top_energy_fraction(self.y)
-
     def energy(self) -> float:
         """W (H for the elastic law) at the current time."""
         if self._kernel is not None:

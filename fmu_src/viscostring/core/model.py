@@ -74,13 +74,6 @@ def frame_kind(key) -> FrameKind:
     """The frame entry for a name (str) or an integer code; ValueError naming the allowed ones."""
     return registry_entry(FRAME_REGISTRY, key, "frame")
 
-#: Share of the modes counted as "top modes" in the convergence indicator; at least two modes, so
-#: that both parities count (at c = 0 a symmetric motion never excites the even modes).
-TOP_MODE_SHARE = 0.25
-MIN_TOP_MODES = 2
-#: Fewest modes for which the top-mode energy fraction is meaningful.
-MIN_MODES_FOR_INDICATOR = 4
-
 
 class StringModel:
     """N-mode Galerkin model.
@@ -312,18 +305,6 @@ class StringModel:
         n = self.n_modes
         f, g = y[:n], y[n:2 * n]
         return 0.25 * (g * g + self._K * f * f)
-
-    def top_energy_fraction(self, y: np.ndarray) -> float:
-        """Fraction of the modal energy in the top quarter of the modes (docs/model.md section 6);
-        nan for fewer than MIN_MODES_FOR_INDICATOR modes or zero energy."""
-        if self.n_modes < MIN_MODES_FOR_INDICATOR:
-            return float("nan")
-        en = self.modal_energies(y)
-        total = en.sum()
-        if not total > 0.0:
-            return float("nan")
-        n_top = max(MIN_TOP_MODES, int(round(TOP_MODE_SHARE * self.n_modes)))
-        return float(en[-n_top:].sum() / total)
 
     def energy(self, tau: float, y: np.ndarray, history) -> float:
         """The functional W (docs/model.md 7.2 and 7.3) at a step boundary:

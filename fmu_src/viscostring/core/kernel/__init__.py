@@ -31,7 +31,7 @@ LIBRARY_ENV = "VISCOSTRING_KERNEL_LIBRARY"
 SOURCE_DIR = Path(__file__).resolve().parent
 
 # -- constants of vs_kernel.h (checked against the library: ABI version and struct sizes) ------
-ABI_VERSION = 3
+ABI_VERSION = 4
 MAX_TERMS = 64
 MAX_QUADRATURE_INTERVALS = 65536
 STATUS = {0: "VS_OK", 1: "VS_ERR_NULL", 2: "VS_ERR_SIZE", 3: "VS_ERR_ARGUMENT", 4: "VS_ERR_UNSUPPORTED",
@@ -43,7 +43,7 @@ RULES = {"linear": 0, "lee-rogers": 1}
 STRAINS = {"local": 0, "averaged": 1}
 METHODS = {"rk4": 0, "etdrk4": 1}
 INPUT_CONSTANT, INPUT_HELD, INPUT_HARMONIC = 0, 1, 2
-DIAG_ENERGY, DIAG_TOP_FRACTION, DIAG_MEAN_STRESS, DIAG_DISSIPATED, DIAG_COUNT = 0, 1, 2, 3, 4
+DIAG_ENERGY, DIAG_MEAN_STRESS, DIAG_DISSIPATED, DIAG_COUNT = 0, 1, 2, 3
 # vs_truncation.h: the estimate and the monitor's memory are arrays of doubles of these lengths
 TRUNC_MEMORY_SIZE = MEMORY_SIZE
 TRUNC_ESTIMATE_SIZE = len(ESTIMATE_FIELDS)

@@ -35,9 +35,6 @@
 /* integrate._ETD_SERIES_RADIUS, _ETD_SERIES_TERMS: ETDRK4 weights by series for |d L| <= radius */
 #define ETD_SERIES_RADIUS 2.0
 #define ETD_SERIES_TERMS 30
-/* model.TOP_MODE_SHARE = 1/4, MIN_TOP_MODES, MIN_MODES_FOR_INDICATOR */
-#define MIN_TOP_MODES 2
-#define MIN_MODES_FOR_INDICATOR 4
 /* More fixed steps than this in one interval is refused (the count must fit a double exactly). */
 #define MAX_STEPS_PER_CALL 4.0e15
 
@@ -975,7 +972,7 @@ static int advance_impl(const vs_model *m, vs_state *state, const vs_inputs *in,
 }
 
 /* ============================================================================================
- * Diagnostics at a step boundary (model.StringModel.energy, top_energy_fraction, mean_stress).
+ * Diagnostics at a step boundary (model.StringModel.energy, mean_stress, dissipated).
  * One function per VS_DIAG_* entry; a new diagnostic adds one function and one table entry.
  * ============================================================================================ */
 /* slot of the offset-0 weights used at step boundaries (outside the step cache) */
@@ -1034,32 +1031,13 @@ static double diag_mean_stress(const vs_model *m, const vs_state *state, const v
     return integrate_points(m, s);
 }
 
-static double diag_top_fraction(const vs_model *m, const vs_state *state, const vs_inputs *in, double *work)
-{
-    const double *f = state->y, *g = state->y + m->N, *K = MARR(m, off_K);
-    double total = 0.0, top = 0.0;
-    int N = m->N, n, quarter = N / 4, rest = N % 4, n_top;
-    (void)in; (void)work;
-    if (N < MIN_MODES_FOR_INDICATOR) return NAN;
-    /* round(N / 4) with ties to even, as Python's round */
-    n_top = quarter + (rest > 2 || (rest == 2 && quarter % 2 == 1));
-    if (n_top < MIN_TOP_MODES) n_top = MIN_TOP_MODES;
-    for (n = 0; n < N; ++n) {
-        double en = 0.25 * (g[n] * g[n] + K[n] * f[n] * f[n]);
-        total += en;
-        if (n >= N - n_top) top += en;
-    }
-    if (!(total > 0.0)) return NAN;
-    return top / total;
-}
-
 static double diag_dissipated(const vs_model *m, const vs_state *state, const vs_inputs *in, double *work)
 {
     (void)in; (void)work;
     return m->track ? state->y[m->size - 1] : NAN;
 }
 
-static const diag_fn DIAGNOSTICS[VS_DIAG_COUNT] = {diag_energy, diag_top_fraction, diag_mean_stress, diag_dissipated};
+static const diag_fn DIAGNOSTICS[VS_DIAG_COUNT] = {diag_energy, diag_mean_stress, diag_dissipated};
 
 /* ============================================================================================
  * Entry points

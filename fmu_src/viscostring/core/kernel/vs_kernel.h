@@ -85,7 +85,7 @@ extern "C" {
 #define VS_KERNEL_VERSION_MAJOR 1
 #define VS_KERNEL_VERSION_MINOR 1
 /* Layout version of the public structs below; bumped whenever one of them changes. */
-#define VS_KERNEL_ABI_VERSION 3
+#define VS_KERNEL_ABI_VERSION 4
 
 #define VS_MAX_MODES 256              /* = viscostring.core.parameters.MAX_MODES */
 #define VS_MAX_TERMS 64               /* Prony terms of one law */
@@ -121,10 +121,9 @@ enum { VS_INPUT_CONSTANT = 0, VS_INPUT_HELD = 1, VS_INPUT_HARMONIC = 2 };
 /* Diagnostics at a step boundary (indices of vs_diagnose's output and vs_record.diag). */
 enum {
     VS_DIAG_ENERGY = 0,        /* W (MODEL.md 7.2-7.3; H for the elastic law) at the state time */
-    VS_DIAG_TOP_FRACTION = 1,  /* modal energy fraction of the top modes; NaN for N < 4 or 0 energy */
-    VS_DIAG_MEAN_STRESS = 2,   /* span-averaged perturbed stress int s dx (sigma A / T0) */
-    VS_DIAG_DISSIPATED = 3,    /* accumulated dissipation (NaN unless tracked) */
-    VS_DIAG_COUNT = 4
+    VS_DIAG_MEAN_STRESS = 1,   /* span-averaged perturbed stress int s dx (sigma A / T0) */
+    VS_DIAG_DISSIPATED = 2,    /* accumulated dissipation (NaN unless tracked) */
+    VS_DIAG_COUNT = 3
 };
 /* Arguments of vs_struct_size. */
 enum { VS_STRUCT_MODEL_SPEC = 0, VS_STRUCT_DIMS = 1, VS_STRUCT_STATE = 2, VS_STRUCT_INPUTS = 3,
