@@ -207,22 +207,6 @@ first (pythonfmu caches the slave module by name); each instance still uses its 
 #: The native build (fmi/native): the same model on the compiled step kernel, with the statuses
 #: FMI 2.0 prescribes; these sections replace those of the same title.
 _NATIVE_DOCS = (
-    ("Outputs and two-way coupling", """
-<p>No output depends directly on an input at the same communication point (the Outputs in the
-ModelStructure list no dependencies), so feeding <code>dynamic_tension</code> back into the drive
-that provides <code>tension</code> creates no algebraic loop.</p>
-<p><code>truncation_error</code> is the estimated error of the N-mode series against the converged
-one, relative to the peak amplitude (from the decay of the modal coefficients, the boundary law
-of a travelling string and the drift of the retained modes; the viscostring package's
-docs/truncation.md derives it and states where it fails). After every communication step it is
-compared with <code>convergence_tolerance</code>: one Warning per crossing of the tolerance (a
-crossing ends when the error falls to half the tolerance), in the words of the package's
-<code>simulate</code>: when the error first exceeded it, the largest error of the excursion, and
-the mode count predicted to meet the tolerance, or, where no mode count converges (the local
-strain steepening, or no restoring stiffness at a support), why and what helps. The warning is
-logged as soon as its verdict is known: at once where no mode count converges, otherwise when the
-error falls back or at <code>fmi2Terminate</code> (the call that logs it returns
-fmi2Warning).</p>"""),
     ("Errors, statuses and logging", """
 <p>Every call answers with the status FMI 2.0 prescribes, and every failure is logged with a
 message naming the variable, its value and the allowed range. A parameter or input value outside
