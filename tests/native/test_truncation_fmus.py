@@ -159,6 +159,30 @@ def test_the_warnings_memory_is_part_of_the_fmu_state(fmus):
         assert len(logged) == 1 and logged[0].startswith(head), (build, logged, head)
 
 
+@pytest.mark.parametrize("build", ["c", pytest.param("native", marks=needs_kernel)])
+def test_no_stiffness_at_a_support_is_said_and_its_state_restores(fmus, build):
+    """Tension 3 N at c = 0.2, f1(0) = 1e-4 (T/T0 + s_bar = 0.03 < c^2: no restoring stiffness
+    at the supports): the warning says why no mode count converges and offers what helps; the FMU
+    state then (no decay exponent measured) saves, restores and steps on."""
+    s = Session(fmus[build], parameters={"strain": 1, "f0[1]": 1e-4})
+    try:
+        s.set(speed=SPEED, tension=3.0)
+        for _ in range(5):
+            s.step(H)
+        assert s.get("truncation_error")[0] == np.inf
+        texts = convergence_warnings(s)
+        assert len(texts) == 1 and "no restoring stiffness at a support from t = 0.0001 s" in texts[0], texts
+        assert "a speed below the critical speed or a higher tension" in texts[0] and "span-averaged" not in texts[0]
+        state = s.fmu.deSerializeFMUstate(s.fmu.serializeFMUstate(s.fmu.getFMUstate()))
+        s.step(H)
+        s.fmu.setFMUstate(state)
+        s.time -= H
+        s.step(H)
+    finally:
+        s.close()
+    assert not [m for st, _, m in s.messages if st > WARNING], s.messages
+
+
 # -- FMU state: the existing helpers, on both builds ---------------------------------------------
 
 def run(path, params, n_steps, k0=0, session=None) -> np.ndarray:

@@ -795,12 +795,21 @@ def no_count_text(reason_code: int, decay_rate: float, when: str, local_strain: 
 #: error and when, the largest predicted count so far (0: none yet), no_count (1: a check predicted
 #: none), bad (1: a "not converging" estimate was seen) with its time, reason code and decay rate,
 #: first (0: no crossing yet, 1: the first crossing came after the first check, 2: at it) with the
-#: first crossing's time, logged (1: the open excursion's warning was logged).
+#: first crossing's time, logged (1: the open excursion's warning was logged). The memory is
+#: finite (an FMU state): an infinite error is held as -1 (errors are >= 0 otherwise).
 WARNING_FIELDS = ("checked", "start", "start_error", "largest", "largest_time", "count", "no_count", "bad",
                   "bad_time", "bad_reason", "bad_rate", "first", "first_start", "logged")
 WARNING_SIZE = len(WARNING_FIELDS)
 (_W_CHECKED, _W_START, _W_START_ERROR, _W_LARGEST, _W_LARGEST_TIME, _W_COUNT, _W_NO_COUNT, _W_BAD, _W_BAD_TIME,
  _W_BAD_REASON, _W_BAD_RATE, _W_FIRST, _W_FIRST_START, _W_LOGGED) = range(WARNING_SIZE)
+
+
+def _held_error(e: float) -> float:
+    return -1.0 if e == math.inf else e
+
+
+def _error_held(h: float) -> float:
+    return math.inf if h < 0.0 else h
 
 
 def fmu_time_text(t: float) -> str:
@@ -851,8 +860,9 @@ class CrossingWarnings:
         m, tol = self.memory, self.tolerance
         pe = estimate.peak_error
         if estimate.regime == "not converging":
-            if not m[_W_BAD]:
-                m[_W_BAD:_W_BAD_RATE + 1] = 1.0, t, estimate.reason_code, estimate.decay_rate
+            if not m[_W_BAD]:   # the memory stays finite (an FMU state): no measured decay is 0
+                rate = estimate.decay_rate if math.isfinite(estimate.decay_rate) else 0.0
+                m[_W_BAD:_W_BAD_RATE + 1] = 1.0, t, estimate.reason_code, rate
         elif pe > PREDICTION_SAFETY * tol and estimate.error != 0.0:
             # below 0.7 tol the count is at most N, below any count of an excursion: not needed
             amplitude = estimate.peak_amplitude if estimate.peak_amplitude > 0.0 else None
@@ -866,12 +876,12 @@ class CrossingWarnings:
         above = bool(monitor.memory_view()[_ABOVE])
         text = None
         if crossed:
-            m[_W_START:_W_LARGEST_TIME + 1] = t, pe, pe, t
+            m[_W_START:_W_LARGEST_TIME + 1] = t, _held_error(pe), _held_error(pe), t
             m[_W_LOGGED] = 0.0
             if not m[_W_FIRST]:
                 m[_W_FIRST:_W_FIRST_START + 1] = (1.0 if m[_W_CHECKED] else 2.0), t
-        elif above and pe > m[_W_LARGEST]:
-            m[_W_LARGEST:_W_LARGEST_TIME + 1] = pe, t
+        elif above and pe > _error_held(m[_W_LARGEST]):
+            m[_W_LARGEST:_W_LARGEST_TIME + 1] = _held_error(pe), t
         elif was_above and not above and not m[_W_LOGGED]:
             text = self._text()
         if above and m[_W_BAD] and not m[_W_LOGGED]:
@@ -889,8 +899,8 @@ class CrossingWarnings:
 
     def _text(self) -> str:
         m = self.memory
-        text = crossing_text(self.tolerance, fmu_time_text(m[_W_START]), m[_W_START_ERROR], m[_W_LARGEST],
-                             fmu_time_text(m[_W_LARGEST_TIME]))
+        text = crossing_text(self.tolerance, fmu_time_text(m[_W_START]), _error_held(m[_W_START_ERROR]),
+                             _error_held(m[_W_LARGEST]), fmu_time_text(m[_W_LARGEST_TIME]))
         if not m[_W_BAD]:
             count = None if m[_W_NO_COUNT] else max(int(m[_W_COUNT]), MIN_MODES)
             return text + count_text(count)

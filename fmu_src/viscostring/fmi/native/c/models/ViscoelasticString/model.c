@@ -319,12 +319,17 @@ static vs_fmu_status check_supercritical(vs_ctx *ctx, span *p, double v_start, d
 /* -- convergence warnings: truncation.CrossingWarnings, the same words (crossing_text,
  *    count_text, no_count_text of core/truncation.py) ------------------------------------------ */
 
+/* truncation._held_error, _error_held: the memory holds an infinite error as -1 (a finite state). */
+static double held_error(double e) { return e == HUGE_VAL ? -1.0 : e; }
+
+static double error_held(double h) { return h < 0.0 ? HUGE_VAL : h; }
+
 /* crossing_text + count_text or no_count_text of the memory w, into out. */
 static void warning_text(const span *p, char *out, size_t size) {
     const double *w = p->warnings;
     int n = snprintf(out, size, "modal series not converged to the tolerance %g from t = %.6g s: "
                      "estimated error %.2g there, largest %.2g at t = %.6g s", p->tolerance,
-                     w[W_START], w[W_START_ERROR], w[W_LARGEST], w[W_LARGEST_TIME]);
+                     w[W_START], error_held(w[W_START_ERROR]), error_held(w[W_LARGEST]), w[W_LARGEST_TIME]);
     const int reason = (int)w[W_BAD_REASON];
     int helps = 0;
     if (n < 0 || (size_t)n >= size) return;
@@ -386,7 +391,7 @@ static vs_fmu_status check_convergence(vs_ctx *ctx, span *p, double t) {
             w[W_BAD] = 1.0;
             w[W_BAD_TIME] = t;
             w[W_BAD_REASON] = e->reason;
-            w[W_BAD_RATE] = e->decay_rate;
+            w[W_BAD_RATE] = isfinite(e->decay_rate) ? e->decay_rate : 0.0;   /* a finite state */
         }
     } else if (pe > VS_TRUNC_PREDICTION_SAFETY * p->tolerance && e->error != 0.0) {
         vs_trunc_modes_needed(e, p->tolerance, e->peak_amplitude > 0.0 ? e->peak_amplitude : e->amplitude,
@@ -398,14 +403,14 @@ static vs_fmu_status check_convergence(vs_ctx *ctx, span *p, double t) {
     above = p->monitor.above != 0.0;
     if (crossed) {
         w[W_START] = w[W_LARGEST_TIME] = t;
-        w[W_START_ERROR] = w[W_LARGEST] = pe;
+        w[W_START_ERROR] = w[W_LARGEST] = held_error(pe);
         w[W_LOGGED] = 0.0;
         if (w[W_FIRST] == 0.0) {
             w[W_FIRST] = w[W_CHECKED] != 0.0 ? 1.0 : 2.0;
             w[W_FIRST_START] = t;
         }
-    } else if (above && pe > w[W_LARGEST]) {
-        w[W_LARGEST] = pe;
+    } else if (above && pe > error_held(w[W_LARGEST])) {
+        w[W_LARGEST] = held_error(pe);
         w[W_LARGEST_TIME] = t;
     } else if (was_above && !above && w[W_LOGGED] == 0.0) {
         log_now = 1;
@@ -540,7 +545,10 @@ static vs_fmu_status load_state(vs_ctx *ctx, void *data, const double *x) {
     vs_state *s = &p->state;
     const size_t n = state_size(p);
     for (size_t i = 0; i < n; i++) {
-        if (!isfinite(x[i])) {
+        /* the monitor's memory may overflow at huge amplitudes (its energy), before any step
+         * checks the state: such a state still restores (the estimate then reads inf or NaN) */
+        const int in_monitor = i >= STATE_HEAD && i < STATE_HEAD + VS_TRUNC_MEMORY_SIZE;
+        if (!in_monitor && !isfinite(x[i])) {
             vs_log(ctx, VS_FMU_ERROR, "the FMU state holds a non-finite solver state");
             return VS_FMU_ERROR;
         }
