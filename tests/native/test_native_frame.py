@@ -160,8 +160,8 @@ def _with_frame_one(fmu: Path, folder: Path) -> Path:
                     "FMUCHECK to its fmuCheck executable; see README, Native FMUs)")
 def test_compliance_checker_simulates_the_material_frame(native_string_fmu, tmp_path):
     """0.1 s at c = 0.2 (the Fig. 4 case, 1000 steps of 1e-4 s) with the speed from an input
-    file: the checker reports nothing but the known warning of 4 modes not converged at this
-    amplitude (once per crossing of its threshold), and its results are those of the FMU with
+    file: the checker reports nothing but the known warning that 4 modes are not converged to
+    the default tolerance (once, at fmi2Terminate), and its results are those of the FMU with
     frame = 1 set through fmpy."""
     fmu = _with_frame_one(native_string_fmu, tmp_path)
     speed = 0.2 * fig4_physical().wave_speed
@@ -175,8 +175,9 @@ def test_compliance_checker_simulates_the_material_frame(native_string_fmu, tmp_
     assert proc.returncode == 0 and "Simulation finished successfully at time 0.1" in log, log
     summary = log[log.index("FMU check summary"):]
     reported = [line for line in log.splitlines() if "[FMU]" in line]
-    assert reported and all("[FMU status:Warning]" in line and "top_energy_fraction = " in line
-                            for line in reported), reported
+    # one warning, at the end of the run (the excursion above the tolerance is still open)
+    assert len(reported) == 1 and "[FMU status:Warning]" in reported[0] \
+        and "fmi2Terminate: modal series not converged" in reported[0], reported
     assert f"{len(reported)} warning(s) and error(s)" in summary and "0 Warning(s)" in summary \
         and "0 Error(s)" in summary, summary
     rows = np.genfromtxt(out, delimiter=",", names=True)

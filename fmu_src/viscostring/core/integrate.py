@@ -109,11 +109,6 @@ LAYER_THRESHOLD = 0.5
 #: Relative slack when deciding how many fixed steps fit into an interval.
 _STEP_SLACK = 1e-9
 
-#: Deprecated (the FMUs' ``top_energy_fraction`` output until they carry ``truncation_error``):
-#: top-mode energy fraction above which the old indicator reported a run as not converged. It
-#: fires where the answer is converged (the m^-3 tail of a travelling string) and says nothing
-#: about the size of the error; the truncation-error estimate (``core.truncation``) replaces it.
-CONVERGENCE_THRESHOLD = 3e-3
 #: Default tolerance of the estimated truncation error (relative to the peak amplitude, step h of
 #: ``core.truncation``) above which ``simulate`` warns.
 CONVERGENCE_TOLERANCE = 1e-3
@@ -122,6 +117,10 @@ CONVERGENCE_TOLERANCE = 1e-3
 #: oscillates at twice the vibration frequency: 0.1 resolves periods down to ~1), and at the end
 #: of every advance_to. vs_truncation.h: VS_TRUNC_UPDATE_INTERVAL.
 TRUNCATION_INTERVAL = 0.1
+
+#: Where the peak-relative error and the regime sit in a flat estimate (truncation.ESTIMATE_FIELDS).
+_PEAK_ERROR, _REGIME = _truncation.ESTIMATE_FIELDS.index("peak_error"), _truncation.ESTIMATE_FIELDS.index("regime")
+_NOT_CONVERGING = float(_truncation.REGIMES.index("not converging"))
 
 #: Adaptive controller: safety factor and bounds of the step-size change per step.
 _SAFETY, _MIN_FACTOR, _MAX_FACTOR = 0.9, 0.2, 5.0
@@ -416,10 +415,20 @@ class Stepper:
             return None
         if self._estimate is None:
             if np.isnan(self._estimate_row[0]) or self._monitor.memory_view()[1] != self.tau:
-                self._observe()
-            else:
+                self._observe()      # the kernel's update fills the row, numpy's the estimate
+            if self._estimate is None:
                 self._estimate = estimate_from_array(self._estimate_row)
         return self._estimate
+
+    def truncation_summary(self) -> tuple[float, bool]:
+        """(peak_error, whether the regime is "not converging") of the last monitor update: what a
+        per-step check needs, without building the estimate on the kernel backend."""
+        row = self._estimate_row
+        if (self._estimate is None and self._kernel is not None and row[0] == row[0]
+                and self._monitor.memory_view()[1] == self.tau):
+            return float(row[_PEAK_ERROR]), row[_REGIME] == _NOT_CONVERGING
+        est = self.truncation
+        return est.peak_error, est.regime == "not converging"
 
     @property
     def truncation_monitor(self) -> TruncationMonitor | None:
@@ -438,19 +447,6 @@ class Stepper:
             self._estimate = None
         else:
             self._estimate = self._monitor.observe(self)
-
-    def top_energy_fraction(self) -> float:
-        """Deprecated: energy fraction in the top modes (the old convergence indicator, still an
-        output of the FMUs; nan for N < 4). Use ``truncation`` (docs/truncation.md)."""
-        if self._kernel is not None:
-            return self._kernel.diagnostic(self, kernel.DIAG_TOP_FRACTION)
-        return self.model.top_energy_fraction(self.y)
-
-    def stress_and_fraction(self) -> tuple[float, float]:
-        """(mean_stress(), top_energy_fraction()) together (one look-up after a kernel step)."""
-        if self._kernel is not None:
-            return self._kernel.recorded(self)
-        return self.model.mean_stress(self.y, self.history), self.model.top_energy_fraction(self.y)
 
     def energy(self) -> float:
         """W (H for the elastic law) at the current time."""

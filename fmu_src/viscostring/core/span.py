@@ -12,8 +12,8 @@ and steps the Galerkin model in one of two ways:
   any time.
 
 The outputs are SI (or the paper's nondimensional f_n): ``f``, ``w_mid``, ``dynamic_tension``,
-``truncation`` (the estimated truncation error in N, docs/truncation.md; ``top_energy_fraction``,
-the old indicator, is deprecated) and ``time``. The state round-trips through
+``truncation`` (the estimated truncation error in N, docs/truncation.md), ``truncation_error``
+(its peak-relative error) and ``time``. The state round-trips through
 bytes (:meth:`get_state` / :meth:`set_state`), also into another process.
 """
 
@@ -28,7 +28,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from .excitation import Held, Programme
-from .integrate import CONVERGENCE_TOLERANCE, Stepper, StepperState, default_max_step
+from .integrate import CONVERGENCE_TOLERANCE, Stepper, StepperState, check_tolerance, default_max_step
 from .truncation import TruncationEstimate
 from .materials import make_material, material_kind
 from .model import StringModel, frame_kind, strain_kind
@@ -38,7 +38,7 @@ from .parameters import PhysicalParameters, check_finite, check_nonnegative, che
 PHYSICAL_PARAMETERS = tuple(f.name for f in fields(PhysicalParameters))
 #: Every parameter :meth:`Span.from_parameters` reads; the string FMU's parameters have these names.
 PARAMETERS = PHYSICAL_PARAMETERS + ("material", "strain", "frame", "inflow_strain", "max_step", "f0",
-                                     "df0")
+                                     "df0", "convergence_tolerance")
 
 #: Header of a serialized Span state (followed by the time [s] and the stepper's own bytes).
 _STATE_MAGIC = b"VSSPAN01"
@@ -74,6 +74,8 @@ class Span:
         derivative of the speed. Without it the span takes held inputs through :meth:`step`.
     scheme : {"linear", "lee-rogers"}
         Hereditary step rule of the integral law.
+    convergence_tolerance : float
+        Tolerance of the estimated truncation error (``converged``), in (1e-13, 1].
     **stepper_options
         Passed unchanged to :class:`core.integrate.Stepper` (``method``, ``rtol``, ``atol``, ...).
     """
@@ -82,7 +84,8 @@ class Span:
                  strain="local", frame="spatial", inflow_strain: float = 0.0, f0=None, df0=None,
                  max_step: float | None = 0.0,
                  start_time: float = 0.0, programme: Callable[[float], tuple] | None = None,
-                 scheme: str = "linear", **stepper_options):
+                 scheme: str = "linear", convergence_tolerance: float = CONVERGENCE_TOLERANCE,
+                 **stepper_options):
         if not isinstance(physical, PhysicalParameters):
             raise ValueError(f"physical must be a PhysicalParameters, got {physical!r}")
         self.physical = physical
@@ -90,6 +93,7 @@ class Span:
         self.strain = strain_kind(strain)
         self.frame = frame_kind(frame)
         max_step = check_nonnegative("max_step", 0.0 if max_step is None else max_step)
+        self.convergence_tolerance = check_tolerance("convergence_tolerance", convergence_tolerance)
         start_time = check_finite("start_time", start_time)
         if programme is None:
             self._held = excitation = Held()
@@ -239,20 +243,19 @@ class Span:
         """Span-averaged perturbed tension A sigma [N]."""
         return self._T0 * self.stepper.mean_stress()
 
-    @property
-    def top_energy_fraction(self) -> float:
-        """Deprecated convergence indicator (energy share of the top modes; NaN for N < 4 or no
-        energy), still an output of the string FMU: use :attr:`truncation`."""
-        return self.stepper.top_energy_fraction()
-
     def outputs(self) -> tuple[list, float, float, float]:
         """The co-simulation outputs together: (f as a list of N floats, w_mid [m],
-        dynamic_tension [N], top_energy_fraction), equal to the properties one by one. Cheap on
-        the kernel backend (its step recorded the diagnostics); on numpy each is computed."""
+        dynamic_tension [N], truncation_error), equal to the properties one by one. Cheap on
+        the kernel backend (its step recorded the mean stress and the estimate)."""
         st = self.stepper
         f = st.y[:len(self._midspan)].tolist()
-        stress, fraction = st.stress_and_fraction()
-        return f, self._midspan_displacement(f), self._T0 * stress, fraction
+        return f, self._midspan_displacement(f), self._T0 * st.mean_stress(), self.truncation_error
+
+    @property
+    def truncation_error(self) -> float:
+        """The estimated truncation error in N relative to the peak amplitude (``truncation.peak_error``,
+        what a tolerance is compared with; the string FMUs' output of that name)."""
+        return self.stepper.truncation_summary()[0]
 
     @property
     def truncation(self) -> TruncationEstimate:
@@ -264,8 +267,8 @@ class Span:
     @property
     def converged(self) -> bool:
         """False when the estimated truncation error, relative to the peak amplitude, exceeds
-        integrate.CONVERGENCE_TOLERANCE now (more modes needed)."""
-        return not self.truncation.peak_error > CONVERGENCE_TOLERANCE
+        ``convergence_tolerance`` now (more modes needed)."""
+        return not self.truncation.peak_error > self.convergence_tolerance
 
     # -- state -----------------------------------------------------------------------------------
     def get_state(self) -> bytes:

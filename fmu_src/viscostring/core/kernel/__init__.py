@@ -31,7 +31,7 @@ LIBRARY_ENV = "VISCOSTRING_KERNEL_LIBRARY"
 SOURCE_DIR = Path(__file__).resolve().parent
 
 # -- constants of vs_kernel.h (checked against the library: ABI version and struct sizes) ------
-ABI_VERSION = 3
+ABI_VERSION = 4
 MAX_TERMS = 64
 MAX_QUADRATURE_INTERVALS = 65536
 STATUS = {0: "VS_OK", 1: "VS_ERR_NULL", 2: "VS_ERR_SIZE", 3: "VS_ERR_ARGUMENT", 4: "VS_ERR_UNSUPPORTED",
@@ -43,7 +43,7 @@ RULES = {"linear": 0, "lee-rogers": 1}
 STRAINS = {"local": 0, "averaged": 1}
 METHODS = {"rk4": 0, "etdrk4": 1}
 INPUT_CONSTANT, INPUT_HELD, INPUT_HARMONIC = 0, 1, 2
-DIAG_ENERGY, DIAG_TOP_FRACTION, DIAG_MEAN_STRESS, DIAG_DISSIPATED, DIAG_COUNT = 0, 1, 2, 3, 4
+DIAG_ENERGY, DIAG_MEAN_STRESS, DIAG_DISSIPATED, DIAG_COUNT = 0, 1, 2, 3
 # vs_truncation.h: the estimate and the monitor's memory are arrays of doubles of these lengths
 TRUNC_MEMORY_SIZE = MEMORY_SIZE
 TRUNC_ESTIMATE_SIZE = len(ESTIMATE_FIELDS)
@@ -340,7 +340,7 @@ class KernelStepper:
     """
 
     #: Diagnostics recorded by every advance (vs_run's record), as DIAG_* codes.
-    RECORDED = (DIAG_TOP_FRACTION, DIAG_MEAN_STRESS)
+    RECORDED = (DIAG_MEAN_STRESS,)
 
     def __init__(self, model: StringModel, method: str, max_step: float, basis: bool = True, lib=None):
         lib = library() if lib is None else lib
@@ -532,16 +532,6 @@ class KernelStepper:
         if code in self.RECORDED and self._recorded_current(st):
             return self._recorded[code]
         return float(self.diagnose(st, (code,))[code])
-
-    def recorded(self, st) -> tuple[float, float]:
-        """(mean stress, top-mode energy fraction) at the stepper's current state."""
-        mark = self._recorded_for       # _recorded_current, inline: read after every step
-        if (mark is not None and mark[0] == st.tau and mark[1] is st.y and mark[2] is st.e_ref
-                and mark[3] is st.history):
-            rec = self._recorded
-            return rec[DIAG_MEAN_STRESS], rec[DIAG_TOP_FRACTION]
-        out = self.diagnose(st, self.RECORDED)
-        return float(out[DIAG_MEAN_STRESS]), float(out[DIAG_TOP_FRACTION])
 
     def _recorded_current(self, st) -> bool:
         """True when the last advance recorded at the stepper's present state."""

@@ -102,7 +102,7 @@ STRING_FRAME_CODES = (0, 1)
 
 def _string_constants() -> dict:
     """The numbers the native string model shares with the Python side: the automatic step
-    and the convergence threshold (core.integrate), and the kernel law and strain of each
+    (core.integrate; the truncation monitor's constants are vs_truncation.h's), and the kernel law and strain of each
     material and strain code (from the registries and the kernel binding's coverage rule)."""
     from ...core import integrate, kernel
     from ...core.materials import REGISTRY
@@ -119,7 +119,6 @@ def _string_constants() -> dict:
            "VS_STRING_STIFFENING_MARGIN": integrate.STIFFENING_MARGIN,
            "VS_STRING_MAX_AUTO_STEP": integrate.MAX_AUTO_STEP,
            "VS_STRING_ETD_STIFF_FACTOR": integrate.ETD_STIFF_FACTOR,
-           "VS_STRING_CONVERGENCE_THRESHOLD": integrate.CONVERGENCE_THRESHOLD,
            # the material frame's inflow record: first capacity, and material_frame.record_reserve
            "VS_STRING_INITIAL_RECORD_CAPACITY": material_frame.INITIAL_RECORD_CAPACITY,
            "VS_STRING_RECORD_AGE_CUTOFF": material_frame.AGE_CUTOFF,

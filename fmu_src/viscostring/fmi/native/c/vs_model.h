@@ -81,6 +81,9 @@ typedef struct {
      * model hold a saved vector of n values before load_state; 0 if n is no state size of it.
      * The layer reads state_size again after every step and after this call. */
     int (*fit_state)(vs_ctx *ctx, void *data, size_t n);
+    /* At fmi2Terminate of a configured model that completed its steps: what it reports at the
+     * end of the run (VS_FMU_WARNING with a message; may be NULL). */
+    vs_fmu_status (*terminate)(vs_ctx *ctx, void *data);
 } vs_fmu_model;
 
 /* Defined by the model's model.c. */
