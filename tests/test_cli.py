@@ -465,3 +465,24 @@ def test_every_option_of_every_subcommand_shows_its_default():
                               ("viscostring simulate", "--modes", "(default: 24)"),
                               ("viscostring simulate", "--convergence-tolerance", "(default: 0.001)")):
         assert shown in seen[(path, flag)], f"{path} {flag}: {seen[(path, flag)]!r}"
+
+
+def test_belt_run_summary_lists_the_lowest_modes_and_says_where_the_rest_are():
+    """The shipped spans have 72 modes: the one-run summary shows the lowest SUMMARY_MODES per span
+    and points to the CSV for the others (a line per span, not 72 entries)."""
+    from viscostring.app.cli_belt import SUMMARY_MODES, summary
+    from viscostring.studies.belt import SPANS, BeltStudyConfig
+    n = 72
+    metrics = {}
+    for span in SPANS:
+        metrics.update({f"{span}_peak_{i}_m": 1e-5 / i for i in range(1, n + 1)})
+        metrics.update({f"{span}_growth_{i}_per_s": 0.0 for i in range(1, n + 1)})
+        metrics.update({f"{span}_w_mid_peak_m": 1e-5, f"{span}_tension_min_N": 390.0,
+                        f"{span}_tension_max_N": 400.0, f"{span}_speed_ratio_max": 0.4})
+    text = summary(metrics, BeltStudyConfig(), 3000.0)
+    lines = [line for line in text.splitlines() if "peak L f_n" in line]
+    assert len(lines) == len(SPANS)
+    for line in lines:
+        assert line.count("mode ") == SUMMARY_MODES, line
+        assert f"mode {SUMMARY_MODES} " in line and f"mode {SUMMARY_MODES + 1} " not in line, line
+        assert line.endswith(f"modes {SUMMARY_MODES + 1}-{n} in the CSV"), line

@@ -98,6 +98,10 @@ def _config(args):
         raise UsageError(str(exc)) from None
 
 
+#: Modes per span in the one-run summary (the shipped spans have 72; the CSV has every one).
+SUMMARY_MODES = 4
+
+
 def summary(metrics: dict, config, rpm: float) -> str:
     """A few labelled lines of a run's point metrics (units in the text)."""
     from ..core.belt_drive import span_length
@@ -108,9 +112,11 @@ def summary(metrics: dict, config, rpm: float) -> str:
              f"{100 * cfg.window:g} % of the run:"]
     for span in SPANS:
         n = sum(1 for k in metrics if k.startswith(f"{span}_peak_"))
+        shown = min(n, SUMMARY_MODES)
         modes = ", ".join(f"mode {i} {1e3 * metrics[f'{span}_peak_{i}_m']:.3g} mm "
-                          f"({_rate(metrics[f'{span}_growth_{i}_per_s'])})" for i in range(1, n + 1))
-        lines.append(f"  {span} span (L = {span_length(cfg.drive, span):g} m): peak L f_n: {modes}")
+                          f"({_rate(metrics[f'{span}_growth_{i}_per_s'])})" for i in range(1, shown + 1))
+        rest = f"; modes {shown + 1}-{n} in the CSV" if n > shown else ""
+        lines.append(f"  {span} span (L = {span_length(cfg.drive, span):g} m): peak L f_n: {modes}{rest}")
         lines.append(f"    midspan peak {1e3 * metrics[f'{span}_w_mid_peak_m']:.3g} mm; tension "
                      f"{metrics[f'{span}_tension_min_N']:.4g}-{metrics[f'{span}_tension_max_N']:.4g} N; "
                      f"largest v / critical speed {metrics[f'{span}_speed_ratio_max']:.3g}")

@@ -13,6 +13,10 @@ from .belt import SPANS, BeltRun, BeltStudyConfig, predicted_bands
 from .plotting import subplots
 
 
+#: Modes per span drawn in the one-run plot (the lowest ones; the CSV has every one).
+PLOT_MODES = 4
+
+
 def plot_run(run: BeltRun, path) -> Path:
     """PNG of one run: span speed, tensions, and the modal amplitudes of both spans over time."""
     fig, axes = subplots(4, 1, figsize=(9, 10), sharex=True)
@@ -25,10 +29,12 @@ def plot_run(run: BeltRun, path) -> Path:
     axes[1].legend(loc="upper right")
     for ax, span in zip(axes[2:], SPANS):
         amp = run.amplitude(span)
-        for i in range(amp.shape[1]):
+        shown = min(amp.shape[1], PLOT_MODES)
+        for i in range(shown):
             ax.plot(t, 1e3 * amp[:, i], lw=0.7, label=f"mode {i + 1}")
         ax.set_ylabel(f"{span}: L f_n [mm]")
-        ax.legend(loc="upper right", ncol=amp.shape[1], fontsize=8)
+        title = f"modes 1-{shown} of {amp.shape[1]} (all in the CSV)" if amp.shape[1] > shown else None
+        ax.legend(loc="upper right", ncol=shown, fontsize=8, title=title, title_fontsize=8)
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(f"Belt drive at {run.rpm:g} rpm (order {run.config.drive.order:g}, "
                  f"eps = {run.config.drive.eps:.3g}), seed f1(0) = {run.config.seed:g}")
