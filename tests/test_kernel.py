@@ -134,6 +134,17 @@ def compare(runs, label):
     return gaps
 
 
+def assert_continues(a, b, saver, loader, label):
+    """b (restored from a's saved state under ``loader``) continued like a (run under ``saver``):
+    bit for bit on the same backend, to BACKEND_TOL across backends."""
+    assert b.tau == a.tau
+    if saver == loader:
+        assert np.array_equal(b.y, a.y), f"{label}: {saver} -> {loader} not bit-identical"
+    else:
+        gap = relative_gap(b.y, a.y)
+        assert gap <= BACKEND_TOL, f"{label}: {saver} -> {loader} continues {gap:.2e} apart"
+
+
 def run_both(make_stepper, drive, n_outputs):
     """The same calls on a numpy and a kernel Stepper (``make_stepper(backend)``), recorded after
     each ``drive(stepper, k)`` for k < n_outputs: ({backend: Trajectory}, {backend: Stepper})."""
@@ -337,12 +348,7 @@ def test_material_frame_state_continues_under_either_backend(law, method, strain
         assert np.array_equal(b.model.history_values(b.history), a.model.history_values(a.history))
         frame_drive(a, 110, 150)
         frame_drive(b, 110, 150)
-        assert b.tau == a.tau
-        if saver == loader:
-            assert np.array_equal(b.y, a.y), f"{law}: {saver} -> {loader} not bit-identical"
-        else:
-            gap = relative_gap(b.y, a.y)
-            assert gap <= BACKEND_TOL, f"{law}/{strain}: {saver} -> {loader} continues {gap:.2e} apart"
+        assert_continues(a, b, saver, loader, f"{law}/{strain}")
         y1 = a.model.frame_law.memory.trace(a.history, *a.model.frame_law.memory.newest(a.history))
         assert np.abs(y1).max() > 0.0, "the continued run did not read the inflow record"
 
@@ -417,12 +423,7 @@ def test_state_saved_under_one_backend_continues_under_the_other(law, method, st
         assert b._layer == a._layer and (b.history is None or np.array_equal(b.history, a.history))
         drive(a, 30, 60)
         drive(b, 30, 60)
-        assert b.tau == a.tau
-        if saver == loader:
-            assert np.array_equal(b.y, a.y), f"{law}: {saver} -> {loader} not bit-identical"
-        else:
-            gap = relative_gap(b.y, a.y)
-            assert gap <= BACKEND_TOL, f"{law}/{strain}: {saver} -> {loader} continues {gap:.2e} apart"
+        assert_continues(a, b, saver, loader, f"{law}/{strain}")
 
 
 def test_state_replaced_by_set_state_is_rebound():
