@@ -28,6 +28,13 @@ pytestmark = needs_kernel
 #: the top-mode energy fraction at N = 64 (a ratio of tiny energies); the kernel's matrix products
 #: sum in another order than numpy's BLAS.
 BACKEND_TOL = 1e-13
+#: The truncation estimate (a diagnostic of the state, not the state) divides by the stiffness
+#: margin T + sigma - c^2 at the supports, a difference of O(1) numbers: where the held inputs of
+#: the material-frame matrix bring it close to zero (N = 64, averaged strain: the estimate is
+#: infinite, no stiffness, at 8 outputs) the two backends' estimates differ by up to 1.6e-12
+#: relative while their states agree to 2e-15; elsewhere they agree to BACKEND_TOL.
+ESTIMATE_TOL = 1e-11
+ESTIMATE_KEYS = ("absolute_error", "peak_error", "drift_absolute")
 #: Fig. 4 material; k3 = 1000 makes the initial layer graded and RK4 stiff-limited on the
 #: differential law, so every branch of the step sequence runs.
 ND = NondimensionalParameters(k1=20.0, k2=0.5, k3=1000.0)
@@ -111,12 +118,15 @@ class Trajectory:
 
 
 def relative_gap(a, b):
-    """max |a - b| / max |b| over a whole trajectory (NaN where both are NaN; 0 for equal zeros)."""
+    """max |a - b| / max |b| over the finite entries of a whole trajectory (0 for equal zeros).
+    Non-finite entries (NaN, or an infinite estimate where a support has no stiffness) must be
+    the same in both, in the same places."""
     a, b = np.asarray(a, float), np.asarray(b, float)
     assert a.shape == b.shape, (a.shape, b.shape)
-    nan = np.isnan(b)
-    assert np.array_equal(np.isnan(a), nan), "NaN in one backend only"
-    a, b = a[~nan], b[~nan]
+    odd = ~np.isfinite(b)
+    assert np.array_equal(~np.isfinite(a), odd) and np.array_equal(a[odd], b[odd], equal_nan=True), \
+        "a non-finite value in one backend only, or different ones"
+    a, b = a[~odd], b[~odd]
     scale = np.abs(b).max() if b.size else 0.0
     if scale == 0.0:
         return 0.0 if np.array_equal(a, b) else math.inf
@@ -129,8 +139,9 @@ def compare(runs, label):
     for key in exact:            # the step sequence and the record's length: identical
         assert np.array_equal(c[key], ref[key]), f"{label}: {key} differs: {c[key].ravel()[:5]} vs {ref[key].ravel()[:5]}"
     gaps = {key: relative_gap(c[key], ref[key]) for key in c if key not in exact}
-    worst = max(gaps, key=gaps.get)
-    assert gaps[worst] <= BACKEND_TOL, f"{label}: {worst} differs by {gaps[worst]:.2e} relative ({gaps})"
+    beyond = {key: gap for key, gap in gaps.items()
+              if not gap <= (ESTIMATE_TOL if key in ESTIMATE_KEYS else BACKEND_TOL)}   # NaN is beyond too
+    assert not beyond, f"{label}: {beyond} relative, beyond the bounds ({gaps})"
     return gaps
 
 
